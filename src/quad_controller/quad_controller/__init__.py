@@ -1,0 +1,1 @@
+"""quad_controller package."""

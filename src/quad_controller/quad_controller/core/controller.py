@@ -1,0 +1,199 @@
+"""Cascaded velocity controller for the '+' quadrotor (DESIGN.md section 4).
+
+From a world-frame (ENU) velocity setpoint and a yaw-rate setpoint to four rotor speeds::
+
+    a      = sat(K_v (v_sp - v))               horizontal norm <= max_accel, |a_z| <= max_vertical
+    f      = a + g e_z                         specific thrust vector, ENU, m/s^2
+    f_yaw  = Rz(psi)^T f                       in the heading frame of the current yaw
+    tilt   : |f_yaw,xy| <= tan(max_tilt) f_z   (horizontal part scaled down, exact tilt limit)
+    theta_d = atan2(f_x, f_z)                  pitch (about FLU +y, + = nose down, accelerates +x)
+    phi_d   = atan2(-f_y, hypot(f_x, f_z))     roll  (about FLU +x, + = left side up, accel -y)
+    tau_x  = Jxx sat(wn^2 (phi_d - phi) - 2 zeta wn p)      + (Jzz - Jyy) q r
+    tau_y  = Jyy sat(wn^2 (theta_d - theta) - 2 zeta wn q)  + (Jxx - Jzz) r p
+    psi_ref <- wrap(psi_ref + yaw_rate_sp dt)
+    tau_z  = Jzz (wy^2 wrap(psi_ref - psi) + 2 zeta_y wy (yaw_rate_sp - psi_dot)) + (Jyy - Jxx) p q
+    T      = m f_z / max(cos phi cos theta, cos max_tilt)
+    w      = mixer(T, tau)                     (quad_controller.core.mixer)
+
+``phi_d, theta_d`` are the exact ZYX angles that point the body z axis along ``f`` at yaw
+``psi`` (R e_z = Rz(psi) [cos phi sin theta, -sin phi, cos phi cos theta]); the last terms of the
+torques cancel the gyroscopic coupling ``omega x J omega``; ``sat`` limits the commanded roll and
+pitch angular acceleration to ``max_angular_accel_rad_s2``, so that a step in the velocity
+setpoint (a step in the desired tilt) does not saturate the rotors. Yaw has little authority on
+this vehicle (drag torque only); when it saturates, the mixer lets yaw give way first.
+
+Deviations from the printed paper (DESIGN.md section 3): eqs 13-14 (and 36-37) pair the x
+acceleration with roll and the y acceleration with pitch and add a velocity error directly to a
+torque; here a velocity error sets an acceleration, the acceleration sets the attitude (x with
+pitch, y with roll, at the current yaw) and only attitude errors and body rates make torques.
+Eq 16 has no gravity feed-forward; here the thrust carries ``m g`` divided by
+``cos(phi) cos(theta)``. Eq 17 maps to squared rotor speeds (see the mixer).
+
+The controller takes two float64 arrays: its gains (``ControllerParams.as_array()``) and its
+model of the vehicle (``quad_sim.core.params.QuadrotorParams.as_array()`` layout). It also reads
+the 16-element state of ``quad_sim.core.dynamics``; the ``S_*`` indices below restate that
+layout (a test checks they agree).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from quad_controller.core.mixer import wrench_to_rotor_speeds_into
+from quad_controller.core.params import (
+    C_ATT_WN,
+    C_ATT_ZETA,
+    C_HOLD_MAX_SPEED,
+    C_MAX_ACCEL,
+    C_MAX_ANGULAR_ACCEL,
+    C_MAX_TILT,
+    C_MAX_VERTICAL_ACCEL,
+    C_MIN_THRUST_ACCEL,
+    C_POSITION_GAIN,
+    C_VELOCITY_GAIN,
+    C_YAW_WN,
+    C_YAW_ZETA,
+    P_GRAVITY,
+    P_JXX,
+    P_JYY,
+    P_JZZ,
+    P_MASS,
+)
+
+# State layout of quad_sim.core.dynamics (checked by a test).
+S_X, S_Y, S_Z = 0, 1, 2
+S_VX, S_VY, S_VZ = 3, 4, 5
+S_PHI, S_THETA, S_PSI = 6, 7, 8
+S_P, S_Q, S_R = 9, 10, 11
+S_W1 = 12
+STATE_SIZE = 16
+
+
+@numba.njit(cache=True)
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to [-pi, pi), rad."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def control_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out):
+    """Allocation-free kernel of :func:`control`: writes rotor speeds (4,) rad/s into ``out``
+    and returns the new yaw reference, rad."""
+    m = vp[P_MASS]
+    g = vp[P_GRAVITY]
+    Jxx = vp[P_JXX]
+    Jyy = vp[P_JYY]
+    Jzz = vp[P_JZZ]
+
+    # velocity loop -> desired acceleration (world ENU), saturated
+    kv = cp[C_VELOCITY_GAIN]
+    ax = kv * (vx_sp - state[S_VX])
+    ay = kv * (vy_sp - state[S_VY])
+    az = kv * (vz_sp - state[S_VZ])
+    amax = cp[C_MAX_ACCEL]
+    ah = math.hypot(ax, ay)
+    if ah > amax:
+        scale = amax / ah
+        ax *= scale
+        ay *= scale
+    azmax = cp[C_MAX_VERTICAL_ACCEL]
+    az = min(max(az, -azmax), azmax)
+
+    # specific thrust in the heading frame, tilt-limited
+    phi = state[S_PHI]
+    theta = state[S_THETA]
+    psi = state[S_PSI]
+    cps = math.cos(psi)
+    sps = math.sin(psi)
+    fx = cps * ax + sps * ay
+    fy = -sps * ax + cps * ay
+    fz = max(g + az, cp[C_MIN_THRUST_ACCEL])
+    max_tilt = cp[C_MAX_TILT]
+    fh = math.hypot(fx, fy)
+    fh_max = math.tan(max_tilt) * fz
+    if fh > fh_max:
+        scale = fh_max / fh
+        fx *= scale
+        fy *= scale
+    theta_d = math.atan2(fx, fz)
+    phi_d = math.atan2(-fy, math.hypot(fx, fz))
+
+    # attitude PD (+ gyroscopic cancellation)
+    p = state[S_P]
+    q = state[S_Q]
+    r = state[S_R]
+    wn = cp[C_ATT_WN]
+    kp_att = wn * wn
+    kd_att = 2.0 * cp[C_ATT_ZETA] * wn
+    alpha_max = cp[C_MAX_ANGULAR_ACCEL]
+    alpha_x = kp_att * (phi_d - phi) - kd_att * p
+    alpha_y = kp_att * (theta_d - theta) - kd_att * q
+    alpha_x = min(max(alpha_x, -alpha_max), alpha_max)
+    alpha_y = min(max(alpha_y, -alpha_max), alpha_max)
+    tau_x = Jxx * alpha_x + (Jzz - Jyy) * q * r
+    tau_y = Jyy * alpha_y + (Jxx - Jzz) * r * p
+
+    # yaw: integrate the reference, PD on the wrapped error
+    new_ref = wrap_angle(yaw_ref + yaw_rate_sp * dt_s)
+    wy = cp[C_YAW_WN]
+    e_psi = wrap_angle(new_ref - psi)
+    cph = math.cos(phi)
+    sph = math.sin(phi)
+    cth = math.cos(theta)
+    psi_dot = (sph * q + cph * r) / cth  # ZYX kinematics
+    tau_z = (Jzz * (wy * wy * e_psi + 2.0 * cp[C_YAW_ZETA] * wy * (yaw_rate_sp - psi_dot))
+             + (Jyy - Jxx) * p * q)
+
+    # thrust with gravity feed-forward over the tilt
+    cc = max(cph * cth, math.cos(max_tilt))
+    thrust = m * fz / cc
+
+    wrench_to_rotor_speeds_into(vp, thrust, tau_x, tau_y, tau_z, out)
+    return new_ref
+
+
+@numba.njit(cache=True)
+def control(ctrl_prm: np.ndarray, vehicle_prm: np.ndarray, state: np.ndarray,
+            v_sp: np.ndarray, yaw_rate_sp: float, yaw_ref: float,
+            dt_s: float) -> tuple[np.ndarray, float]:
+    """One controller update.
+
+    Args:
+        ctrl_prm: ``ControllerParams.as_array()``.
+        vehicle_prm: the controller's vehicle model, ``QuadrotorParams.as_array()`` layout.
+        state: vehicle state (16,), layout of ``quad_sim.core.dynamics``.
+        v_sp: velocity setpoint (3,), world ENU, m/s.
+        yaw_rate_sp: yaw-rate setpoint, rad/s.
+        yaw_ref: yaw reference carried from the previous call, rad (start with the current yaw).
+        dt_s: time since the previous call, s (the reference integrates ``yaw_rate_sp dt_s``).
+
+    Returns:
+        (rotor speed commands (4,) rad/s, within the rotor limits; the new yaw reference, rad).
+    """
+    out = np.empty(4)
+    new_ref = control_into(ctrl_prm, vehicle_prm, state, v_sp[0], v_sp[1], v_sp[2],
+                           yaw_rate_sp, yaw_ref, dt_s, out)
+    return out, new_ref
+
+
+@numba.njit(cache=True)
+def hold_position_setpoint(ctrl_prm: np.ndarray, state: np.ndarray,
+                           hold_position: np.ndarray) -> np.ndarray:
+    """Velocity setpoint (3,) ENU m/s that returns the vehicle to ``hold_position`` (3,) ENU m:
+    ``K_p (p_hold - p)``, its norm limited to ``hold_max_speed_m_s`` (direction kept). Used when
+    velocity setpoints time out."""
+    kp = ctrl_prm[C_POSITION_GAIN]
+    vx = kp * (hold_position[0] - state[S_X])
+    vy = kp * (hold_position[1] - state[S_Y])
+    vz = kp * (hold_position[2] - state[S_Z])
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    vmax = ctrl_prm[C_HOLD_MAX_SPEED]
+    out = np.empty(3)
+    scale = vmax / n if n > vmax else 1.0
+    out[0] = vx * scale
+    out[1] = vy * scale
+    out[2] = vz * scale
+    return out

@@ -1,0 +1,237 @@
+"""6-DOF dynamics and RK4: analytic cases, invariants, convergence, validation."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from quad_controller.core.controller import control
+from quad_controller.core.params import ControllerParams
+from quad_sim.core import dynamics as dyn
+from quad_sim.core.params import QuadrotorParams
+
+PRM = QuadrotorParams()
+VP = PRM.as_array()
+HOVER = PRM.hover_rotor_speed_rad_s
+ROTORS_OFF = np.zeros(4)
+DT_S = 1e-3
+
+
+def _state(**values):
+    s = dyn.initial_state([0.0, 0.0, 10.0])
+    for name, value in values.items():
+        s[getattr(dyn, name)] = value
+    return s
+
+
+def _skew(w):
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _expm_so3(w, t):
+    """Rodrigues: exp(t [w]x)."""
+    angle = np.linalg.norm(w) * t
+    K = _skew(w / np.linalg.norm(w))
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+
+
+def test_params_defaults_and_derived_values():
+    assert PRM.vehicle_radius_m == pytest.approx(0.48)
+    assert HOVER == pytest.approx(math.sqrt(4.0 * 9.81 / (4 * 1.323e-5)))
+    assert HOVER == pytest.approx(861.1, abs=0.1)
+    assert VP.shape == (13,) and VP.dtype == np.float64
+
+
+@pytest.mark.parametrize(('field', 'value'), [
+    ('mass_kg', -1.0), ('mass_kg', float('nan')), ('inertia_zz_kg_m2', 0.0),
+    ('thrust_coeff_n_s2', float('inf')), ('motor_time_constant_s', -0.01),
+    ('min_rotor_speed_rad_s', -5.0), ('linear_drag_n_s_m', -1.0), ('gravity_m_s2', 0.0),
+])
+def test_params_out_of_range_raise_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        QuadrotorParams(**{field: value})
+
+
+def test_params_rotor_limits_must_allow_hover():
+    with pytest.raises(ValueError, match='max_rotor_speed_rad_s'):
+        QuadrotorParams(max_rotor_speed_rad_s=800.0)
+    with pytest.raises(ValueError, match='min_rotor_speed_rad_s'):
+        QuadrotorParams(min_rotor_speed_rad_s=1000.0)
+
+
+def test_initial_state_hovers_at_position_and_yaw():
+    s = dyn.initial_state([1.0, -2.0, 3.0], yaw_rad=0.5)
+    assert s.shape == (dyn.STATE_SIZE,)
+    np.testing.assert_array_equal(s[dyn.POSITION], [1.0, -2.0, 3.0])
+    assert s[dyn.IPSI] == 0.5
+    np.testing.assert_allclose(s[dyn.ROTOR_SPEEDS], HOVER)
+
+
+@pytest.mark.parametrize(('kwargs', 'field'), [
+    ({'position': [0.0, np.nan, 1.0]}, 'position'),
+    ({'position': [0.0, np.inf, 1.0]}, 'position'),
+    ({'position': [0.0, 1.0]}, 'position'),
+    ({'position': 'abc'}, 'position'),
+    ({'position': [0.0, 0.0, 1.0], 'yaw_rad': float('nan')}, 'yaw_rad'),
+])
+def test_initial_state_rejects_bad_input_naming_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        dyn.initial_state(**kwargs)
+
+
+def test_hover_stays_put():
+    s0 = dyn.initial_state([1.0, 2.0, 3.0], yaw_rad=0.3)
+    s = dyn.rk4_steps(s0, np.full(4, HOVER), VP, DT_S, 10_000)
+    np.testing.assert_allclose(s, s0, atol=1e-9)
+
+
+def test_free_fall_accelerates_at_g():
+    t_s = 2.0
+    s = dyn.rk4_steps(_state(), ROTORS_OFF, VP, DT_S, round(t_s / DT_S))
+    g = PRM.gravity_m_s2
+    assert s[dyn.IZ] == pytest.approx(10.0 - 0.5 * g * t_s ** 2, abs=1e-9)
+    assert s[dyn.IVZ] == pytest.approx(-g * t_s, abs=1e-9)
+    np.testing.assert_allclose(s[dyn.ROTOR_SPEEDS], 0.0)
+    np.testing.assert_allclose(s[dyn.EULER], 0.0)
+
+
+def test_constant_yaw_rate_integrates_to_psi_equals_r_t():
+    r, t_s = 0.5, 3.0
+    s = dyn.rk4_steps(_state(IR=r), np.full(4, HOVER), VP, DT_S, round(t_s / DT_S))
+    assert s[dyn.IPSI] == pytest.approx(r * t_s, abs=1e-9)
+    assert s[dyn.IR] == pytest.approx(r, abs=1e-12)
+    np.testing.assert_allclose(s[dyn.POSITION], [0.0, 0.0, 10.0], atol=1e-9)
+
+
+def test_constant_roll_rate_integrates_to_phi_equals_p_t():
+    p, t_s = 0.4, 1.5
+    s = dyn.rk4_steps(_state(IP=p), ROTORS_OFF, VP, DT_S, round(t_s / DT_S))
+    assert s[dyn.IPHI] == pytest.approx(p * t_s, abs=1e-9)
+    assert s[dyn.ITHETA] == pytest.approx(0.0, abs=1e-12)
+    assert s[dyn.IPSI] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_constant_body_rate_matches_the_exponential_map():
+    # Spherical inertia and no torque: omega stays constant in the body and R(t) = R0 exp(t[w]x).
+    prm = QuadrotorParams(inertia_xx_kg_m2=0.1, inertia_yy_kg_m2=0.1, inertia_zz_kg_m2=0.1)
+    w = np.array([0.3, -0.2, 0.5])
+    euler0 = np.deg2rad([10.0, -5.0, 30.0])
+    s0 = _state(IPHI=euler0[0], ITHETA=euler0[1], IPSI=euler0[2], IP=w[0], IQ=w[1], IR=w[2])
+    t_s = 2.0
+    s = dyn.rk4_steps(s0, ROTORS_OFF, prm.as_array(), DT_S, round(t_s / DT_S))
+    expected = dyn.rotation_matrix(*euler0) @ _expm_so3(w, t_s)
+    np.testing.assert_allclose(dyn.rotation_matrix(*s[dyn.EULER]), expected, atol=1e-9)
+    np.testing.assert_allclose(s[dyn.BODY_RATES], w, atol=1e-12)
+
+
+def test_torque_free_tumble_conserves_energy_and_angular_momentum():
+    J = np.diag([PRM.inertia_xx_kg_m2, PRM.inertia_yy_kg_m2, PRM.inertia_zz_kg_m2])
+    w0 = np.array([1.0, 0.2, 2.0])
+    s = _state(IP=w0[0], IQ=w0[1], IR=w0[2])
+    energy0 = 0.5 * w0 @ J @ w0
+    # angular momentum in the world: R J omega
+    h0 = dyn.rotation_matrix(*s[dyn.EULER]) @ J @ w0
+    s = dyn.rk4_steps(s, ROTORS_OFF, VP, DT_S, 1000)
+    w = s[dyn.BODY_RATES]
+    assert 0.5 * w @ J @ w == pytest.approx(energy0, rel=1e-9)
+    np.testing.assert_allclose(dyn.rotation_matrix(*s[dyn.EULER]) @ J @ w, h0, atol=1e-8)
+    assert not np.allclose(w, w0)  # the tumble is not trivial
+
+
+def test_rotor_command_is_clipped():
+    s = dyn.initial_state([0.0, 0.0, 0.0])
+    over = dyn.rk4_step(s, np.full(4, 5000.0), VP, DT_S)
+    at_max = dyn.rk4_step(s, np.full(4, PRM.max_rotor_speed_rad_s), VP, DT_S)
+    np.testing.assert_array_equal(over, at_max)
+    np.testing.assert_allclose(over[dyn.ROTOR_SPEEDS], PRM.max_rotor_speed_rad_s)
+    under = dyn.rk4_step(s, np.full(4, -50.0), VP, DT_S)
+    np.testing.assert_allclose(under[dyn.ROTOR_SPEEDS], 0.0)
+
+
+def test_motor_lag_is_a_first_order_response():
+    tau_s = 0.05
+    vp = QuadrotorParams(motor_time_constant_s=tau_s).as_array()
+    w_cmd = np.array([HOVER + 50.0, HOVER - 50.0, HOVER + 20.0, HOVER])
+    s0 = dyn.initial_state([0.0, 0.0, 10.0])
+    for t_s in (tau_s, 3.0 * tau_s):
+        s = dyn.rk4_steps(s0, w_cmd, vp, DT_S, round(t_s / DT_S))
+        expected = w_cmd + (HOVER - w_cmd) * math.exp(-t_s / tau_s)
+        np.testing.assert_allclose(s[dyn.ROTOR_SPEEDS], expected, rtol=1e-9)
+
+
+def test_rk4_steps_equals_repeated_rk4_step():
+    s = _state(IP=0.1, IQ=-0.2, IVX=1.0)
+    cmd = np.array([870.0, 850.0, 860.0, 865.0])
+    a = dyn.rk4_steps(s, cmd, VP, DT_S, 50)
+    b = s.copy()
+    for _ in range(50):
+        b = dyn.rk4_step(b, cmd, VP, DT_S)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_derivative_matches_finite_differences_of_rk4():
+    s = _state(IPHI=0.1, ITHETA=-0.2, IPSI=1.0, IP=0.3, IQ=0.1, IR=-0.4, IVX=1.0)
+    cmd = np.array([870.0, 850.0, 860.0, 865.0])
+    h = 1e-5
+    fd = (dyn.rk4_step(s, cmd, VP, h) - dyn.rk4_step(s, cmd, VP, -h)) / (2.0 * h)
+    ds = dyn.derivative(s, cmd, VP)
+    np.testing.assert_allclose(fd[:12], ds[:12], rtol=1e-7, atol=1e-9)
+
+
+def _fly(dt_s, t_end_s=5.0, control_period_s=4e-3):
+    cp = ControllerParams().as_array()
+    s = dyn.initial_state([0.0, 0.0, 5.0])
+    steps = round(control_period_s / dt_s)
+    yaw_ref = 0.0
+    for i in range(round(t_end_s / control_period_s)):
+        t = i * control_period_s
+        v_sp = np.array([1.5 * math.sin(1.3 * t), math.cos(0.7 * t) - 1.0,
+                         0.5 * math.sin(2.0 * t)])
+        w, yaw_ref = control(cp, VP, s, v_sp, 0.3 * math.sin(t), yaw_ref, control_period_s)
+        s = dyn.rk4_steps(s, w, VP, dt_s, steps)
+    return s
+
+
+def test_rk4_at_1ms_and_half_ms_agree_on_a_5s_controlled_flight():
+    a = _fly(1e-3)
+    b = _fly(5e-4)
+    assert np.linalg.norm(a[dyn.POSITION] - b[dyn.POSITION]) < 1e-3
+    assert np.linalg.norm(a[dyn.POSITION] - [0.0, 0.0, 5.0]) > 0.5  # the vehicle did move
+
+
+def test_rotation_matrix_is_orthonormal_and_body_velocity_rotates_into_flu():
+    R = dyn.rotation_matrix(0.2, -0.3, 2.0)
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    s = _state(IPSI=np.deg2rad(90.0), IVY=1.0)  # flying north with the nose north
+    np.testing.assert_allclose(dyn.body_velocity(s), [1.0, 0.0, 0.0], atol=1e-15)
+    s = _state(IPHI=0.2, ITHETA=-0.3, IPSI=2.0, IVX=1.0, IVY=-2.0, IVZ=0.5)
+    np.testing.assert_allclose(dyn.body_velocity(s), R.T @ [1.0, -2.0, 0.5], atol=1e-14)
+
+
+def test_quaternion_matches_the_rotation_matrix():
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        euler = rng.uniform([-1.5, -1.5, -math.pi], [1.5, 1.5, math.pi])
+        x, y, z, w = dyn.quaternion(_state(IPHI=euler[0], ITHETA=euler[1], IPSI=euler[2]))
+        assert x * x + y * y + z * z + w * w == pytest.approx(1.0)
+        Rq = np.array([
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ])
+        np.testing.assert_allclose(Rq, dyn.rotation_matrix(*euler), atol=1e-12)
+
+
+def test_core_modules_do_not_import_rclpy():
+    code = (
+        'import sys\n'
+        'import quad_sim.core, quad_sim.core.params, quad_sim.core.dynamics\n'
+        'import quad_controller.core, quad_controller.core.params\n'
+        'import quad_controller.core.mixer, quad_controller.core.controller\n'
+        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rcl', 'rosidl'))\n"
+        'assert not bad, bad\n'
+    )
+    subprocess.run([sys.executable, '-c', code], check=True)
