@@ -1,0 +1,20 @@
+#!/usr/bin/env bash
+# Run a command inside the project's ROS 2 environment: the virtual environment with the Jazzy
+# wheels, the colcon install space, and discovery restricted to this machine (DESIGN.md §6).
+# Usage: scripts/ros_env.sh COMMAND [ARGS...]
+set -eo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+venv="${APF_VENV:-$root/.venv}"
+# shellcheck disable=SC1091
+source "$venv/bin/activate"
+# The ament index must see the venv's ROS tree, or nav_msgs & co. are not found.
+export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+if [ -f "$root/install/setup.bash" ]; then
+  # shellcheck disable=SC1091
+  source "$root/install/setup.bash"
+fi
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/src/apf_msgs_py/dds/fastdds_localhost.xml}"
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$root/build/numba_cache}"
+export PYTHONUNBUFFERED=1
+exec "$@"

@@ -1,0 +1,232 @@
+"""Validated conversions between ROS messages and the cores' numpy types.
+
+Every ``*_from_*`` function that reads a message raises ``ValueError`` with a reason a user can act
+on (which field, what was wrong); a node logs that reason and keeps its last valid input, so the
+vehicle never receives garbage.
+
+Frames (REP-103): world ``odom`` is ENU, body ``base_link`` is FLU. Odometry carries its pose in
+``odom`` and its twist in ``base_link``, as nav_msgs defines it; the cores work with world-frame
+velocity, so the rotation happens here, once.
+"""
+
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, Quaternion, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from sensor_msgs.msg import JointState
+
+from apf_msgs_py import names
+
+# Tolerance on |q| for an orientation to count as a rotation.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
+def stamp_to_s(stamp: Time) -> float:
+    """A message stamp in seconds."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def s_to_stamp(t_s: float) -> Time:
+    """Seconds to a message stamp (non-negative times)."""
+    ns = int(round(t_s * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def check_world_frame(frame_id: str, what: str) -> None:
+    """Refuse a frame the graph does not know (no TF here: world data must be in ``odom``)."""
+    if frame_id not in names.ACCEPTED_WORLD_FRAMES:
+        shown = repr(frame_id) if frame_id else 'an empty frame_id'
+        raise ValueError(
+            f'{what}: unknown frame {shown}; expected {names.WORLD_FRAME!r} (world ENU)')
+
+
+def finite_vector(values: list[float] | tuple[float, ...], what: str) -> np.ndarray:
+    """``values`` as a float64 array, or ``ValueError`` naming ``what`` if any is not finite."""
+    arr = np.asarray(values, dtype=np.float64)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f'{what} must be finite, got {arr.tolist()}')
+    return arr
+
+
+# --- orientation -----------------------------------------------------------------------------
+
+def quaternion_xyzw(q: Quaternion, what: str = 'orientation') -> np.ndarray:
+    """A unit quaternion ``(x, y, z, w)``, or ``ValueError`` if it is not finite or not unit."""
+    arr = finite_vector((q.x, q.y, q.z, q.w), what)
+    norm = float(np.linalg.norm(arr))
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        raise ValueError(f'{what} must be a unit quaternion, got |q| = {norm:.6g}')
+    return arr / norm
+
+
+def euler_from_quaternion(xyzw: np.ndarray) -> tuple[float, float, float]:
+    """ZYX Euler angles ``(roll, pitch, yaw)`` rad of the unit quaternion ``(x, y, z, w)``."""
+    x, y, z, w = (float(c) for c in xyzw)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> Quaternion:
+    """The quaternion message of ZYX Euler angles (rad)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return Quaternion(
+        x=sr * cp * cy - cr * sp * sy,
+        y=cr * sp * cy + sr * cp * sy,
+        z=cr * cp * sy - sr * sp * cy,
+        w=cr * cp * cy + sr * sp * sy,
+    )
+
+
+def rotation_body_to_world(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation matrix (3, 3) from FLU body to ENU world for ZYX Euler angles (rad)."""
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+# --- odometry --------------------------------------------------------------------------------
+
+# The vehicle state vector of the cores (quad_sim.core.dynamics): position ENU, velocity ENU,
+# ZYX Euler angles, FLU body rates, rotor speeds. Odometry carries the first twelve.
+STATE_SIZE = 16
+ODOM_STATE_SIZE = 12
+
+
+def odometry_from_state(state: np.ndarray, stamp: Time, msg: Odometry | None = None) -> Odometry:
+    """Fill an Odometry from the core state: pose in ``odom``, twist in ``base_link``."""
+    out = msg if msg is not None else Odometry()
+    out.header.stamp = stamp
+    out.header.frame_id = names.WORLD_FRAME
+    out.child_frame_id = names.BODY_FRAME
+    x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r = (float(v) for v in state[:ODOM_STATE_SIZE])
+    out.pose.pose.position.x, out.pose.pose.position.y, out.pose.pose.position.z = x, y, z
+    out.pose.pose.orientation = quaternion_from_euler(roll, pitch, yaw)
+    v_body = rotation_body_to_world(roll, pitch, yaw).T @ np.array([vx, vy, vz])
+    lin = out.twist.twist.linear
+    lin.x, lin.y, lin.z = float(v_body[0]), float(v_body[1]), float(v_body[2])
+    ang = out.twist.twist.angular
+    ang.x, ang.y, ang.z = p, q, r
+    return out
+
+
+def state_from_odometry(msg: Odometry) -> np.ndarray:
+    """The core state (16,) of an Odometry (rotor speeds, which it does not carry, are 0).
+
+    Raises:
+        ValueError: wrong frames, a non-finite field or a non-unit orientation.
+    """
+    check_world_frame(msg.header.frame_id, 'odom header.frame_id')
+    if msg.child_frame_id != names.BODY_FRAME:
+        raise ValueError(
+            f'odom child_frame_id must be {names.BODY_FRAME!r}, got {msg.child_frame_id!r}')
+    pose = msg.pose.pose
+    position = finite_vector((pose.position.x, pose.position.y, pose.position.z),
+                             'odom pose.position')
+    roll, pitch, yaw = euler_from_quaternion(quaternion_xyzw(pose.orientation,
+                                                             'odom pose.orientation'))
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    v_body = finite_vector((lin.x, lin.y, lin.z), 'odom twist.linear')
+    rates = finite_vector((ang.x, ang.y, ang.z), 'odom twist.angular')
+    state = np.zeros(STATE_SIZE)
+    state[0:3] = position
+    state[3:6] = rotation_body_to_world(roll, pitch, yaw) @ v_body
+    state[6:9] = (roll, pitch, yaw)
+    state[9:12] = rates
+    return state
+
+
+# --- goal ------------------------------------------------------------------------------------
+
+def goal_from_pose(msg: PoseStamped) -> np.ndarray:
+    """The goal position (3,) m in ``odom`` of a PoseStamped (RViz "Goal Pose" convention).
+
+    The goal's orientation is not used by the planner (the APF steers position only); it is not
+    validated either, so a zero quaternion from a hand-written ``ros2 topic pub`` is accepted.
+
+    Raises:
+        ValueError: an unknown frame or a non-finite position.
+    """
+    check_world_frame(msg.header.frame_id, 'goal_pose header.frame_id')
+    p = msg.pose.position
+    return finite_vector((p.x, p.y, p.z), 'goal_pose pose.position')
+
+
+def pose_from_goal(goal: np.ndarray, stamp: Time) -> PoseStamped:
+    """A PoseStamped in ``odom`` at ``goal`` (identity orientation)."""
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = names.WORLD_FRAME
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in goal)
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+# --- velocity setpoint -----------------------------------------------------------------------
+
+def twist_from_velocity(velocity: np.ndarray, yaw_rate: float, stamp: Time) -> TwistStamped:
+    """The cmd_vel message: world-frame (``odom``) linear velocity m/s and yaw rate rad/s."""
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = names.WORLD_FRAME
+    lin = msg.twist.linear
+    lin.x, lin.y, lin.z = (float(v) for v in velocity)
+    msg.twist.angular.z = float(yaw_rate)
+    return msg
+
+
+def velocity_from_twist(msg: TwistStamped) -> tuple[np.ndarray, float]:
+    """``(velocity (3,) m/s in odom, yaw rate rad/s)`` of a cmd_vel message.
+
+    Raises:
+        ValueError: an unknown frame or a non-finite component.
+    """
+    check_world_frame(msg.header.frame_id, 'cmd_vel header.frame_id')
+    lin = msg.twist.linear
+    velocity = finite_vector((lin.x, lin.y, lin.z), 'cmd_vel twist.linear')
+    ang = msg.twist.angular
+    finite_vector((ang.x, ang.y, ang.z), 'cmd_vel twist.angular')
+    return velocity, float(ang.z)
+
+
+# --- rotor speeds ----------------------------------------------------------------------------
+
+def joint_state_from_rotor_speeds(speeds: np.ndarray, stamp: Time) -> JointState:
+    """The cmd_rotor_speeds message: ``rotor_1``..``rotor_4`` with ``velocity`` in rad/s."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = names.BODY_FRAME
+    msg.name = list(names.ROTOR_NAMES)
+    msg.velocity = [float(w) for w in speeds]
+    return msg
+
+
+def rotor_speeds_from_joint_state(msg: JointState) -> np.ndarray:
+    """Rotor speeds (4,) rad/s in rotor order, matched by joint name (any order).
+
+    Raises:
+        ValueError: a missing or unknown rotor name, a length mismatch or a non-finite speed.
+    """
+    if len(msg.name) != len(msg.velocity):
+        raise ValueError(
+            f'cmd_rotor_speeds has {len(msg.name)} names but {len(msg.velocity)} velocities')
+    by_name = dict(zip(msg.name, msg.velocity, strict=True))
+    unknown = sorted(set(by_name) - set(names.ROTOR_NAMES))
+    missing = [n for n in names.ROTOR_NAMES if n not in by_name]
+    if unknown or missing:
+        raise ValueError(
+            f'cmd_rotor_speeds needs joints {list(names.ROTOR_NAMES)}; '
+            f'missing {missing}, unknown {unknown}')
+    return finite_vector([by_name[n] for n in names.ROTOR_NAMES], 'cmd_rotor_speeds velocity')

@@ -1,0 +1,149 @@
+"""A node that watches a flight over the graph's topics and sends goals.
+
+Used by ``scripts/launch.py`` (progress line and summary) and by the topic-level tests. It counts
+success with the same rule as the planner and the in-process runner
+(:mod:`apf_planner.core.progress`) and measures clearance with the same geometry, so a flight
+over DDS and a flight in process are judged alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from apf_msgs_py import conversions as conv
+from apf_msgs_py import names, qos
+from apf_msgs_py.obstacle_markers import ObstacleRegistry
+from apf_planner.core.obstacles import min_clearance
+from apf_planner.core.progress import FlightState, ProgressRule, ReachMonitor
+
+# Trajectory samples kept: one per odometry message, at most this many (about 4 minutes of
+# simulated flight at 250 Hz); older samples are thinned by half when it fills up.
+MAX_SAMPLES = 60_000
+
+
+@dataclass
+class PlannerStatus:
+    """The last ``planner_status`` message, parsed."""
+
+    state: str = ''
+    method: str = ''
+    distance_to_goal_m: float = math.nan
+    clearance_m: float = math.nan
+
+
+class FlightMonitor(Node):
+    """Subscribes odometry, obstacles and the planner's status; publishes latched goals."""
+
+    def __init__(self, node_name: str = 'flight_monitor',
+                 rule: ProgressRule | None = None) -> None:
+        super().__init__(node_name)
+        self.rule = rule or ProgressRule()
+        self._reach = ReachMonitor(self.rule)
+        self.obstacles = ObstacleRegistry()
+        self.goal: np.ndarray | None = None
+        self.status = PlannerStatus()
+        self.samples: list[tuple[float, float, float, float, float, float, float]] = []
+        self.odom_count = 0
+        self.t_s = math.nan
+        self.path_length_m = 0.0
+        self.min_clearance_m = math.inf
+        self.state = FlightState.IDLE
+        self._goal_pub = self.create_publisher(PoseStamped, names.GOAL_POSE, qos.LATCHED)
+        self.create_subscription(Odometry, names.ODOM, self._on_odom, qos.STATE)
+        self.create_subscription(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
+        self.create_subscription(DiagnosticArray, names.PLANNER_STATUS, self._on_status,
+                                 qos.STATUS)
+        # Goals that others send (ros2 topic pub, send_goal.py) are judged too.
+        self._goal_key: tuple | None = None
+        for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
+            self.create_subscription(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
+
+    # --- goals -------------------------------------------------------------------------------
+
+    def send_goal(self, goal: np.ndarray | list[float]) -> None:
+        """Publish a goal (latched, so a planner that starts or restarts later still gets it)
+        and start judging the flight toward it from the current time."""
+        t = 0.0 if math.isnan(self.t_s) else self.t_s
+        msg = conv.pose_from_goal(np.asarray(goal, dtype=np.float64), conv.s_to_stamp(t))
+        self._on_goal(msg)
+        self._goal_pub.publish(msg)
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+               msg.pose.position.x, msg.pose.position.y, msg.pose.position.z)
+        if key == self._goal_key:
+            return
+        self._goal_key = key
+        try:
+            self.goal = conv.goal_from_pose(msg)
+        except ValueError:
+            return  # the planner refuses it too, and keeps its last goal
+        self._reach.reset(0.0 if math.isnan(self.t_s) else self.t_s)
+        self.state = FlightState.TRACKING
+
+    # --- callbacks ---------------------------------------------------------------------------
+
+    def _on_obstacles(self, msg: MarkerArray) -> None:
+        for rejection in self.obstacles.apply(msg):
+            self.get_logger().warning(str(rejection))
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        if not msg.status:
+            return
+        values = {kv.key: kv.value for kv in msg.status[0].values}
+
+        def number(key: str) -> float:
+            try:
+                return float(values.get(key, 'nan'))
+            except ValueError:
+                return math.nan
+
+        self.status = PlannerStatus(values.get('state', ''), values.get('method', ''),
+                                    number('distance_to_goal_m'), number('clearance_m'))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            state = conv.state_from_odometry(msg)
+        except ValueError as exc:
+            self.get_logger().error(f'odometry refused: {exc}')
+            return
+        t = conv.stamp_to_s(msg.header.stamp)
+        p, v = state[0:3], state[3:6]
+        if self.samples:
+            last = self.samples[-1]
+            self.path_length_m += math.dist(p, last[1:4])
+        self.t_s = t
+        self.odom_count += 1
+        self.samples.append((t, *p, *v))
+        if len(self.samples) > MAX_SAMPLES:
+            self.samples = self.samples[::2]
+        obs = self.obstacles.obstacle_set()
+        self.min_clearance_m = min(self.min_clearance_m,
+                                   float(min_clearance(obs.rows, obs.vertices, p)))
+        if self.goal is not None:
+            self.state = self._reach.update(t, float(np.linalg.norm(p - self.goal)),
+                                            float(np.linalg.norm(v)))
+
+    # --- results -----------------------------------------------------------------------------
+
+    @property
+    def position(self) -> np.ndarray | None:
+        """The last odometry position (3,) m, or None before the first."""
+        return np.array(self.samples[-1][1:4]) if self.samples else None
+
+    @property
+    def time_to_goal_s(self) -> float | None:
+        """When the successful hold began, s (None until reached)."""
+        return self._reach.time_to_goal_s
+
+    def trajectory(self) -> np.ndarray:
+        """(K, 7): t s, position m, velocity m/s."""
+        return np.asarray(self.samples, dtype=np.float64).reshape(-1, 7)

@@ -1,0 +1,160 @@
+"""Start the three-node graph as separate processes, the way ``ros2 launch`` would.
+
+ROS 2 launch is not available on every machine this project runs on, so the launcher
+(``scripts/launch.py``) and the topic-level tests share this small process manager: it finds the
+installed executables through the ament index (as ``ros2 run`` does), passes each node its
+installed params file plus overrides, sets discovery for this machine and can stop, kill and
+restart any node.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import signal
+import subprocess
+
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+
+from apf_msgs_py import names
+
+# How long a node gets to exit after SIGINT before it is killed, s.
+STOP_GRACE_S = 5.0
+
+NODE_EXECUTABLES = {
+    names.SIM_NODE: ('quad_sim', 'quad_sim_node'),
+    names.PLANNER_NODE: ('apf_planner', 'apf_planner_node'),
+    names.CONTROLLER_NODE: ('quad_controller', 'quad_controller_node'),
+}
+
+
+def fastdds_profile() -> Path:
+    """The installed Fast DDS profile that makes discovery on this machine quick."""
+    return Path(get_package_share_directory('apf_msgs_py')) / 'dds' / 'fastdds_localhost.xml'
+
+
+def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment for a graph on ``domain_id``: discovery stays on this machine."""
+    if not 0 <= domain_id <= 232:
+        raise ValueError(f'ROS domain id must lie in [0, 232], got {domain_id}')
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(fastdds_profile()))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def param_arg(name: str, value: object) -> str:
+    """One ``-p name:=value`` override in ROS command-line syntax."""
+    if isinstance(value, bool):
+        text = 'true' if value else 'false'
+    elif isinstance(value, (list, tuple)):
+        text = '[' + ', '.join(repr(float(v)) for v in value) + ']'
+    else:
+        text = str(value)
+    return f'{name}:={text}'
+
+
+@dataclass
+class NodeProcess:
+    """One node running as a child process."""
+
+    name: str
+    params: dict[str, object] = field(default_factory=dict)
+    params_file: Path | None = None
+    log_path: Path | None = None
+    process: subprocess.Popen | None = None
+
+    def command(self) -> list[str]:
+        """The command line: the installed executable with its ROS arguments."""
+        package, executable = NODE_EXECUTABLES[self.name]
+        exe = Path(get_package_prefix(package)) / 'lib' / package / executable
+        params_file = self.params_file or (
+            Path(get_package_share_directory(package)) / 'config' / f'{package}.yaml')
+        args = [str(exe), '--ros-args', '--params-file', str(params_file)]
+        for key, value in self.params.items():
+            args += ['-p', param_arg(key, value)]
+        return args
+
+    def start(self, env: Mapping[str, str]) -> None:
+        """Start (or restart) the node; its output goes to ``log_path`` (else inherited)."""
+        out = open(self.log_path, 'ab') if self.log_path else None  # noqa: SIM115
+        try:
+            # A session of its own: the launcher, not the terminal, decides when it stops.
+            self.process = subprocess.Popen(self.command(), env=dict(env), stdout=out,
+                                            stderr=subprocess.STDOUT if out else None,
+                                            start_new_session=True)
+        finally:
+            if out is not None:
+                out.close()
+
+    @property
+    def returncode(self) -> int | None:
+        """The exit code once the process has ended, else None."""
+        return None if self.process is None else self.process.poll()
+
+    def signal(self, sig: int) -> None:
+        """Send ``sig`` to the running process."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(sig)
+
+    def stop(self, grace_s: float = STOP_GRACE_S) -> int | None:
+        """SIGINT, then SIGKILL after ``grace_s``; return the exit code."""
+        if self.process is None:
+            return None
+        self.signal(signal.SIGINT)
+        try:
+            return self.process.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            return self.process.wait()
+
+    def kill(self) -> None:
+        """SIGKILL: the node dies without a chance to clean up (a crash)."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
+
+@dataclass
+class Graph:
+    """The simulator, planner and controller as processes on one ROS domain."""
+
+    domain_id: int
+    sim_params: dict[str, object] = field(default_factory=dict)
+    planner_params: dict[str, object] = field(default_factory=dict)
+    controller_params: dict[str, object] = field(default_factory=dict)
+    log_dir: Path | None = None
+    nodes: dict[str, NodeProcess] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.env = ros_environment(self.domain_id)
+        per_node = {
+            names.SIM_NODE: dict(self.sim_params),
+            names.PLANNER_NODE: {'use_sim_time': True, **self.planner_params},
+            names.CONTROLLER_NODE: {'use_sim_time': True, **self.controller_params},
+        }
+        for name, params in per_node.items():
+            log = None if self.log_dir is None else self.log_dir / f'{name}.log'
+            self.nodes[name] = NodeProcess(name, params, log_path=log)
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+
+    def start(self, only: Sequence[str] | None = None) -> None:
+        """Start the nodes (all, or those named in ``only``)."""
+        for name in (only or list(self.nodes)):
+            self.nodes[name].start(self.env)
+
+    def dead(self) -> dict[str, int]:
+        """The nodes that have exited, with their exit codes."""
+        return {n: p.returncode for n, p in self.nodes.items()
+                if p.process is not None and p.returncode is not None}
+
+    def stop(self) -> dict[str, int | None]:
+        """Stop every node (SIGINT to all first, so they shut down in parallel)."""
+        for p in self.nodes.values():
+            p.signal(signal.SIGINT)
+        return {n: p.stop() for n, p in self.nodes.items()}

@@ -1,0 +1,31 @@
+"""Topic, frame and joint names of the graph.
+
+Topic names are relative so that a namespace (``/uav1``) puts several vehicles side by side;
+``/clock`` is global by ROS convention.
+"""
+
+# Topics (DESIGN.md §2).
+ODOM = 'odom'
+GOAL_POSE = 'goal_pose'
+OBSTACLES = 'obstacles'
+CMD_VEL = 'cmd_vel'
+CMD_ROTOR_SPEEDS = 'cmd_rotor_speeds'
+CLOCK = '/clock'
+# Diagnostics and visualisation on top of the contract.
+PLANNER_STATUS = 'planner_status'
+PATH = 'path'
+PLANNER_MARKERS = 'planner_markers'
+
+# Frames (REP-103): world ENU and body FLU.
+WORLD_FRAME = 'odom'
+BODY_FRAME = 'base_link'
+ACCEPTED_WORLD_FRAMES = frozenset({WORLD_FRAME})
+
+# Rotor joints in the JointState of cmd_rotor_speeds, '+' layout in FLU: 1 front, 2 left,
+# 3 rear, 4 right.
+ROTOR_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')
+
+# Node names.
+SIM_NODE = 'quad_sim'
+PLANNER_NODE = 'apf_planner'
+CONTROLLER_NODE = 'quad_controller'

@@ -1,0 +1,227 @@
+"""Obstacles as visualization_msgs/MarkerArray, read the way RViz draws them (DESIGN.md §2).
+
+``pose`` is the centre (a CUBE's yaw in its orientation), ``scale`` the full size (SPHERE and
+CYLINDER diameter in ``scale.x``, height in ``scale.z``); a closed LINE_STRIP's ``points`` are a
+polygon's vertices in the marker's frame, extruded over ``scale.z`` centred on
+``pose.position.z`` (a prism). ``ns`` + ``id`` identify an obstacle; DELETE and DELETEALL remove.
+
+A marker that cannot be read as an obstacle is refused with its ``ns``/``id`` and the reason;
+the rest of the array still applies.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point
+import numpy as np
+from visualization_msgs.msg import Marker, MarkerArray
+
+from apf_msgs_py import names
+from apf_msgs_py.conversions import (
+    check_world_frame,
+    euler_from_quaternion,
+    finite_vector,
+    quaternion_from_euler,
+    quaternion_xyzw,
+)
+from apf_planner.core import obstacles as geo
+
+# Height given to an unbounded obstacle (the paper's vertical poles) when it is published:
+# "tall enough to cover the flight space", centred on z = 0.
+UNBOUNDED_HEIGHT_M = 200.0
+# Tilt (rad) under which a CYLINDER or CUBE still counts as upright.
+UPRIGHT_TOLERANCE_RAD = 1e-6
+# Line width of a prism outline in RViz (scale.x of a LINE_STRIP), m.
+PRISM_LINE_WIDTH_M = 0.05
+
+OBSTACLE_COLOR = (0.8, 0.2, 0.2, 0.8)
+
+Key = tuple[str, int]
+
+
+@dataclass(frozen=True)
+class Rejection:
+    """A marker refused as an obstacle: its key and why."""
+
+    ns: str
+    id: int
+    reason: str
+
+    def __str__(self) -> str:
+        return f'obstacle marker ns={self.ns!r} id={self.id} refused: {self.reason}'
+
+
+def _yaw_of_upright(marker: Marker, what: str) -> float:
+    roll, pitch, yaw = euler_from_quaternion(quaternion_xyzw(marker.pose.orientation,
+                                                             f'{what} pose.orientation'))
+    if abs(roll) > UPRIGHT_TOLERANCE_RAD or abs(pitch) > UPRIGHT_TOLERANCE_RAD:
+        raise ValueError(f'{what} must be upright (roll and pitch 0), got roll {roll:.3g} rad, '
+                         f'pitch {pitch:.3g} rad')
+    return yaw
+
+
+def _height_bounds(marker: Marker, what: str) -> tuple[float, float]:
+    height = float(marker.scale.z)
+    if not math.isfinite(height) or height <= 0.0:
+        raise ValueError(f'{what} scale.z (height) must be finite and > 0, got {height!r}')
+    zc = float(marker.pose.position.z)
+    return zc - 0.5 * height, zc + 0.5 * height
+
+
+def spec_from_marker(marker: Marker) -> geo.ObstacleSpec:
+    """The obstacle a marker stands for.
+
+    Raises:
+        ValueError: an unsupported type, an unknown frame, a non-finite or negative size, a
+            tilted cylinder or box, a polygon of fewer than three vertices.
+    """
+    check_world_frame(marker.header.frame_id, 'marker header.frame_id')
+    pos = marker.pose.position
+    centre = finite_vector((pos.x, pos.y, pos.z), 'marker pose.position')
+    scale = np.array((marker.scale.x, marker.scale.y, marker.scale.z), dtype=np.float64)
+    if not np.all(np.isfinite(scale)) or np.any(scale < 0.0):
+        raise ValueError(f'marker scale must be finite and >= 0, got {scale.tolist()}')
+    if marker.type == Marker.SPHERE:
+        if not (scale[0] == scale[1] == scale[2]):
+            raise ValueError(f'SPHERE needs equal scale.x, y, z (ellipsoids are not supported), '
+                             f'got {scale.tolist()}')
+        return geo.sphere(centre, 0.5 * scale[0])
+    if marker.type == Marker.CYLINDER:
+        if scale[0] != scale[1]:
+            raise ValueError(f'CYLINDER needs scale.x == scale.y (elliptic cylinders are not '
+                             f'supported), got {scale.tolist()}')
+        _yaw_of_upright(marker, 'CYLINDER')
+        z_min, z_max = _height_bounds(marker, 'CYLINDER')
+        return geo.cylinder(centre[:2], 0.5 * scale[0], z_min, z_max)
+    if marker.type == Marker.CUBE:
+        yaw = _yaw_of_upright(marker, 'CUBE')
+        return geo.box(centre, scale, yaw)
+    if marker.type == Marker.LINE_STRIP:
+        yaw = _yaw_of_upright(marker, 'LINE_STRIP prism')
+        z_min, z_max = _height_bounds(marker, 'LINE_STRIP prism')
+        local = finite_vector([(p.x, p.y) for p in marker.points], 'LINE_STRIP points') \
+            if marker.points else np.zeros((0, 2))
+        if len(local) >= 2 and np.allclose(local[0], local[-1]):
+            local = local[:-1]  # a closed strip repeats its first vertex
+        if len(local) < 3:
+            raise ValueError(f'LINE_STRIP prism needs at least 3 distinct vertices, '
+                             f'got {len(local)}')
+        c, s = math.cos(yaw), math.sin(yaw)
+        world = local @ np.array([[c, s], [-s, c]]) + centre[:2]
+        return geo.prism(world, z_min, z_max)
+    raise ValueError(f'marker type {marker.type} is not an obstacle; use SPHERE, CYLINDER, CUBE '
+                     f'or a LINE_STRIP polygon')
+
+
+def marker_from_spec(spec: geo.ObstacleSpec, ns: str, marker_id: int, stamp: Time) -> Marker:
+    """The marker of an obstacle, in ``odom``, that :func:`spec_from_marker` reads back."""
+    row = spec.row
+    m = Marker()
+    m.header.stamp = stamp
+    m.header.frame_id = names.WORLD_FRAME
+    m.ns = ns
+    m.id = marker_id
+    m.action = Marker.ADD
+    m.color.r, m.color.g, m.color.b, m.color.a = OBSTACLE_COLOR
+    m.pose.orientation.w = 1.0
+    z_min, z_max = float(row[geo.COL_ZMIN]), float(row[geo.COL_ZMAX])
+    if not math.isfinite(z_min) or not math.isfinite(z_max):
+        z_min, z_max = -0.5 * UNBOUNDED_HEIGHT_M, 0.5 * UNBOUNDED_HEIGHT_M
+    if spec.kind == geo.KIND_SPHERE:
+        m.type = Marker.SPHERE
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (
+            float(v) for v in row[geo.COL_CX:geo.COL_CZ + 1])
+        d = 2.0 * float(row[geo.COL_RADIUS])
+        m.scale.x = m.scale.y = m.scale.z = d
+    elif spec.kind == geo.KIND_CYLINDER:
+        m.type = Marker.CYLINDER
+        m.pose.position.x, m.pose.position.y = float(row[geo.COL_CX]), float(row[geo.COL_CY])
+        m.pose.position.z = 0.5 * (z_min + z_max)
+        d = 2.0 * float(row[geo.COL_RADIUS])
+        m.scale.x = m.scale.y = d
+        m.scale.z = z_max - z_min
+    elif spec.kind == geo.KIND_BOX:
+        m.type = Marker.CUBE
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (
+            float(v) for v in row[geo.COL_CX:geo.COL_CZ + 1])
+        m.pose.orientation = quaternion_from_euler(0.0, 0.0, float(row[geo.COL_YAW]))
+        m.scale.x, m.scale.y, m.scale.z = (2.0 * float(v) for v in row[geo.COL_HX:geo.COL_HZ + 1])
+    elif spec.kind == geo.KIND_PRISM:
+        m.type = Marker.LINE_STRIP
+        m.pose.position.z = 0.5 * (z_min + z_max)
+        m.scale.x = PRISM_LINE_WIDTH_M
+        m.scale.z = z_max - z_min
+        pts = [Point(x=float(x), y=float(y), z=0.0) for x, y in spec.vertices]
+        m.points = pts + pts[:1]
+    else:
+        raise ValueError(f'unknown obstacle kind {spec.kind}')
+    return m
+
+
+def marker_array_from_specs(
+    specs: Iterable[geo.ObstacleSpec], stamp: Time, ns: str = 'world'
+) -> MarkerArray:
+    """A MarkerArray that replaces whatever the receiver had: DELETEALL, then one ADD each."""
+    clear = Marker()
+    clear.header.stamp = stamp
+    clear.header.frame_id = names.WORLD_FRAME
+    clear.action = Marker.DELETEALL
+    markers = [clear]
+    markers += [marker_from_spec(s, ns, i, stamp) for i, s in enumerate(specs)]
+    return MarkerArray(markers=markers)
+
+
+class ObstacleRegistry:
+    """The planner's current obstacles, keyed by marker ``ns`` and ``id``.
+
+    ``apply`` takes one MarkerArray in order (ADD/MODIFY insert or replace, DELETE removes one,
+    DELETEALL clears all, as RViz does) and returns the markers it refused. The packed
+    :class:`ObstacleSet` is rebuilt only when something changed.
+    """
+
+    def __init__(self) -> None:
+        self._specs: dict[Key, geo.ObstacleSpec] = {}
+        self._packed: geo.ObstacleSet | None = geo.ObstacleSet.empty()
+        self.version = 0
+
+    def __len__(self) -> int:
+        return len(self._specs)
+
+    def keys(self) -> list[Key]:
+        """The keys of the current obstacles, in the order of :meth:`obstacle_set`."""
+        return list(self._specs)
+
+    def apply(self, array: MarkerArray) -> list[Rejection]:
+        """Apply the markers of ``array`` in order; return the refused ones."""
+        rejected: list[Rejection] = []
+        changed = False
+        for marker in array.markers:
+            key = (marker.ns, int(marker.id))
+            if marker.action == Marker.DELETEALL:
+                changed = changed or bool(self._specs)
+                self._specs.clear()
+            elif marker.action == Marker.DELETE:
+                changed = self._specs.pop(key, None) is not None or changed
+            elif marker.action == Marker.ADD:  # ADD and MODIFY share the value 0
+                try:
+                    self._specs[key] = spec_from_marker(marker)
+                    changed = True
+                except ValueError as exc:
+                    rejected.append(Rejection(marker.ns, int(marker.id), str(exc)))
+            else:
+                rejected.append(Rejection(marker.ns, int(marker.id),
+                                          f'unknown marker action {marker.action}'))
+        if changed:
+            self._packed = None
+            self.version += 1
+        return rejected
+
+    def obstacle_set(self) -> geo.ObstacleSet:
+        """The packed obstacles (cached until the next change)."""
+        if self._packed is None:
+            self._packed = geo.ObstacleSet.of(self._specs.values())
+        return self._packed

@@ -1,0 +1,221 @@
+"""The APF planner node: odometry + goal + obstacles in, a velocity setpoint out.
+
+Subscribes ``odom`` (nav_msgs/Odometry), ``goal_pose`` (geometry_msgs/PoseStamped) and
+``obstacles`` (visualization_msgs/MarkerArray); publishes ``cmd_vel`` (geometry_msgs/TwistStamped,
+world ``odom`` frame) and ``planner_status`` (diagnostic_msgs/DiagnosticArray: state, distance to
+goal, nearest clearance, method).
+
+Planning runs at ``plan_rate_hz`` on odometry time: each odometry message whose stamp reaches the
+next planning instant triggers one evaluation of the field, so the planner follows the simulator's
+clock (real time, faster than real time or lockstep) without a timer of its own, and stops
+commanding when odometry stops (the controller then holds position).
+
+Every gain is a declared parameter with a range; ``ros2 param set`` changes the method or a gain
+at run time, and a value the core refuses is refused with its reason.
+"""
+
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from visualization_msgs.msg import MarkerArray
+
+from apf_msgs_py import conversions as conv
+from apf_msgs_py import names, qos
+from apf_msgs_py.obstacle_markers import ObstacleRegistry
+from apf_msgs_py.runtime import (
+    FloatRange,
+    dataclass_update,
+    declare_dataclass,
+    run_node,
+    set_result,
+)
+from apf_planner.core import fields
+from apf_planner.core.obstacles import min_clearance
+from apf_planner.core.params import ApfParams
+from apf_planner.core.progress import FlightState, ProgressRule, ReachMonitor
+
+APF_RANGES = {
+    'attractive_gain_1_s': FloatRange(0.0, 100.0, 'k_a, attraction gain, 1/s'),
+    'influence_radius_m': FloatRange(0.01, 100.0, 'r_O, obstacle influence radius, m'),
+    'max_speed_m_s': FloatRange(0.01, 20.0, 'v_max, speed limit of the command, m/s'),
+    'khatib_repulsive_gain_m4_s': FloatRange(0.0, 1e4, 'k_r of khatib/virtual, m^4/s'),
+    'virtual_gain_m3_s': FloatRange(0.0, 1e4, 'k_v of the virtual force, m^3/s'),
+    'new_repulsive_gain_m2_s': FloatRange(0.0, 1e4, 'k_r of New APF / robust, m^2/s'),
+    'min_distance_m': FloatRange(1e-6, 10.0, 'lower clamp of obstacle distance, m'),
+}
+PROGRESS_RANGES = {
+    'goal_tolerance_m': FloatRange(1e-3, 10.0, 'distance at which the goal is reached, m'),
+    'speed_tolerance_m_s': FloatRange(1e-3, 10.0, 'speed under which the vehicle rests, m/s'),
+    'hold_s': FloatRange(0.0, 60.0, 'time both must hold to count as reached, s'),
+    'stuck_window_s': FloatRange(0.1, 600.0, 'time without progress that means stuck, s'),
+    'stuck_progress_m': FloatRange(1e-4, 10.0, 'improvement that counts as progress, m'),
+}
+APF_PREFIX = 'apf'
+PROGRESS_PREFIX = 'progress'
+DEFAULT_METHOD = 'new'
+DEFAULT_PLAN_RATE_HZ = 50.0
+# Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
+STAMP_EPSILON_S = 1e-6
+
+
+class ApfPlannerNode(Node):
+    """Thin ROS wrapper of :mod:`apf_planner.core.fields`."""
+
+    def __init__(self) -> None:
+        super().__init__(names.PLANNER_NODE)
+        self._method = fields.Method.parse(self.declare_parameter(
+            'method', DEFAULT_METHOD, ParameterDescriptor(
+                description='APF method: ' + ', '.join(m.name.lower() for m in fields.Method)),
+        ).value)
+        self._apf = declare_dataclass(self, ApfParams, APF_PREFIX, APF_RANGES)
+        self._apf_array = self._apf.as_array()
+        rule = declare_dataclass(self, ProgressRule, PROGRESS_PREFIX, PROGRESS_RANGES)
+        rate = float(self.declare_parameter('plan_rate_hz', DEFAULT_PLAN_RATE_HZ).value)
+        if not 0.1 <= rate <= 1000.0:
+            raise ValueError(f'plan_rate_hz must lie in [0.1, 1000], got {rate}')
+        self._plan_period_s = 1.0 / rate
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._monitor = ReachMonitor(rule)
+        self._obstacles = ObstacleRegistry()
+        self._goal: np.ndarray | None = None
+        self._goal_key: tuple | None = None
+        self._next_plan_s = -np.inf
+        self._last_odom_error = ''
+
+        self._cmd_pub = self.create_publisher(TwistStamped, names.CMD_VEL, qos.COMMAND)
+        self._status_pub = self.create_publisher(DiagnosticArray, names.PLANNER_STATUS,
+                                                 qos.STATUS)
+        self.create_subscription(Odometry, names.ODOM, self._on_odom, qos.STATE)
+        # One subscription of each durability feed one callback (DESIGN.md §2, QoS rule).
+        for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
+            self.create_subscription(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
+            self.create_subscription(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)
+        self.get_logger().info(
+            f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '
+            f'on {self.resolve_topic_name(names.GOAL_POSE)}')
+
+    # --- inputs ------------------------------------------------------------------------------
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
+               msg.pose.position.x, msg.pose.position.y, msg.pose.position.z)
+        if key == self._goal_key:
+            return  # the same sample through the other durability's subscription
+        try:
+            goal = fields.validate_goal(conv.goal_from_pose(msg), self._obstacles.obstacle_set())
+        except ValueError as exc:
+            kept = 'no goal' if self._goal is None else f'goal {self._goal.tolist()}'
+            self.get_logger().error(f'goal refused: {exc}; keeping {kept}')
+            return
+        self._goal_key = key
+        self._goal = goal
+        self._monitor.reset(conv.stamp_to_s(msg.header.stamp))
+        self._next_plan_s = -np.inf
+        self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
+
+    def _on_obstacles(self, msg: MarkerArray) -> None:
+        before = self._obstacles.version
+        for rejection in self._obstacles.apply(msg):
+            self.get_logger().error(str(rejection))
+        if self._obstacles.version != before:
+            self.get_logger().info(f'{len(self._obstacles)} obstacles')
+
+    def _on_odom(self, msg: Odometry) -> None:
+        t_s = conv.stamp_to_s(msg.header.stamp)
+        if t_s < self._next_plan_s - STAMP_EPSILON_S:
+            return
+        try:
+            state = conv.state_from_odometry(msg)
+        except ValueError as exc:
+            if str(exc) != self._last_odom_error:
+                self.get_logger().error(f'odometry refused, not planning: {exc}')
+                self._last_odom_error = str(exc)
+            return
+        self._next_plan_s = t_s + self._plan_period_s
+        self._plan(msg, t_s, state)
+
+    # --- planning ----------------------------------------------------------------------------
+
+    def _plan(self, odom: Odometry, t_s: float, state: np.ndarray) -> None:
+        position, velocity = state[0:3], state[3:6]
+        obs = self._obstacles.obstacle_set()
+        clearance = float(min_clearance(obs.rows, obs.vertices, position))
+        if self._goal is None:
+            self._publish_status(odom, FlightState.IDLE, float('nan'), clearance)
+            return
+        command = fields.command(int(self._method), self._apf_array, position, self._goal,
+                                 obs.rows, obs.vertices)
+        if not np.all(np.isfinite(command)):
+            self.get_logger().error(f'non-finite command {command.tolist()} not sent')
+            return
+        self._cmd_pub.publish(conv.twist_from_velocity(command, 0.0, odom.header.stamp))
+        distance = float(np.linalg.norm(position - self._goal))
+        previous = self._monitor.state
+        flight = self._monitor.update(t_s, distance, float(np.linalg.norm(velocity)))
+        if flight is not previous:
+            self.get_logger().info(f'{flight.name} at t={t_s:.2f} s, {distance:.3f} m to goal')
+        self._publish_status(odom, flight, distance, clearance)
+
+    def _publish_status(self, odom: Odometry, flight: FlightState, distance_m: float,
+                        clearance_m: float) -> None:
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if flight is FlightState.STUCK else DiagnosticStatus.OK,
+            name=self.get_fully_qualified_name(),
+            message=flight.name,
+            hardware_id='apf_planner',
+            values=[
+                KeyValue(key='state', value=flight.name),
+                KeyValue(key='method', value=self._method.name.lower()),
+                KeyValue(key='distance_to_goal_m', value=f'{distance_m:.4f}'),
+                KeyValue(key='clearance_m', value=f'{clearance_m:.4f}'),
+                KeyValue(key='goal', value='' if self._goal is None else
+                         ' '.join(f'{v:.4f}' for v in self._goal)),
+                KeyValue(key='time_to_goal_s', value='' if self._monitor.time_to_goal_s is None
+                         else f'{self._monitor.time_to_goal_s:.3f}'),
+            ],
+        )
+        self._status_pub.publish(DiagnosticArray(header=odom.header, status=[status]))
+
+    # --- parameters --------------------------------------------------------------------------
+
+    def _on_set_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy result type)
+        method = self._method
+        for p in params:
+            if p.name == 'method':
+                try:
+                    method = fields.Method.parse(str(p.value))
+                except ValueError as exc:
+                    return set_result(str(exc))
+            elif p.name == 'plan_rate_hz':
+                return set_result('plan_rate_hz is read at start-up only')
+        apf, reason = dataclass_update(self._apf, APF_PREFIX, params)
+        if apf is None:
+            return set_result(reason)
+        rule, reason = dataclass_update(self._monitor.rule, PROGRESS_PREFIX, params)
+        if rule is None:
+            return set_result(reason)
+        if method is not self._method:
+            self.get_logger().info(f'method {self._method.name.lower()} -> '
+                                   f'{method.name.lower()}')
+        self._method, self._apf, self._apf_array = method, apf, apf.as_array()
+        if rule is not self._monitor.rule:
+            self._monitor = ReachMonitor(rule)
+            if self._goal is not None:
+                self._monitor.reset(self._next_plan_s)
+        return set_result('')
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``apf_planner_node``."""
+    run_node(ApfPlannerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,31 @@
+"""Install rules for the apf_planner ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'apf_planner'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='APF quadrotor maintainers',
+    maintainer_email='maintainers@apf-quadrotor.invalid',
+    description=(
+        'Artificial potential field planner (Khatib, virtual force, New APF) for a quadrotor.'
+    ),
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'apf_planner_node = apf_planner.node:main',
+        ],
+    },
+)

@@ -1,0 +1,162 @@
+"""The controller node: velocity setpoint + odometry in, rotor speeds out.
+
+Subscribes ``cmd_vel`` (geometry_msgs/TwistStamped, world ``odom`` frame) and ``odom``; answers
+every odometry message with one ``cmd_rotor_speeds`` (sensor_msgs/JointState) stamped with that
+odometry's stamp, so the controller runs at the odometry rate and the simulator can run in
+lockstep with it.
+
+Setpoint watchdog: time is odometry time (the simulator's clock, whatever its real-time factor).
+If no valid setpoint has arrived for ``setpoint_timeout_s``, the controller holds the position
+where the vehicle was at that moment and says so once; it resumes when setpoints come back.
+Before the first setpoint it holds where it starts.
+"""
+
+from __future__ import annotations
+
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from apf_msgs_py import conversions as conv
+from apf_msgs_py import names, qos
+from apf_msgs_py.runtime import (
+    FloatRange,
+    dataclass_update,
+    declare_dataclass,
+    run_node,
+    set_result,
+)
+from quad_controller.core.controller import control, hold_position_setpoint
+from quad_controller.core.params import ControllerParams, VehicleModel
+
+CONTROLLER_RANGES = {
+    'velocity_gain_1_s': FloatRange(0.01, 50.0, 'K_v, acceleration per velocity error, 1/s'),
+    'max_accel_m_s2': FloatRange(0.01, 50.0, 'horizontal acceleration limit, m/s^2'),
+    'max_vertical_accel_m_s2': FloatRange(0.01, 50.0, 'vertical acceleration limit, m/s^2'),
+    'max_tilt_rad': FloatRange(0.01, 1.5, 'tilt limit, rad'),
+    'attitude_natural_freq_rad_s': FloatRange(0.1, 200.0, 'roll/pitch loop w_n, rad/s'),
+    'attitude_damping': FloatRange(0.01, 10.0, 'roll/pitch loop damping ratio'),
+    'yaw_natural_freq_rad_s': FloatRange(0.1, 200.0, 'yaw loop w_n, rad/s'),
+    'yaw_damping': FloatRange(0.01, 10.0, 'yaw loop damping ratio'),
+    'position_gain_1_s': FloatRange(0.01, 50.0, 'position-hold gain, 1/s'),
+    'hold_max_speed_m_s': FloatRange(0.01, 20.0, 'position-hold speed limit, m/s'),
+    'min_thrust_accel_m_s2': FloatRange(0.01, 9.81, 'lowest vertical specific thrust, m/s^2'),
+    'max_angular_accel_rad_s2': FloatRange(0.1, 1000.0, 'roll/pitch angular accel limit, rad/s^2'),
+}
+VEHICLE_RANGES = {
+    'mass_kg': FloatRange(0.01, 1000.0, 'vehicle mass, kg'),
+    'inertia_xx_kg_m2': FloatRange(1e-6, 100.0, 'roll inertia, kg m^2'),
+    'inertia_yy_kg_m2': FloatRange(1e-6, 100.0, 'pitch inertia, kg m^2'),
+    'inertia_zz_kg_m2': FloatRange(1e-6, 100.0, 'yaw inertia, kg m^2'),
+    'arm_length_m': FloatRange(1e-3, 10.0, 'rotor arm length, m'),
+    'thrust_coeff_n_s2': FloatRange(1e-12, 1.0, 'thrust coefficient b, N/(rad/s)^2'),
+    'drag_torque_coeff_n_m_s2': FloatRange(1e-12, 1.0, 'drag-torque coefficient k, N m/(rad/s)^2'),
+    'max_rotor_speed_rad_s': FloatRange(1.0, 1e5, 'rotor speed limit, rad/s'),
+    'min_rotor_speed_rad_s': FloatRange(0.0, 1e5, 'lowest rotor speed, rad/s'),
+    'gravity_m_s2': FloatRange(0.0, 100.0, 'gravity, m/s^2'),
+}
+DEFAULT_SETPOINT_TIMEOUT_S = 0.5
+
+
+class QuadControllerNode(Node):
+    """Thin ROS wrapper of :mod:`quad_controller.core.controller`."""
+
+    def __init__(self) -> None:
+        super().__init__(names.CONTROLLER_NODE)
+        self._gains = declare_dataclass(self, ControllerParams, 'gains', CONTROLLER_RANGES)
+        self._vehicle = declare_dataclass(self, VehicleModel, 'vehicle', VEHICLE_RANGES)
+        self._gains_array = self._gains.as_array()
+        self._vehicle_array = self._vehicle.as_array()
+        self._timeout_s = float(self.declare_parameter(
+            'setpoint_timeout_s', DEFAULT_SETPOINT_TIMEOUT_S).value)
+        if not 0.0 < self._timeout_s <= 60.0:
+            raise ValueError(f'setpoint_timeout_s must lie in (0, 60], got {self._timeout_s}')
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._setpoint = np.zeros(3)
+        self._yaw_rate_sp = 0.0
+        self._setpoint_t_s: float | None = None   # odometry time of the last valid setpoint
+        self._setpoint_fresh = False              # a setpoint arrived since the last odometry
+        self._hold: np.ndarray | None = None      # position being held, None while tracking
+        self._yaw_ref: float | None = None
+        self._last_t_s: float | None = None
+        self._last_error = ''
+
+        self._rotor_pub = self.create_publisher(JointState, names.CMD_ROTOR_SPEEDS, qos.COMMAND)
+        self.create_subscription(TwistStamped, names.CMD_VEL, self._on_cmd_vel, qos.COMMAND)
+        self.create_subscription(Odometry, names.ODOM, self._on_odom, qos.STATE)
+        self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s')
+
+    def _on_cmd_vel(self, msg: TwistStamped) -> None:
+        try:
+            self._setpoint, self._yaw_rate_sp = conv.velocity_from_twist(msg)
+        except ValueError as exc:
+            self._log_error_once(f'setpoint refused: {exc}')
+            return
+        self._setpoint_fresh = True
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            state = conv.state_from_odometry(msg)
+        except ValueError as exc:
+            self._log_error_once(f'odometry refused, no rotor command sent: {exc}')
+            return
+        t_s = conv.stamp_to_s(msg.header.stamp)
+        dt_s = 0.0 if self._last_t_s is None else max(0.0, t_s - self._last_t_s)
+        self._last_t_s = t_s
+        if self._yaw_ref is None:
+            self._yaw_ref = float(state[8])
+        if self._setpoint_fresh:
+            self._setpoint_fresh = False
+            self._setpoint_t_s = t_s
+            if self._hold is not None:
+                self._hold = None
+                self.get_logger().info(f'setpoints resumed at t={t_s:.2f} s')
+        stale = self._setpoint_t_s is None or t_s - self._setpoint_t_s > self._timeout_s
+        if stale and self._hold is None:
+            self._hold = state[0:3].copy()
+            why = 'no setpoint yet' if self._setpoint_t_s is None else \
+                f'no setpoint for {self._timeout_s:g} s'
+            self.get_logger().warning(
+                f'{why}: holding position {np.round(self._hold, 3).tolist()} at t={t_s:.2f} s')
+        if self._hold is not None:
+            v_sp = hold_position_setpoint(self._gains_array, state, self._hold)
+            yaw_rate_sp = 0.0
+        else:
+            v_sp, yaw_rate_sp = self._setpoint, self._yaw_rate_sp
+        speeds, self._yaw_ref = control(self._gains_array, self._vehicle_array, state, v_sp,
+                                        yaw_rate_sp, self._yaw_ref, dt_s)
+        if not np.all(np.isfinite(speeds)):
+            self._log_error_once(f'non-finite rotor speeds {speeds.tolist()} not sent')
+            return
+        self._rotor_pub.publish(conv.joint_state_from_rotor_speeds(speeds, msg.header.stamp))
+
+    def _log_error_once(self, text: str) -> None:
+        if text != self._last_error:
+            self.get_logger().error(text)
+            self._last_error = text
+
+    def _on_set_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy result type)
+        gains, reason = dataclass_update(self._gains, 'gains', params)
+        if gains is None:
+            return set_result(reason)
+        vehicle, reason = dataclass_update(self._vehicle, 'vehicle', params)
+        if vehicle is None:
+            return set_result(reason)
+        if any(p.name == 'setpoint_timeout_s' for p in params):
+            return set_result('setpoint_timeout_s is read at start-up only')
+        self._gains, self._gains_array = gains, gains.as_array()
+        self._vehicle, self._vehicle_array = vehicle, vehicle.as_array()
+        return set_result('')
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``quad_controller_node``."""
+    run_node(QuadControllerNode, args)
+
+
+if __name__ == '__main__':
+    main()

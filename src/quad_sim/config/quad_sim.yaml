@@ -1,0 +1,14 @@
+# Default parameters of the simulator. Pass with --params-file.
+quad_sim:
+  ros__parameters:
+    scenario: demo                     # built-in name (demo, table_i..table_viii) or a YAML path
+    test_id: 0                         # which test of the scenario gives the start (0: first)
+    start_position: [0.0]              # [x, y, z] overrides the scenario's start; [0.0]: unused
+    start_yaw_rad: 0.0
+    physics_dt_s: 0.001                # RK4 step
+    odom_rate_hz: 250.0                # odometry rate = controller rate
+    real_time_factor: 1.0              # real-time mode: simulated s per wall s
+    lockstep: false                    # fast mode: step when the controller has answered
+    lockstep_resend_s: 0.05
+    obstacle_rate_hz: 10.0             # republish rate while obstacles move
+    motor_time_constant_s: 0.0

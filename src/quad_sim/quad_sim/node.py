@@ -1,0 +1,270 @@
+"""The simulator node: Corke's quadrotor integrated from the rotor speeds it is sent.
+
+Publishes ``odom`` (nav_msgs/Odometry) at ``odom_rate_hz``, the world's ``obstacles``
+(visualization_msgs/MarkerArray, transient local, republished while any obstacle moves) and
+``/clock`` (rosgraph_msgs/Clock, the simulation time every other node can follow with
+``use_sim_time``). Subscribes ``cmd_rotor_speeds`` (sensor_msgs/JointState).
+
+Two ways to run (``lockstep`` parameter):
+
+- real time (default): a wall-clock timer advances the physics by one odometry period every
+  ``1 / (odom_rate_hz * real_time_factor)`` wall seconds, with the latest rotor command. Slower
+  answers from the controller simply act later, as on a real vehicle.
+- lockstep (fast mode): the simulator publishes odometry and waits for the rotor command stamped
+  with that odometry's time, then advances one period. The loop runs as fast as the three
+  processes can exchange messages, and the controller always acts on the state it was sent, as
+  in the in-process runner. If no answer comes for ``lockstep_resend_s`` wall seconds (at start,
+  or while a controller restarts), the same odometry is sent again; simulated time does not move
+  without the controller.
+
+The simulator owns simulated time, so its own timers run on the steady wall clock.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import math
+import sys
+
+from nav_msgs.msg import Odometry
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from apf_msgs_py import conversions as conv
+from apf_msgs_py import names, qos
+from apf_msgs_py.obstacle_markers import marker_array_from_specs
+from apf_msgs_py.runtime import run_node
+from apf_planner.core.obstacles import (
+    COL_VCOUNT,
+    COL_VSTART,
+    COL_VX,
+    COL_VZ,
+    ObstacleSet,
+    ObstacleSpec,
+    min_clearance,
+)
+from quad_sim.core.dynamics import initial_state, rk4_steps
+from quad_sim.core.params import QuadrotorParams
+from quad_sim.core.scenario import (
+    Scenario,
+    builtin_names,
+    builtin_scenario,
+    load_scenario,
+    obstacle_geometry,
+)
+
+DEFAULT_SCENARIO = 'demo'
+# Latency samples kept for the report (the most recent ones).
+LATENCY_SAMPLES = 100_000
+
+
+def resolve_scenario(name_or_path: str) -> Scenario:
+    """A built-in scenario by name (``demo``, ``table_viii``...) or a YAML file by path."""
+    if name_or_path in builtin_names():
+        return builtin_scenario(name_or_path)
+    return load_scenario(name_or_path)
+
+
+class QuadSimNode(Node):
+    """Thin ROS wrapper of :mod:`quad_sim.core.dynamics`."""
+
+    def __init__(self) -> None:
+        super().__init__(names.SIM_NODE)
+        scenario_name = str(self.declare_parameter('scenario', DEFAULT_SCENARIO).value)
+        test_id = int(self.declare_parameter('test_id', 0).value)
+        start = list(self.declare_parameter('start_position', [0.0]).value)
+        start_yaw = float(self.declare_parameter('start_yaw_rad', 0.0).value)
+        self._dt_s = float(self.declare_parameter('physics_dt_s', 0.001).value)
+        odom_rate_hz = float(self.declare_parameter('odom_rate_hz', 250.0).value)
+        rtf = float(self.declare_parameter('real_time_factor', 1.0).value)
+        self._lockstep = bool(self.declare_parameter('lockstep', False).value)
+        self._resend_s = float(self.declare_parameter('lockstep_resend_s', 0.05).value)
+        obstacle_rate_hz = float(self.declare_parameter('obstacle_rate_hz', 10.0).value)
+        motor_tau = float(self.declare_parameter('motor_time_constant_s', 0.0).value)
+        self._check_ranges(odom_rate_hz, rtf, obstacle_rate_hz)
+
+        self._scenario = resolve_scenario(scenario_name)
+        test = self._pick_test(test_id)
+        position = np.array(start, dtype=float) if len(start) == 3 else test.start
+        self._vehicle = QuadrotorParams(motor_time_constant_s=motor_tau)
+        self._vehicle_array = self._vehicle.as_array()
+        self._state = initial_state(position, start_yaw, self._vehicle)
+        self._rotor_cmd = np.full(4, self._vehicle.hover_rotor_speed_rad_s)
+        self._period_s = 1.0 / odom_rate_hz
+        self._substeps = max(1, round(self._period_s / self._dt_s))
+        if abs(self._substeps * self._dt_s - self._period_s) > 1e-9:
+            raise ValueError(f'physics_dt_s {self._dt_s} must divide the odometry period '
+                             f'{self._period_s} s')
+        self._step_ns = round(self._period_s * 1e9)
+        self._t_ns = 0
+        self._geometry = obstacle_geometry(self._scenario)
+        self._obstacles0 = self._scenario.obstacles
+        self._moving = bool(len(self._obstacles0)) and bool(
+            np.any(self._obstacles0.rows[:, COL_VX:COL_VZ + 1] != 0.0))
+        self._obstacle_every = max(1, round(1.0 / (obstacle_rate_hz * self._period_s)))
+        self._collided = False
+        self._last_error = ''
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_publish_wall_ns = 0
+        self._latencies_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
+
+        self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
+        self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
+        self._obstacle_pub = self.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
+        self.create_subscription(JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds,
+                                 qos.COMMAND)
+        self._odom_msg = Odometry()
+        self._publish_obstacles()
+        if self._lockstep:
+            self._timer = self.create_timer(self._resend_s, self._resend, clock=self._wall)
+        else:
+            self._timer = self.create_timer(self._period_s / rtf, self._tick, clock=self._wall)
+        self._publish_state()
+        mode = 'lockstep' if self._lockstep else f'real time x{rtf:g}'
+        self.get_logger().info(
+            f'scenario {self._scenario.name!r} test {test.id}: start '
+            f'{np.round(position, 3).tolist()}, {len(self._obstacles0)} obstacles, {mode}, '
+            f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
+
+    def _check_ranges(self, odom_rate_hz: float, rtf: float, obstacle_rate_hz: float) -> None:
+        checks = (
+            ('physics_dt_s', self._dt_s, 1e-5, 0.1),
+            ('odom_rate_hz', odom_rate_hz, 1.0, 2000.0),
+            ('real_time_factor', rtf, 0.01, 100.0),
+            ('lockstep_resend_s', self._resend_s, 0.001, 10.0),
+            ('obstacle_rate_hz', obstacle_rate_hz, 0.1, 1000.0),
+        )
+        for name, value, low, high in checks:
+            if not (math.isfinite(value) and low <= value <= high):
+                raise ValueError(f'{name} must lie in [{low:g}, {high:g}], got {value!r}')
+
+    def _pick_test(self, test_id: int):  # noqa: ANN202
+        tests = self._scenario.tests
+        if test_id == 0:
+            return tests[0]
+        for t in tests:
+            if t.id == test_id:
+                return t
+        raise ValueError(f'scenario {self._scenario.name!r} has no test {test_id}; '
+                         f'ids are {[t.id for t in tests]}')
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time, s."""
+        return self._t_ns * 1e-9
+
+    # --- stepping ----------------------------------------------------------------------------
+
+    def _tick(self) -> None:
+        """Real-time mode: one odometry period with the latest rotor command."""
+        self._advance()
+
+    def _on_rotor_speeds(self, msg: JointState) -> None:
+        try:
+            speeds = conv.rotor_speeds_from_joint_state(msg)
+        except ValueError as exc:
+            self._log_error_once(f'rotor command refused, keeping the previous one: {exc}')
+            return
+        lo, hi = self._vehicle.min_rotor_speed_rad_s, self._vehicle.max_rotor_speed_rad_s
+        if np.any(speeds < lo) or np.any(speeds > hi):
+            self._log_error_once(f'rotor command {np.round(speeds, 1).tolist()} clipped to '
+                                 f'[{lo:g}, {hi:g}] rad/s')
+            speeds = np.clip(speeds, lo, hi)
+        self._rotor_cmd = speeds
+        answered_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if answered_ns == self._t_ns:
+            now = self._wall.now().nanoseconds
+            self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)
+            if self._lockstep:
+                self._advance()
+
+    def _resend(self) -> None:
+        """Lockstep mode: send the current odometry again if nobody has answered it."""
+        if self._wall.now().nanoseconds - self._last_publish_wall_ns >= self._resend_s * 1e9:
+            self._publish_state()
+
+    def _advance(self) -> None:
+        self._state = rk4_steps(self._state, self._rotor_cmd, self._vehicle_array, self._dt_s,
+                                self._substeps)
+        self._t_ns += self._step_ns
+        if not np.all(np.isfinite(self._state)):
+            self._log_error_once('the simulation diverged (non-finite state); stopping it')
+            raise RuntimeError('non-finite simulator state')
+        step = self._t_ns // self._step_ns
+        if self._moving and step % self._obstacle_every == 0:
+            self._publish_obstacles()
+        self._check_collision()
+        self._publish_state()
+
+    # --- outputs -----------------------------------------------------------------------------
+
+    def _current_obstacles(self) -> ObstacleSet:
+        return self._obstacles0.moved(self.t_s) if self._moving else self._obstacles0
+
+    def _publish_obstacles(self) -> None:
+        stamp = conv.s_to_stamp(self.t_s)
+        specs = self._geometry
+        if self._moving:
+            moved = self._current_obstacles()
+            specs = [self._moved_spec(spec, moved, i) for i, spec in enumerate(specs)]
+        self._obstacle_pub.publish(marker_array_from_specs(specs, stamp))
+
+    @staticmethod
+    def _moved_spec(spec: ObstacleSpec, moved: ObstacleSet, i: int) -> ObstacleSpec:
+        row = moved.rows[i].copy()
+        start, count = int(row[COL_VSTART]), int(row[COL_VCOUNT])
+        vertices = moved.vertices[start:start + count].copy() if count else spec.vertices
+        row[COL_VSTART] = 0
+        return ObstacleSpec(kind=spec.kind, row=row, vertices=vertices)
+
+    def _check_collision(self) -> None:
+        obstacles = self._current_obstacles()
+        if not len(obstacles):
+            return
+        clearance = float(min_clearance(obstacles.rows, obstacles.vertices, self._state[0:3]))
+        if clearance < self._vehicle.vehicle_radius_m and not self._collided:
+            self._collided = True
+            self.get_logger().error(
+                f'COLLISION at t={self.t_s:.3f} s: vehicle centre {clearance:.3f} m from an '
+                f'obstacle surface, inside its radius {self._vehicle.vehicle_radius_m:.2f} m')
+        elif clearance >= self._vehicle.vehicle_radius_m:
+            self._collided = False
+
+    def _publish_state(self) -> None:
+        stamp = conv.s_to_stamp(self.t_s)
+        self._clock_pub.publish(ClockMsg(clock=stamp))
+        conv.odometry_from_state(self._state, stamp, self._odom_msg)
+        self._last_publish_wall_ns = self._wall.now().nanoseconds
+        self._odom_pub.publish(self._odom_msg)
+
+    def _log_error_once(self, text: str) -> None:
+        if text != self._last_error:
+            self.get_logger().error(text)
+            self._last_error = text
+
+    def latency_report(self) -> str:
+        """Odometry publish to rotor command receipt, wall time: median and p99, ms."""
+        if not self._latencies_ms:
+            return 'latency: no answered odometry'
+        lat = np.asarray(self._latencies_ms)
+        return (f'latency odom->rotor command: n={lat.size} median={np.median(lat):.3f} ms '
+                f'p99={np.percentile(lat, 99):.3f} ms max={lat.max():.3f} ms')
+
+    def destroy_node(self) -> None:
+        """Report the loop latency before going (to stderr: by now the context that carries
+        ``/rosout`` may already be shut down)."""
+        print(f'[quad_sim] {self.latency_report()}', file=sys.stderr, flush=True)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``quad_sim_node``."""
+    run_node(QuadSimNode, args)
+
+
+if __name__ == '__main__':
+    main()
