@@ -35,7 +35,7 @@ test: install/.built lint
 	$(RUN) python -m pytest test
 
 bench: install/.built
-	$(RUN) python scripts/bench.py --json out/bench.json
+	$(RUN) python scripts/bench.py --graph --json out/bench.json
 
 clean:
 	rm -rf build install log out

@@ -123,6 +123,7 @@ class Launcher:
         try:
             if not self._wait_connected():
                 return 2
+            self.flight_wall0, self.flight_sim0 = time.monotonic(), monitor.t_s
             if self.args.goal is not None:
                 monitor.send_goal(np.array(self.args.goal))
                 print(f'goal {self.args.goal} sent ({self.method})', flush=True)
@@ -241,6 +242,9 @@ class Launcher:
             'path_length_m': float(m.path_length_m),
             'sim_time_s': float(m.t_s),
             'wall_time_s': time.monotonic() - self.wall0,
+            # The flight alone (from the goal or the connected graph on), for the RTF figure.
+            'flight_sim_s': float(m.t_s - getattr(self, 'flight_sim0', 0.0)),
+            'flight_wall_s': time.monotonic() - getattr(self, 'flight_wall0', self.wall0),
         }
 
     def _report(self, code: int) -> None:

@@ -217,12 +217,16 @@ def rotor_speeds_from_joint_state(msg: JointState) -> np.ndarray:
     """Rotor speeds (4,) rad/s in rotor order, matched by joint name (any order).
 
     Raises:
-        ValueError: a missing or unknown rotor name, a length mismatch or a non-finite speed.
+        ValueError: a missing, unknown or repeated rotor name, a length mismatch or a non-finite
+            speed.
     """
     if len(msg.name) != len(msg.velocity):
         raise ValueError(
             f'cmd_rotor_speeds has {len(msg.name)} names but {len(msg.velocity)} velocities')
     by_name = dict(zip(msg.name, msg.velocity, strict=True))
+    if len(by_name) != len(msg.name):
+        duplicated = sorted({n for n in msg.name if list(msg.name).count(n) > 1})
+        raise ValueError(f'cmd_rotor_speeds names a joint more than once: {duplicated}')
     unknown = sorted(set(by_name) - set(names.ROTOR_NAMES))
     missing = [n for n in names.ROTOR_NAMES if n not in by_name]
     if unknown or missing:

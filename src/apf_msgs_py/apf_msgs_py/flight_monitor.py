@@ -42,9 +42,9 @@ class PlannerStatus:
 class FlightMonitor(Node):
     """Subscribes odometry, obstacles and the planner's status; publishes latched goals."""
 
-    def __init__(self, node_name: str = 'flight_monitor',
-                 rule: ProgressRule | None = None) -> None:
-        super().__init__(node_name)
+    def __init__(self, node_name: str = 'flight_monitor', rule: ProgressRule | None = None,
+                 **node_kwargs: object) -> None:
+        super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
         self.rule = rule or ProgressRule()
         self._reach = ReachMonitor(self.rule)
         self.obstacles = ObstacleRegistry()

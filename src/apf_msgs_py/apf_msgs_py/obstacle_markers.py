@@ -129,8 +129,11 @@ def marker_from_spec(spec: geo.ObstacleSpec, ns: str, marker_id: int, stamp: Tim
     m.color.r, m.color.g, m.color.b, m.color.a = OBSTACLE_COLOR
     m.pose.orientation.w = 1.0
     z_min, z_max = float(row[geo.COL_ZMIN]), float(row[geo.COL_ZMAX])
-    if not math.isfinite(z_min) or not math.isfinite(z_max):
-        z_min, z_max = -0.5 * UNBOUNDED_HEIGHT_M, 0.5 * UNBOUNDED_HEIGHT_M
+    # Only the unbounded side is replaced: a pole from the ground up keeps its base.
+    if not math.isfinite(z_min):
+        z_min = min(-0.5 * UNBOUNDED_HEIGHT_M, z_max - UNBOUNDED_HEIGHT_M)
+    if not math.isfinite(z_max):
+        z_max = max(0.5 * UNBOUNDED_HEIGHT_M, z_min + UNBOUNDED_HEIGHT_M)
     if spec.kind == geo.KIND_SPHERE:
         m.type = Marker.SPHERE
         m.pose.position.x, m.pose.position.y, m.pose.position.z = (
@@ -175,6 +178,13 @@ def marker_array_from_specs(
     return MarkerArray(markers=markers)
 
 
+def _same_specs(a: dict[Key, geo.ObstacleSpec], b: dict[Key, geo.ObstacleSpec]) -> bool:
+    """Whether two registries hold the same obstacles in the same order."""
+    return list(a) == list(b) and all(
+        a[k].kind == b[k].kind and np.array_equal(a[k].row, b[k].row)
+        and np.array_equal(a[k].vertices, b[k].vertices) for k in a)
+
+
 class ObstacleRegistry:
     """The planner's current obstacles, keyed by marker ``ns`` and ``id``.
 
@@ -198,24 +208,24 @@ class ObstacleRegistry:
     def apply(self, array: MarkerArray) -> list[Rejection]:
         """Apply the markers of ``array`` in order; return the refused ones."""
         rejected: list[Rejection] = []
-        changed = False
+        before = dict(self._specs)
         for marker in array.markers:
             key = (marker.ns, int(marker.id))
             if marker.action == Marker.DELETEALL:
-                changed = changed or bool(self._specs)
                 self._specs.clear()
             elif marker.action == Marker.DELETE:
-                changed = self._specs.pop(key, None) is not None or changed
+                self._specs.pop(key, None)
             elif marker.action == Marker.ADD:  # ADD and MODIFY share the value 0
                 try:
                     self._specs[key] = spec_from_marker(marker)
-                    changed = True
                 except ValueError as exc:
                     rejected.append(Rejection(marker.ns, int(marker.id), str(exc)))
             else:
                 rejected.append(Rejection(marker.ns, int(marker.id),
                                           f'unknown marker action {marker.action}'))
-        if changed:
+        # A repeat of what the registry already has (the same array through both durabilities,
+        # or DELETEALL + the same obstacles) is no change.
+        if not _same_specs(before, self._specs):
             self._packed = None
             self.version += 1
         return rejected

@@ -12,7 +12,7 @@ quad_controller:
       attitude_damping: 0.8
       yaw_natural_freq_rad_s: 4.0
       yaw_damping: 1.0
-      position_gain_1_s: 1.0
+      position_gain_1_s: 2.0
       hold_max_speed_m_s: 1.0
       min_thrust_accel_m_s2: 1.0
       max_angular_accel_rad_s2: 20.0

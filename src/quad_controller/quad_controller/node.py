@@ -6,9 +6,11 @@ odometry's stamp, so the controller runs at the odometry rate and the simulator 
 lockstep with it.
 
 Setpoint watchdog: time is odometry time (the simulator's clock, whatever its real-time factor).
-If no valid setpoint has arrived for ``setpoint_timeout_s``, the controller holds the position
-where the vehicle was at that moment and says so once; it resumes when setpoints come back.
-Before the first setpoint it holds where it starts.
+If no valid setpoint has arrived for ``setpoint_timeout_s``, the controller holds position and
+says so once; it resumes when setpoints come back. The point it holds is where the vehicle comes
+to rest braking at its acceleration limit (:func:`braking_point`), so a vehicle that loses its
+planner at 2 m/s stops without overshooting and coming back. Before the first setpoint it holds
+where it starts.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from apf_msgs_py.runtime import (
     run_node,
     set_result,
 )
-from quad_controller.core.controller import control, hold_position_setpoint
+from quad_controller.core.controller import braking_point, control, hold_position_setpoint
 from quad_controller.core.params import ControllerParams, VehicleModel
 
 CONTROLLER_RANGES = {
@@ -117,7 +119,7 @@ class QuadControllerNode(Node):
                 self.get_logger().info(f'setpoints resumed at t={t_s:.2f} s')
         stale = self._setpoint_t_s is None or t_s - self._setpoint_t_s > self._timeout_s
         if stale and self._hold is None:
-            self._hold = state[0:3].copy()
+            self._hold = braking_point(self._gains_array, state)
             why = 'no setpoint yet' if self._setpoint_t_s is None else \
                 f'no setpoint for {self._timeout_s:g} s'
             self.get_logger().warning(

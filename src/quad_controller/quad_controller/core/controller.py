@@ -197,3 +197,20 @@ def hold_position_setpoint(ctrl_prm: np.ndarray, state: np.ndarray,
     out[1] = vy * scale
     out[2] = vz * scale
     return out
+
+
+@numba.njit(cache=True)
+def braking_point(ctrl_prm: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """Where the vehicle comes to rest if it brakes now at the acceleration limit, ENU m (3,).
+
+    ``p + v |v| / (2 a_max)`` per axis group (horizontal with ``max_accel_m_s2``, vertical with
+    ``max_vertical_accel_m_s2``). Holding this point rather than the current position lets a
+    vehicle that loses its setpoints at speed stop without overshooting and coming back.
+    """
+    out = np.empty(3)
+    vh = math.sqrt(state[S_VX] ** 2 + state[S_VY] ** 2)
+    kh = vh / (2.0 * ctrl_prm[C_MAX_ACCEL])
+    out[0] = state[S_X] + state[S_VX] * kh
+    out[1] = state[S_Y] + state[S_VY] * kh
+    out[2] = state[S_Z] + state[S_VZ] * abs(state[S_VZ]) / (2.0 * ctrl_prm[C_MAX_VERTICAL_ACCEL])
+    return out

@@ -83,7 +83,7 @@ class ControllerParams:
     attitude_damping: float = 0.8
     yaw_natural_freq_rad_s: float = 4.0
     yaw_damping: float = 1.0
-    position_gain_1_s: float = 1.0
+    position_gain_1_s: float = 2.0
     hold_max_speed_m_s: float = 1.0
     min_thrust_accel_m_s2: float = 1.0
     max_angular_accel_rad_s2: float = 20.0

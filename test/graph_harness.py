@@ -1,0 +1,98 @@
+"""Topic-level test fixture: the three nodes as processes plus a probe node, in the style of
+launch_testing (and of ros2cli's tests, which do without it).
+
+Each harness runs on a ROS domain of its own, with a private rclpy ``Context``; the probe spins in
+the test's thread only while the test waits for something (a predicate over what the probe has
+heard), so there are no fixed sleeps: every wait ends as soon as its condition holds, or fails
+with a message after a wall-clock budget.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+import itertools
+import os
+from pathlib import Path
+import time
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+from apf_msgs_py.flight_monitor import FlightMonitor
+from apf_msgs_py.launching import Graph
+
+# Domain ids 100..199 for tests; the process id spreads parallel runs apart.
+_DOMAINS = itertools.count((os.getpid() * 7) % 60)
+DOMAIN_BASE = 100
+DOMAIN_SPAN = 100
+CONNECT_TIMEOUT_S = 30.0
+
+
+def next_domain_id() -> int:
+    """A domain id for the next harness of this test run."""
+    return DOMAIN_BASE + next(_DOMAINS) % DOMAIN_SPAN
+
+
+class GraphHarness:
+    """A running graph and a probe (:class:`FlightMonitor`) on its domain."""
+
+    def __init__(self, log_dir: Path, sim: dict | None = None, planner: dict | None = None,
+                 controller: dict | None = None) -> None:
+        self.domain_id = next_domain_id()
+        self.graph = Graph(self.domain_id, {'lockstep': True, **(sim or {})}, planner or {},
+                           controller or {}, log_dir=log_dir)
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.probe = FlightMonitor('test_probe', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.probe)
+        self.killed: set[str] = set()
+
+    def start(self) -> None:
+        """Start the nodes and wait until the loop runs (odometry and planner status seen)."""
+        self.graph.start()
+        self.wait_for(lambda: self.probe.odom_count > 0 and bool(self.probe.status.state),
+                      CONNECT_TIMEOUT_S, 'the graph to connect')
+
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+        """Spin the probe until ``predicate()`` holds; fail naming ``what`` after ``timeout_s``
+        wall seconds, or at once if a node has died."""
+        deadline = time.monotonic() + timeout_s
+        while not predicate():
+            dead = {n: rc for n, rc in self.graph.dead().items() if n not in self.killed}
+            if dead:
+                raise AssertionError(f'while waiting for {what}: node(s) died {dead}; '
+                                     f'logs in {self.graph.log_dir}')
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}; '
+                                     f'logs in {self.graph.log_dir}')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def kill(self, node: str) -> None:
+        """SIGKILL a node, as a crash would."""
+        self.killed.add(node)
+        self.graph.nodes[node].kill()
+
+    def restart(self, node: str) -> None:
+        """Start a killed node again."""
+        self.killed.discard(node)
+        self.graph.start([node])
+
+    def wait_sim_time(self, t_s: float, timeout_s: float = 60.0) -> None:
+        """Spin until odometry time reaches ``t_s``."""
+        self.wait_for(lambda: self.probe.t_s >= t_s, timeout_s, f'simulated time {t_s:g} s')
+
+    def log(self, node: str) -> str:
+        """What a node has written to its log so far."""
+        path = self.graph.nodes[node].log_path
+        return path.read_text() if path and path.exists() else ''
+
+    def close(self) -> None:
+        """Stop the nodes and the probe."""
+        try:
+            self.graph.stop()
+        finally:
+            self.executor.shutdown()
+            self.probe.destroy_node()
+            rclpy.try_shutdown(context=self.context)

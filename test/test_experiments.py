@@ -1,0 +1,129 @@
+"""scripts/experiments.py as a program: the JSON schema it writes and how it refuses bad input.
+
+Runs the script as a subprocess on a one-test scenario, in-process only (the ROS backend has its
+own topic-level tests).
+"""
+
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / 'scripts' / 'experiments.py'
+RUN_TIMEOUT_S = 120.0  # a cold numba cache compiles the closed loop once (~20 s)
+
+SMALL_SCENARIO = """\
+name: small
+description: one New APF test next to a pole
+altitude_m: 2.0
+method: new
+time_limit_s: 20
+obstacles:
+  - {type: cylinder, center: [0, 0], radius: 0.0}
+tests:
+  - {id: 1, start: [-3, 3], goal: [2, -2], paper_reached: true}
+  - {id: 2, start: [4, 4], goal: [2, -2]}
+"""
+
+RUN_KEYS = {
+    'scenario': str, 'test': int, 'method': str, 'start': list, 'goal': list,
+    'paper_reached': (bool, type(None)), 'reached': bool, 'outcome': str,
+    'time_to_goal_s': (float, type(None)), 'final_distance_m': float,
+    'path_length_m': float, 'min_clearance_m': float, 'collided': bool,
+}
+OUTCOMES = {'REACHED', 'STUCK', 'COLLIDED', 'TIMEOUT'}
+
+
+def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    # The child imports what this interpreter imports: its PYTHONPATH, then its sys.path.
+    paths = [p for p in env.get('PYTHONPATH', '').split(os.pathsep) + sys.path if p]
+    env['PYTHONPATH'] = os.pathsep.join(dict.fromkeys(paths))
+    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+
+
+@pytest.fixture
+def scenario_file(tmp_path: Path) -> Path:
+    path = tmp_path / 'small.yaml'
+    path.write_text(SMALL_SCENARIO)
+    return path
+
+
+def test_json_schema_is_exact(tmp_path: Path, scenario_file: Path) -> None:
+    out = tmp_path / 'runs.json'
+    proc = run('--scenario', str(scenario_file), '--backend', 'inprocess', '--json', str(out),
+               cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(out.read_text())
+    assert list(doc) == ['suite', 'backend', 'model', 'runs']
+    assert isinstance(doc['suite'], str)
+    assert doc['backend'] == 'inprocess'
+    assert doc['model'] == '6dof'
+    assert [r['test'] for r in doc['runs']] == [1, 2]
+    for r in doc['runs']:
+        assert list(r) == list(RUN_KEYS)
+        for key, kind in RUN_KEYS.items():
+            assert isinstance(r[key], kind), (key, r[key])
+        for key in ('start', 'goal'):
+            assert len(r[key]) == 3 and all(isinstance(v, float) for v in r[key])
+        assert r['scenario'] == 'small'
+        assert r['method'] == 'new'
+        assert r['outcome'] in OUTCOMES
+        assert r['reached'] == (r['time_to_goal_s'] is not None)
+    first, second = doc['runs']
+    assert first['start'] == [-3.0, 3.0, 2.0] and first['goal'] == [2.0, -2.0, 2.0]
+    assert first['paper_reached'] is True and second['paper_reached'] is None
+    assert first['reached'] and first['final_distance_m'] < 0.1
+    assert 'inprocess 6dof: 2 flights' in proc.stderr
+
+
+def test_method_and_model_options(tmp_path: Path, scenario_file: Path) -> None:
+    out = tmp_path / 'runs.json'
+    proc = run('--scenario', str(scenario_file), '--model', 'point', '--method', 'khatib',
+               '--json', str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(out.read_text())
+    assert doc['model'] == 'point'
+    assert {r['method'] for r in doc['runs']} == {'khatib'}
+
+
+def test_unknown_scenario_key_is_refused(tmp_path: Path) -> None:
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text(SMALL_SCENARIO.replace('time_limit_s: 20', 'time_limit_s: 20\nspeed: 3'))
+    out = tmp_path / 'runs.json'
+    proc = run('--scenario', str(bad), '--json', str(out), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "unknown key 'speed'" in proc.stderr
+    assert 'bad.yaml' in proc.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize('args', [
+    ('--model', 'rigid'),
+    ('--backend', 'gazebo'),
+    ('--method', 'magic'),
+    ('--suite', 'paper', '--seed', '3'),
+    ('--backend', 'ros', '--model', 'point'),
+    ('--model', 'both', '--json', 'x.json'),
+    ('--no-such-option',),
+])
+def test_bad_arguments_exit_2(tmp_path: Path, args: tuple[str, ...]) -> None:
+    proc = run(*args, cwd=tmp_path)
+    assert proc.returncode == 2
+    assert 'error' in proc.stderr
+
+
+def test_random_suite_not_implemented_yet(tmp_path: Path) -> None:
+    proc = run('--suite', 'random', '--seed', '1', '--count', '5', cwd=tmp_path)
+    assert proc.returncode == 2
+    assert 'not implemented yet' in proc.stderr
+
+
+def test_missing_file_is_refused(tmp_path: Path) -> None:
+    proc = run('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
+    assert proc.returncode == 2
+    assert 'nope.yaml' in proc.stderr

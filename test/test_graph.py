@@ -1,0 +1,210 @@
+"""Topic-level tests: the three nodes as separate processes over real DDS (lockstep mode).
+
+Each test runs its own graph on its own ROS_DOMAIN_ID and waits on what it hears (odometry time,
+planner status, log lines), never on fixed sleeps. Budgets are simulated seconds; the wall-clock
+limits only catch a hung graph.
+"""
+
+from __future__ import annotations
+
+import re
+
+from geometry_msgs.msg import PoseStamped
+from graph_harness import GraphHarness
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from visualization_msgs.msg import Marker, MarkerArray
+
+from apf_msgs_py import conversions as conv
+from apf_msgs_py import names, qos
+from apf_planner.core.fields import Method
+from apf_planner.core.progress import FlightState
+from quad_sim.core.runner import FlightSetup, Outcome, fly
+from quad_sim.core.scenario import builtin_scenario
+
+DEMO_GOAL = np.array([2.0, -2.0, 2.0])
+# The demo flight reaches its goal after about 8 simulated seconds.
+DEMO_BUDGET_S = 20.0
+WALL_LIMIT_S = 120.0
+# Position hold after the planner dies (issue: altitude error < 0.2 m, drift < 0.3 m over 3 s).
+HOLD_ALTITUDE_TOL_M = 0.2
+HOLD_DRIFT_TOL_M = 0.3
+HOLD_WINDOW_S = 3.0
+# Time the vehicle gets to brake onto its hold point before the drift window starts.
+HOLD_BRAKE_S = 1.5
+# Agreement of the graph with the in-process runner on the final position.
+FINAL_POSITION_TOL_M = 0.1
+# Simulated time of the agreement flights (Khatib's GNRON end point is stuck well before).
+AGREEMENT_LIMIT_S = 15.0
+
+
+@pytest.fixture
+def harnesses(tmp_path):
+    made: list[GraphHarness] = []
+
+    def make(**kwargs) -> GraphHarness:
+        h = GraphHarness(tmp_path / f'graph{len(made)}', **kwargs)
+        made.append(h)
+        h.start()
+        return h
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def reached(h: GraphHarness) -> bool:
+    return h.probe.state is FlightState.REACHED
+
+
+def volatile_goal_publisher(h: GraphHarness):
+    """A publisher with ``ros2 topic pub``'s default QoS (reliable, volatile), matched."""
+    pub = h.probe.create_publisher(PoseStamped, names.GOAL_POSE, qos.USER_INPUT_VOLATILE)
+    # The probe's own volatile subscription and the planner's.
+    h.wait_for(lambda: pub.get_subscription_count() >= 2, 10.0, 'goal subscribers to match')
+    return pub
+
+
+def test_volatile_goal_is_reached_within_budget(harnesses):
+    h = harnesses()
+    pub = volatile_goal_publisher(h)
+    pub.publish(conv.pose_from_goal(DEMO_GOAL, conv.s_to_stamp(h.probe.t_s)))
+    t0 = h.probe.t_s
+    h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > DEMO_BUDGET_S, WALL_LIMIT_S, 'the goal')
+    assert reached(h), f'not reached within {DEMO_BUDGET_S} simulated s'
+    assert np.linalg.norm(h.probe.position - DEMO_GOAL) < 0.1
+    h.wait_for(lambda: h.probe.status.state == 'REACHED', 10.0, 'the planner to say REACHED')
+
+
+def test_bad_inputs_are_refused_and_the_flight_goes_on(harnesses):
+    h = harnesses()
+    h.probe.send_goal(DEMO_GOAL)
+    h.wait_sim_time(h.probe.t_s + 1.0)
+    pub = volatile_goal_publisher(h)
+    stamp = conv.s_to_stamp(h.probe.t_s)
+    nan_goal = conv.pose_from_goal(np.array([np.nan, 0.0, 2.0]), stamp)
+    map_goal = conv.pose_from_goal(np.array([-5.0, -5.0, 2.0]), stamp)
+    map_goal.header.frame_id = 'map'
+    pub.publish(nan_goal)
+    pub.publish(map_goal)
+    marker_pub = h.probe.create_publisher(MarkerArray, names.OBSTACLES, qos.USER_INPUT_VOLATILE)
+    h.wait_for(lambda: marker_pub.get_subscription_count() >= 1, 10.0, 'obstacle subscribers')
+    bad = Marker(type=Marker.CYLINDER, action=Marker.ADD, ns='bad', id=7)
+    bad.header.frame_id = names.WORLD_FRAME
+    bad.pose.orientation.w = 1.0
+    bad.scale.x = bad.scale.y = -1.0
+    bad.scale.z = 4.0
+    arrow = Marker(type=Marker.ARROW, action=Marker.ADD, ns='bad', id=8)
+    arrow.header.frame_id = names.WORLD_FRAME
+    arrow.pose.orientation.w = 1.0
+    marker_pub.publish(MarkerArray(markers=[bad, arrow]))
+
+    def logged() -> bool:
+        log = h.log(names.PLANNER_NODE)
+        return ('goal refused' in log and 'nan' in log and "'map'" in log
+                and "ns='bad' id=7 refused" in log and "ns='bad' id=8 refused" in log)
+
+    h.wait_for(logged, 20.0, 'the refusals in the planner log')
+    t0 = h.probe.t_s
+    h.wait_for(lambda: h.probe.status.state == 'REACHED' or h.probe.t_s - t0 > DEMO_BUDGET_S,
+               WALL_LIMIT_S, 'the planner to reach the last valid goal')
+    assert h.probe.status.state == 'REACHED'
+    assert np.linalg.norm(h.probe.position - DEMO_GOAL) < 0.1
+
+
+def held_position(controller_log: str) -> np.ndarray:
+    """The position the controller announced it holds after losing its setpoints."""
+    match = re.search(r'no setpoint for [^:]*: holding position \[([^\]]*)\]', controller_log)
+    assert match, 'the controller did not announce the position it holds'
+    return np.array([float(v) for v in match.group(1).split(',')])
+
+
+def test_planner_killed_controller_holds_and_restarted_planner_resumes(harnesses):
+    h = harnesses()
+    h.probe.send_goal(DEMO_GOAL)  # latched: a restarted planner gets it again
+    h.wait_sim_time(3.0)
+    h.kill(names.PLANNER_NODE)
+    h.wait_for(lambda: 'no setpoint for' in h.log(names.CONTROLLER_NODE), 20.0,
+               'the controller to hold position')
+    t_hold = h.probe.t_s
+    h.wait_sim_time(t_hold + HOLD_BRAKE_S)
+    start = len(h.probe.samples)
+    h.wait_sim_time(h.probe.t_s + HOLD_WINDOW_S)
+    window = np.asarray(h.probe.samples[start:])
+    hold = held_position(h.log(names.CONTROLLER_NODE))
+    drift = np.max(np.linalg.norm(window[:, 1:3] - hold[:2], axis=1))
+    altitude_error = np.max(np.abs(window[:, 3] - hold[2]))
+    assert drift < HOLD_DRIFT_TOL_M, f'horizontal drift {drift:.3f} m while holding'
+    assert altitude_error < HOLD_ALTITUDE_TOL_M, f'altitude error {altitude_error:.3f} m'
+    assert not reached(h)
+
+    h.restart(names.PLANNER_NODE)
+    t0 = h.probe.t_s
+    h.wait_for(lambda: 'setpoints resumed' in h.log(names.CONTROLLER_NODE), 30.0,
+               'the controller to resume')
+    h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > DEMO_BUDGET_S, WALL_LIMIT_S,
+               'the goal after the restart')
+    assert reached(h)
+
+
+@pytest.mark.parametrize(('scenario', 'test_id', 'method', 'expect'), [
+    ('table_viii', 1, 'new', Outcome.REACHED),
+    ('table_iii', 2, 'khatib', Outcome.STUCK),  # GNRON: stops 0.15 m short of the goal
+])
+def test_graph_agrees_with_in_process_runner(harnesses, scenario, test_id, method, expect):
+    sc = builtin_scenario(scenario)
+    test = next(t for t in sc.tests if t.id == test_id)
+    setup = FlightSetup(method=Method.parse(method), time_limit_s=AGREEMENT_LIMIT_S)
+    ref = fly(test.start, test.goal, sc.obstacles, setup)
+    assert ref.outcome is expect
+    h = harnesses(sim={'scenario': scenario, 'test_id': test.id}, planner={'method': method})
+    h.probe.send_goal(test.goal)
+    t0 = h.probe.t_s
+    if expect is Outcome.REACHED:
+        h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > setup.time_limit_s, WALL_LIMIT_S,
+                   'the goal')
+        assert reached(h)
+    else:
+        h.wait_sim_time(t0 + ref.sim_time_s, WALL_LIMIT_S)
+        assert h.probe.state is FlightState.STUCK
+    error = np.linalg.norm(h.probe.position - ref.final_position)
+    assert error < FINAL_POSITION_TOL_M, f'graph ends {error:.3f} m from the in-process run'
+
+
+def set_parameter(h: GraphHarness, name: str, value: str) -> tuple[bool, str]:
+    """``ros2 param set /apf_planner NAME VALUE`` for a string value, over the service."""
+    client = h.probe.create_client(SetParameters, f'/{names.PLANNER_NODE}/set_parameters')
+    h.wait_for(client.service_is_ready, 10.0, 'the parameter service')
+    request = SetParameters.Request(parameters=[ParameterMsg(
+        name=name, value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                        string_value=value))])
+    future = client.call_async(request)
+    h.wait_for(future.done, 10.0, 'the parameter service to answer')
+    result = future.result().results[0]
+    return result.successful, result.reason
+
+
+def test_method_set_at_run_time_changes_behaviour(harnesses):
+    # GNRON (Table VII): Khatib stops short of a goal next to an obstacle; New APF reaches it.
+    sc = builtin_scenario('table_vii')
+    test = sc.tests[0]
+    h = harnesses(sim={'scenario': 'table_vii', 'test_id': test.id},
+                  planner={'method': 'khatib'})
+    ok, reason = set_parameter(h, 'method', 'no_such_method')
+    assert not ok and 'must be one of' in reason
+    h.probe.send_goal(test.goal)
+    t0 = h.probe.t_s
+    h.wait_for(lambda: h.probe.state is FlightState.STUCK, WALL_LIMIT_S, 'Khatib to get stuck')
+    assert h.probe.status.method == 'khatib'
+    assert np.linalg.norm(h.probe.position - test.goal) > 0.1
+    ok, reason = set_parameter(h, 'method', 'new')
+    assert ok, reason
+    h.probe.send_goal(test.goal)  # judge the flight afresh from here
+    t0 = h.probe.t_s
+    h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > DEMO_BUDGET_S, WALL_LIMIT_S,
+               'New APF to reach the goal')
+    assert reached(h)
+    assert h.probe.status.method == 'new'
