@@ -66,6 +66,8 @@ ROS_MIN_REAL_TIME_FACTOR = 0.25
 """Slowest simulated-s per wall-s a lockstep graph may run at before a flight is abandoned."""
 SYMMETRY_TOLERANCE_M = 1e-3
 """A flight that ends this close to the start-goal line never left it."""
+LATE_CLOCK_S = 0.2
+"""A median time-to-goal lag (s) of the other backend above which the report explains it."""
 SADDLE_PROBE_M = 0.01
 """Offset across the start-goal line at which a stationary point is probed (saddle or minimum)."""
 
@@ -1099,9 +1101,24 @@ def _comparison(rows: Sequence[Row], ours: ModelRun, compare: dict[str, Any]) ->
                      f'{"-" if ttg is None else f"{ttg:.1f}"} | '
                      f'{"-" if clear is None else f"{clear:.2f}"} | '
                      f'{"yes" if ok else "**no**"} |')
-    wall = compare.get('wall_time_s')
-    lines[3:3] = [f'Same reached flag on **{same} / {total}** rows'
-                  + (f' ({other} run: {wall:.0f} s wall).' if wall is not None else '.'), '']
+    dt = [theirs[(row.scenario.name, row.test.id)]['time_to_goal_s'] - run['time_to_goal_s']
+          for row, run in zip(rows, ours.runs, strict=True)
+          if (row.scenario.name, row.test.id) in theirs and run['time_to_goal_s'] is not None
+          and theirs[(row.scenario.name, row.test.id)]['time_to_goal_s'] is not None]
+    intro = [f'Same reached flag on **{same} / {total}** rows.']
+    if dt:
+        intro.append(
+            f'Time to goal, {other} minus {ours.backend}: median {np.median(dt):+.2f} s, range '
+            f'{min(dt):+.2f} to {max(dt):+.2f} s over {len(dt)} reached rows.')
+    if dt and min(dt) > 0.0 and np.median(dt) > LATE_CLOCK_S:
+        intro.append(
+            '(`scripts/launch.py` reports the simulated time at which the final hold began, '
+            'counted from the simulator\'s start rather than from the goal, so it includes the '
+            'time the graph ran before the goal was sent; the in-process runner sends the goal at '
+            't = 0.)')
+    intro.append('A start on a symmetry line leaves its saddle by numerical drift, which differs '
+                 'between the two backends, so those paths (and their clearances) may differ.')
+    lines[3:3] = [' '.join(intro), '']
     return lines
 
 

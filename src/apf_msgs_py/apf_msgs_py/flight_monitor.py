@@ -63,6 +63,7 @@ class FlightMonitor(Node):
                                  qos.STATUS)
         # Goals that others send (ros2 topic pub, send_goal.py) are judged too.
         self._goal_key: tuple | None = None
+        self._goal_t_s = 0.0
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
             self.create_subscription(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
 
@@ -86,7 +87,8 @@ class FlightMonitor(Node):
             self.goal = conv.goal_from_pose(msg)
         except ValueError:
             return  # the planner refuses it too, and keeps its last goal
-        self._reach.reset(0.0 if math.isnan(self.t_s) else self.t_s)
+        self._goal_t_s = 0.0 if math.isnan(self.t_s) else self.t_s
+        self._reach.reset(self._goal_t_s)
         self.state = FlightState.TRACKING
 
     # --- callbacks ---------------------------------------------------------------------------
@@ -141,8 +143,10 @@ class FlightMonitor(Node):
 
     @property
     def time_to_goal_s(self) -> float | None:
-        """When the successful hold began, s (None until reached)."""
-        return self._reach.time_to_goal_s
+        """Simulated time from the goal's arrival to the start of the successful hold, s (None
+        until reached), as the in-process runner counts it from the start of its flight."""
+        t = self._reach.time_to_goal_s
+        return None if t is None else t - self._goal_t_s
 
     def trajectory(self) -> np.ndarray:
         """(K, 7): t s, position m, velocity m/s."""
