@@ -25,7 +25,8 @@ install/.built: $(VENV)/.installed $(PKG_SOURCES)
 	touch $@
 
 demo: install/.built
-	$(RUN) python scripts/launch.py --fast --exit-on-reached --timeout 120 --out out/demo
+	$(RUN) python scripts/launch.py --scenario demo --goal 2 -2 2 --fast --exit-on-reached \
+	  --timeout 300 --out out/demo
 
 lint: $(VENV)/.installed
 	$(RUN) ruff check src scripts test

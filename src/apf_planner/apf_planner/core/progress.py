@@ -110,7 +110,7 @@ class ReachMonitor:
     def __init__(self, rule: ProgressRule | None = None) -> None:
         self.rule = rule if rule is not None else ProgressRule()
         self._rule = self.rule.as_array()
-        self._m = np.zeros(M_SIZE)
+        self._m = np.full(M_SIZE, np.nan)  # no goal yet: nothing reached
         self.state = FlightState.IDLE
 
     def reset(self, t_s: float) -> None:
