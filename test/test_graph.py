@@ -142,9 +142,9 @@ def test_planner_killed_controller_holds_and_restarted_planner_resumes(harnesses
     assert not reached(h)
 
     h.restart(names.PLANNER_NODE)
-    t0 = h.probe.t_s
     h.wait_for(lambda: 'setpoints resumed' in h.log(names.CONTROLLER_NODE), 30.0,
                'the controller to resume')
+    t0 = h.probe.t_s  # the budget runs from the resumed setpoints, not from the restart
     h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > DEMO_BUDGET_S, WALL_LIMIT_S,
                'the goal after the restart')
     assert reached(h)
