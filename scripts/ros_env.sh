@@ -15,6 +15,10 @@ if [ -f "$root/install/setup.bash" ]; then
 fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/src/apf_msgs_py/dds/fastdds_localhost.xml}"
-export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$root/build/numba_cache}"
+# Numba's cache checks only the timestamp of a kernel's own file, not of the kernels it inlines
+# from other modules (the runner inlines the planner's): a cache folder per digest of every core
+# source keeps an edit from running stale machine code.
+digest="$(cat "$root"/src/*/*/core/*.py 2>/dev/null | cksum | cut -d' ' -f1)"
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$root/build/numba_cache/$digest}"
 export PYTHONUNBUFFERED=1
 exec "$@"

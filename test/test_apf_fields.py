@@ -339,6 +339,16 @@ def test_params_round_trip_and_index_constants() -> None:
         "virtual_gain_m3_s": "P_KV",
         "new_repulsive_gain_m2_s": "P_KR_NEW",
         "min_distance_m": "P_DMIN",
+        "robust_safety_radius_m": "P_SAFE",
+        "robust_brake_accel_m_s2": "P_BRAKE",
+        "robust_response_s": "P_RESPONSE",
+        "robust_stuck_window_s": "P_STUCK_WINDOW",
+        "robust_stuck_progress_m": "P_STUCK_PROGRESS",
+        "robust_stall_speed_m_s": "P_STALL",
+        "robust_lookahead_m": "P_LOOKAHEAD",
+        "robust_grid_m": "P_GRID",
+        "robust_grid_margin_m": "P_GRID_MARGIN",
+        "robust_min_altitude_m": "P_MIN_ALT",
     }
     for field in fields(ApfParams):
         assert array[getattr(params_module, constants[field.name])] == getattr(PARAMS, field.name)

@@ -481,6 +481,34 @@ def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped
 
 
 @numba.njit(cache=True)
+def moved_into(rows, vertices, dt_s, rows_out, vertices_out):  # type: ignore[no-untyped-def]
+    """Write the set ``dt_s`` seconds later into ``rows_out``/``vertices_out`` (same shapes):
+    centres, prism vertices and finite z bounds advanced by each velocity times ``dt_s``
+    (the kernel form of :meth:`ObstacleSet.moved`). Returns whether anything moves."""
+    moving = False
+    rows_out[:] = rows
+    vertices_out[:] = vertices
+    for i in range(rows.shape[0]):
+        vx = rows[i, COL_VX]
+        vy = rows[i, COL_VY]
+        vz = rows[i, COL_VZ]
+        if vx == 0.0 and vy == 0.0 and vz == 0.0:
+            continue
+        moving = True
+        rows_out[i, COL_CX] += vx * dt_s
+        rows_out[i, COL_CY] += vy * dt_s
+        rows_out[i, COL_CZ] += vz * dt_s
+        rows_out[i, COL_ZMIN] += vz * dt_s  # +-inf stays +-inf
+        rows_out[i, COL_ZMAX] += vz * dt_s
+        if int(rows[i, COL_KIND]) == KIND_PRISM:
+            start = int(rows[i, COL_VSTART])
+            for k in range(start, start + int(rows[i, COL_VCOUNT])):
+                vertices_out[k, 0] += vx * dt_s
+                vertices_out[k, 1] += vy * dt_s
+    return moving
+
+
+@numba.njit(cache=True)
 def surface_distances(rows, vertices, p):  # type: ignore[no-untyped-def]
     """Distances (m) from ``p`` (3,) to each obstacle surface, float64 (N,), and the unit
     normals from the closest surface point toward ``p``, float64 (N, 3).

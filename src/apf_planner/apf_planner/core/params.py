@@ -19,7 +19,17 @@ P_KR_KHATIB = 3
 P_KV = 4
 P_KR_NEW = 5
 P_DMIN = 6
-PARAM_COUNT = 7
+P_SAFE = 7
+P_BRAKE = 8
+P_RESPONSE = 9
+P_STUCK_WINDOW = 10
+P_STUCK_PROGRESS = 11
+P_STALL = 12
+P_LOOKAHEAD = 13
+P_GRID = 14
+P_GRID_MARGIN = 15
+P_MIN_ALT = 16
+PARAM_COUNT = 17
 
 
 @dataclass(frozen=True)
@@ -54,6 +64,45 @@ class ApfParams:
     min_distance_m: float = 0.01
     """m, in (0, r_O): lower clamp of the obstacle distance rho (see the class docstring)."""
 
+    # --- robust method only (apf_planner.core.robust) ---------------------------------------
+
+    robust_safety_radius_m: float = 0.68
+    """m: clearance (vehicle centre to obstacle surface) the robust method keeps: Corke's
+    vehicle radius 0.48 m plus a 0.2 m margin."""
+
+    robust_brake_accel_m_s2: float = 2.0
+    """m/s^2: braking deceleration the robust speed limit assumes (half the controller's
+    4 m/s^2 acceleration limit, leaving room for tracking error)."""
+
+    robust_response_s: float = 0.8
+    """s: lag of the vehicle's velocity behind the setpoint that the speed limit allows for:
+    1/K_v = 0.5 s of the velocity loop, plus the attitude loop, the acceleration limit and one
+    planner period. Calibrated on the paper suite: at 0.5 s the 6-DOF vehicle dipped 0.08 m into
+    the safety radius, at 0.8 s it stays outside."""
+
+    robust_stuck_window_s: float = 2.0
+    """s: the robust method is stuck when it has not progressed for this long."""
+
+    robust_stuck_progress_m: float = 0.1
+    """m: progress (toward the goal, or along the escape path) that resets the stuck window."""
+
+    robust_stall_speed_m_s: float = 0.02
+    """m/s: a field weaker than this away from the goal is a saddle or a minimum: stuck at
+    once."""
+
+    robust_lookahead_m: float = 1.5
+    """m: how far ahead along the escape path the virtual sub-goal runs."""
+
+    robust_grid_m: float = 0.25
+    """m: cell size of the escape planner's grid (coarsened for very large worlds)."""
+
+    robust_grid_margin_m: float = 5.0
+    """m: the escape grid spans the box of vehicle and goal grown by this much horizontally
+    (and by half of it vertically)."""
+
+    robust_min_altitude_m: float = 0.3
+    """m: lowest z of the escape grid (the simulator has no ground, the world does)."""
+
     def __post_init__(self) -> None:
         for field in fields(self):
             value = getattr(self, field.name)
@@ -72,6 +121,22 @@ class ApfParams:
         if self.influence_radius_m <= 0.0:
             raise ValueError(
                 f"ApfParams influence_radius_m must be > 0, got {self.influence_radius_m!r}"
+            )
+        for name in (
+            "robust_safety_radius_m",
+            "robust_brake_accel_m_s2",
+            "robust_stuck_window_s",
+            "robust_stuck_progress_m",
+            "robust_stall_speed_m_s",
+            "robust_lookahead_m",
+            "robust_grid_m",
+            "robust_grid_margin_m",
+        ):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"ApfParams {name} must be > 0, got {getattr(self, name)!r}")
+        if self.robust_response_s < 0.0:
+            raise ValueError(
+                f"ApfParams robust_response_s must be >= 0, got {self.robust_response_s!r}"
             )
         if self.max_speed_m_s <= 0.0:
             raise ValueError(f"ApfParams max_speed_m_s must be > 0, got {self.max_speed_m_s!r}")

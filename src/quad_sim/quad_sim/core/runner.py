@@ -17,6 +17,12 @@ How a flight ends (:class:`Outcome`):
 - ``STUCK``: not reached at the time limit and no progress over the last stuck window.
 - ``TIMEOUT``: not reached at the time limit, still making progress.
 
+Obstacles that carry a velocity move at it (the same motion ``quad_sim`` gives them), and the
+clearance and the planner see them where they are at each tick. The ``robust`` method keeps its
+state (stuck detection, escape path) across the planner ticks of a flight; it gets each
+obstacle's true velocity, which is what the planner node's estimate from marker updates converges
+to for constant-velocity obstacles.
+
 The loop is one numba kernel (:func:`fly_kernel`); :func:`fly_batch` runs many scenarios with it
 on all cores.
 """
@@ -32,7 +38,14 @@ import numba
 import numpy as np
 
 from apf_planner.core.fields import Method, command
-from apf_planner.core.obstacles import COL_VSTART, ObstacleSet, min_clearance
+from apf_planner.core.obstacles import (
+    COL_VSTART,
+    COL_VX,
+    COL_VZ,
+    ObstacleSet,
+    min_clearance,
+    moved_into,
+)
 from apf_planner.core.params import ApfParams
 from apf_planner.core.progress import (
     M_REACHED,
@@ -41,6 +54,7 @@ from apf_planner.core.progress import (
     progress_reset,
     progress_update,
 )
+from apf_planner.core.robust import MAX_PATH, R_PLANS, R_SIZE, robust_command, robust_reset
 from quad_controller.core.controller import control
 from quad_controller.core.params import ControllerParams
 from quad_sim.core.dynamics import initial_state, rk4_steps
@@ -129,12 +143,15 @@ class FlightResult:
     trajectory: np.ndarray
     """(K, 7): t s, position (3,) m, velocity (3,) m/s."""
     sim_time_s: float
+    escape_plans: int = 0
+    """Escape paths the robust method planned (0 for the other methods)."""
 
 
 # Layout of the kernel's result vector.
 R_OUTCOME, R_TIME_TO_GOAL, R_FINAL_DIST, R_PATH, R_MIN_CLEAR, R_COLLIDED, R_RECORDS, R_T_END, \
-    R_X, R_Y, R_Z = range(11)
-RESULT_SIZE = 11
+    R_X, R_Y, R_Z, R_ESCAPES = range(12)
+RESULT_SIZE = 12
+_ROBUST = int(Method.ROBUST)
 _OUTCOME_CODES = (Outcome.REACHED, Outcome.STUCK, Outcome.COLLIDED, Outcome.TIMEOUT)
 
 
@@ -148,6 +165,17 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     receives at most K samples.
     """
     state = state0.copy()
+    robust = method == _ROBUST
+    rstate = np.empty(R_SIZE)
+    rpath = np.empty((MAX_PATH if robust else 1, 4))
+    robust_reset(rstate, 0.0, goal)
+    moving = False
+    for i in range(rows.shape[0]):
+        for k in range(COL_VX, COL_VZ + 1):
+            if rows[i, k] != 0.0:
+                moving = True
+    rows_t = rows.copy()
+    vertices_t = vertices.copy()
     mstate = np.empty(M_SIZE)
     progress_reset(mstate, 0.0)
     control_dt = dt_s * physics_per_control
@@ -165,7 +193,9 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     for tick in range(n_ticks + 1):
         t = tick * control_dt
         p = state[0:3]
-        clear = min_clearance(rows, vertices, p)
+        if moving:
+            moved_into(rows, vertices, t, rows_t, vertices_t)
+        clear = min_clearance(rows_t, vertices_t, p)
         if clear < min_clear:
             min_clear = clear
         if clear < radius_m:
@@ -182,7 +212,10 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
             flight = progress_update(mstate, rule, t, dist, speed)
             if flight == 2 or tick == n_ticks:
                 break
-            v_sp = command(method, apf_prm, p, goal, rows, vertices)
+            if robust:
+                v_sp = robust_command(apf_prm, rstate, rpath, t, p, goal, rows_t, vertices_t)
+            else:
+                v_sp = command(method, apf_prm, p, goal, rows_t, vertices_t)
             if point_model:
                 # Kinematic model: p' = v_cmd, held over one planning period.
                 state[0:3] = p + v_sp * plan_dt
@@ -213,6 +246,7 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     out[R_X] = p[0]
     out[R_Y] = p[1]
     out[R_Z] = p[2]
+    out[R_ESCAPES] = rstate[R_PLANS] if robust else 0.0
     return out
 
 
@@ -229,6 +263,7 @@ def _result(vec: np.ndarray, traj: np.ndarray) -> FlightResult:
         final_position=vec[R_X:R_Z + 1].copy(),
         trajectory=traj[:int(vec[R_RECORDS])].copy(),
         sim_time_s=float(vec[R_T_END]),
+        escape_plans=int(vec[R_ESCAPES]),
     )
 
 

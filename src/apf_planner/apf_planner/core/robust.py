@@ -1,0 +1,346 @@
+"""The ``robust`` method: New APF that does not get stuck and does not hit.
+
+New APF (Ge & Cui, DESIGN.md §3) keeps its property that a goal near an obstacle is the global
+minimum, and keeps the classic failures of a gradient field: a start on a symmetry line stops on a
+saddle, a gap turns into a true minimum once the repulsion gain is high enough, a U-shaped wall
+traps outright, and the command ignores how fast the vehicle can brake. ``robust`` adds three
+things on top of New APF, each deterministic (no reliance on numerical noise):
+
+1. **Stuck detection.** The method tracks a progress measure: the distance to the goal, or, while
+   it follows an escape path, the length of the path still ahead. It is stuck when the field
+   vanishes away from the goal (``|-grad U| < robust_stall_speed_m_s``: a saddle or a minimum) or
+   when the measure has not improved by ``robust_stuck_progress_m`` for ``robust_stuck_window_s``
+   (a minimum the vehicle circles in, oscillation, or a wall the safety filter holds it at).
+
+2. **Escape by a virtual sub-goal.** When stuck, an A* search over a 3-D clearance grid
+   (:mod:`apf_planner.core.grid`) finds a path from the vehicle to the goal that keeps the safety
+   radius and prefers more clearance, and the method flies New APF toward a sub-goal that runs
+   ``robust_lookahead_m`` ahead of the vehicle along that path; the last stretch is New APF to the
+   goal itself. We chose a grid sub-goal over the alternatives the literature offers: a vortex or
+   tangential field escapes a convex obstacle but not a U-shaped wall, boundary following needs a
+   turning rule that fails in 3-D, and a navigation function needs a sphere world. The grid
+   search is complete at its resolution (it finds a path whenever the inflated free space holds
+   one), its tie-breaking is fixed, and it runs only when the field has failed.
+
+3. **Braking-aware safety filter.** Every command is filtered so that the speed at which the
+   vehicle closes on any obstacle, relative to the obstacle's own velocity, lets it stop before
+   the obstacle's surface plus ``robust_safety_radius_m`` (vehicle radius and margin): with
+   braking deceleration ``a`` and velocity lag ``tau``, a closing speed ``u`` needs ``u tau +
+   u^2 / (2 a)`` of room, so with ``h = d - r_safe`` the limit is ``u <= a (sqrt(tau^2 + 2 h / a)
+   - tau)``; inside the margin (``h < 0``) the vehicle must move away at ``-h / tau``. Each limit
+   is a half-space ``n . v >= n . v_obs - u_max`` for the obstacle's outward normal ``n``; the
+   command is projected onto their intersection (cyclic projection), which removes only the
+   components that point into obstacles and never speeds up toward one. This is a control-barrier
+   style filter on the setpoint. An obstacle closer to the goal than the safety radius keeps a
+   margin just under the goal's own clearance, so such goals stay reachable.
+
+Moving obstacles: rows carry each obstacle's velocity (``COL_VX..COL_VZ``); the filter uses it as
+above. The planner node estimates it from successive updates of the same marker
+(:mod:`apf_planner.core.tracking`); the in-process runner passes the true velocity, which is what
+that estimate converges to for an obstacle at constant velocity.
+
+Deviation from the paper: the paper's New APF has none of this; ``robust`` is this project's
+extension and is labelled as such wherever results are reported.
+
+The state of a flight lives in two arrays (``state`` (R_SIZE,), ``path`` (MAX_PATH, 4)) so the
+same kernels serve the planner node and the numba runner; :class:`RobustPlanner` wraps them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from apf_planner.core.fields import _NEW, velocity
+from apf_planner.core.grid import MAX_CELLS, fit_resolution, grid_path
+from apf_planner.core.obstacles import COL_VX, COL_VY, COL_VZ, ObstacleSet, obstacle_distance
+from apf_planner.core.params import (
+    P_BRAKE,
+    P_GRID,
+    P_GRID_MARGIN,
+    P_KA,
+    P_LOOKAHEAD,
+    P_MIN_ALT,
+    P_RESPONSE,
+    P_SAFE,
+    P_STALL,
+    P_STUCK_PROGRESS,
+    P_STUCK_WINDOW,
+    P_VMAX,
+    ApfParams,
+)
+
+# Layout of the state vector.
+R_MODE = 0       # MODE_FIELD or MODE_PATH
+R_BEST = 1       # best progress measure so far, m
+R_T_BEST = 2     # time of the last progress, s (NaN: not started)
+R_COUNT = 3      # escape path way points
+R_SEG = 4        # segment of the escape path the vehicle is on
+R_PLANS = 5      # escape plans made for this goal
+R_GX = 6         # goal this state belongs to (3 entries)
+R_STUCK = 9      # 1.0 on the planning step that found the flight stuck, else 0.0
+R_SIZE = 10
+
+MODE_FIELD = 0
+MODE_PATH = 1
+MAX_PATH = 1024
+"""Most way points an escape path keeps (after the line-of-sight shortcut)."""
+
+SOFT_EXTRA_M = 0.75
+"""The escape grid prefers clearance up to the safety radius plus this (m)."""
+SOFT_WEIGHT = 2.0
+"""Cost factor of the escape grid at the safety radius: a step costs up to 1 + this."""
+GOAL_MARGIN_M = 0.05
+"""Margin under a near-goal obstacle's clearance at the goal that the filter keeps (m)."""
+
+
+@numba.njit(cache=True)
+def robust_reset(state, t_s, goal):  # type: ignore[no-untyped-def]
+    """Start a new goal (3,) at time ``t_s``."""
+    state[R_MODE] = MODE_FIELD
+    state[R_BEST] = np.inf
+    state[R_T_BEST] = t_s
+    state[R_COUNT] = 0.0
+    state[R_SEG] = 0.0
+    state[R_PLANS] = 0.0
+    state[R_GX] = goal[0]
+    state[R_GX + 1] = goal[1]
+    state[R_GX + 2] = goal[2]
+    state[R_STUCK] = 0.0
+
+
+@numba.njit(cache=True)
+def _norm(x, y, z):  # type: ignore[no-untyped-def]
+    return math.sqrt(x * x + y * y + z * z)
+
+
+@numba.njit(cache=True)
+def _segment_projection(path, k, p):  # type: ignore[no-untyped-def]
+    """Projection of ``p`` on segment k of ``path``: ``(t in [0, 1], distance m)``."""
+    ax = path[k, 0]
+    ay = path[k, 1]
+    az = path[k, 2]
+    dx = path[k + 1, 0] - ax
+    dy = path[k + 1, 1] - ay
+    dz = path[k + 1, 2] - az
+    length2 = dx * dx + dy * dy + dz * dz
+    t = 0.0
+    if length2 > 0.0:
+        t = ((p[0] - ax) * dx + (p[1] - ay) * dy + (p[2] - az) * dz) / length2
+        t = min(max(t, 0.0), 1.0)
+    return t, _norm(p[0] - ax - t * dx, p[1] - ay - t * dy, p[2] - az - t * dz)
+
+
+@numba.njit(cache=True)
+def _sub_goal(prm, state, path, p):  # type: ignore[no-untyped-def]
+    """The sub-goal (3,) ``robust_lookahead_m`` ahead of the vehicle's projection on the escape
+    path, and the path length still ahead of the vehicle (m, its offset from the path
+    included). Moves the current segment forward (never back)."""
+    n = int(state[R_COUNT])
+    k = int(state[R_SEG])
+    t, off = _segment_projection(path, k, p)
+    while k < n - 2:
+        t_next, off_next = _segment_projection(path, k + 1, p)
+        if off_next > off:
+            break
+        k += 1
+        t = t_next
+        off = off_next
+    state[R_SEG] = k
+    s = path[k, 3] + t * (path[k + 1, 3] - path[k, 3])
+    total = path[n - 1, 3]
+    target = np.empty(3)
+    s_target = s + prm[P_LOOKAHEAD]
+    if s_target >= total:
+        target[:] = path[n - 1, 0:3]
+    else:
+        j = k
+        while path[j + 1, 3] < s_target:
+            j += 1
+        span = path[j + 1, 3] - path[j, 3]
+        f = (s_target - path[j, 3]) / span if span > 0.0 else 1.0
+        for a in range(3):
+            target[a] = path[j, a] + f * (path[j + 1, a] - path[j, a])
+    return target, (total - s) + off
+
+
+@numba.njit(cache=True)
+def plan_escape(prm, state, path, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+    """Search an escape path from ``p`` to ``goal`` into ``path``; return its way point count
+    (0 when the grid holds no path; the state is then left in field mode)."""
+    margin = prm[P_GRID_MARGIN]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        grow = margin if a < 2 else 0.5 * margin
+        lo[a] = min(p[a], goal[a]) - grow
+        hi[a] = max(p[a], goal[a]) + grow
+    lo[2] = max(lo[2], min(prm[P_MIN_ALT], p[2], goal[2]))
+    res, shape = fit_resolution(lo, hi, prm[P_GRID], MAX_CELLS)
+    safe = prm[P_SAFE]
+    way = grid_path(rows, vertices, p, goal, lo, res, shape, safe, safe + SOFT_EXTRA_M,
+                    SOFT_WEIGHT)
+    n = min(way.shape[0], MAX_PATH)
+    state[R_PLANS] += 1.0
+    if n < 2:
+        state[R_COUNT] = 0.0
+        state[R_MODE] = MODE_FIELD
+        return 0
+    s = 0.0
+    for i in range(n):
+        if i > 0:
+            s += _norm(way[i, 0] - way[i - 1, 0], way[i, 1] - way[i - 1, 1],
+                       way[i, 2] - way[i - 1, 2])
+        path[i, 0:3] = way[i]
+        path[i, 3] = s
+    # A path cut at MAX_PATH ends at its last kept point; the goal is the final target anyway.
+    path[n - 1, 0:3] = goal
+    state[R_COUNT] = n
+    state[R_SEG] = 0.0
+    state[R_MODE] = MODE_PATH
+    return n
+
+
+@numba.njit(cache=True)
+def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-def]
+    """Limit ``v`` (3,) in place so the vehicle can brake before every obstacle's surface plus
+    the safety radius (see the module docstring); returns the number of active limits."""
+    n = rows.shape[0]
+    if n == 0:
+        return 0
+    safe = prm[P_SAFE]
+    a = prm[P_BRAKE]
+    tau = prm[P_RESPONSE]
+    v_max = prm[P_VMAX]
+    cons = np.empty((n, 4))
+    m = 0
+    for i in range(n):
+        d, nx, ny, nz = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
+        margin = safe
+        dg, _, _, _ = obstacle_distance(rows, vertices, i, goal[0], goal[1], goal[2])
+        if dg < safe + GOAL_MARGIN_M:
+            margin = max(dg - GOAL_MARGIN_M, 0.0)
+        h = d - margin
+        if h >= 0.0:
+            u_max = a * (math.sqrt(tau * tau + 2.0 * h / a) - tau)
+        else:
+            u_max = h / max(tau, 0.1)
+        c = nx * rows[i, COL_VX] + ny * rows[i, COL_VY] + nz * rows[i, COL_VZ] - u_max
+        if c <= -v_max:
+            continue  # any command within v_max satisfies this limit
+        cons[m, 0] = nx
+        cons[m, 1] = ny
+        cons[m, 2] = nz
+        cons[m, 3] = c
+        m += 1
+    if m == 0:
+        return 0
+    cap = v_max
+    for _ in range(64):
+        changed = False
+        for j in range(m):
+            s = cons[j, 0] * v[0] + cons[j, 1] * v[1] + cons[j, 2] * v[2]
+            if s < cons[j, 3] - 1e-12:
+                step = cons[j, 3] - s
+                v[0] += step * cons[j, 0]
+                v[1] += step * cons[j, 1]
+                v[2] += step * cons[j, 2]
+                changed = True
+        if not changed:
+            break
+    for j in range(m):
+        cap = max(cap, cons[j, 3])
+    speed = _norm(v[0], v[1], v[2])
+    if speed > cap:
+        scale = cap / speed
+        v[0] *= scale
+        v[1] *= scale
+        v[2] *= scale
+    return m
+
+
+@numba.njit(cache=True)
+def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+    """The robust velocity setpoint (3,) m/s at time ``t_s`` for position ``p`` (3,) and
+    ``goal`` (3,); updates ``state`` and ``path``. A new goal resets the state."""
+    if (np.isnan(state[R_T_BEST]) or state[R_GX] != goal[0] or state[R_GX + 1] != goal[1]
+            or state[R_GX + 2] != goal[2]):
+        robust_reset(state, t_s, goal)
+    state[R_STUCK] = 0.0
+    dist_goal = _norm(p[0] - goal[0], p[1] - goal[1], p[2] - goal[2])
+    if state[R_MODE] == MODE_PATH:
+        target, measure = _sub_goal(prm, state, path, p)
+    else:
+        target = goal.copy()
+        measure = dist_goal
+    v = velocity(_NEW, prm, p, target, rows, vertices)
+    raw = _norm(v[0], v[1], v[2])
+    if measure < state[R_BEST] - prm[P_STUCK_PROGRESS]:
+        state[R_BEST] = measure
+        state[R_T_BEST] = t_s
+    stalled = (state[R_MODE] == MODE_FIELD and raw < prm[P_STALL]
+               and dist_goal * max(prm[P_KA], 1e-9) > 5.0 * prm[P_STALL])
+    # Within 2 progress steps of the goal the attraction's exponential approach improves by less
+    # than one step per window: that is arrival, not a trap.
+    slow = (t_s - state[R_T_BEST] > prm[P_STUCK_WINDOW]
+            and dist_goal > 2.0 * prm[P_STUCK_PROGRESS])
+    if stalled or slow:
+        state[R_STUCK] = 1.0
+        state[R_T_BEST] = t_s
+        if plan_escape(prm, state, path, p, goal, rows, vertices) > 0:
+            target, measure = _sub_goal(prm, state, path, p)
+            state[R_BEST] = measure
+            v = velocity(_NEW, prm, p, target, rows, vertices)
+    speed = _norm(v[0], v[1], v[2])
+    v_max = prm[P_VMAX]
+    if speed > v_max:
+        scale = v_max / speed
+        v[0] *= scale
+        v[1] *= scale
+        v[2] *= scale
+    safety_filter(prm, p, goal, v, rows, vertices)
+    return v
+
+
+class RobustPlanner:
+    """The robust method's state for one vehicle, for Python callers (the planner node).
+
+    Not thread-safe; one instance per vehicle.
+    """
+
+    def __init__(self) -> None:
+        self.state = np.full(R_SIZE, np.nan)
+        self.path = np.zeros((MAX_PATH, 4))
+
+    def reset(self) -> None:
+        """Forget the goal (the next command starts afresh)."""
+        self.state[:] = np.nan
+
+    def command(self, params: ApfParams, t_s: float, p: np.ndarray, goal: np.ndarray,
+                obstacles: ObstacleSet) -> np.ndarray:
+        """The setpoint (3,) m/s; inputs validated by the caller (finite ``p``/``goal``)."""
+        out: np.ndarray = robust_command(params.as_array(), self.state, self.path, float(t_s),
+                                         np.asarray(p, dtype=np.float64),
+                                         np.asarray(goal, dtype=np.float64),
+                                         obstacles.rows, obstacles.vertices)
+        return out
+
+    @property
+    def mode(self) -> str:
+        """``field`` (New APF to the goal) or ``path`` (following an escape path)."""
+        return 'path' if self.state[R_MODE] == MODE_PATH else 'field'
+
+    @property
+    def escape_plans(self) -> int:
+        """Escape paths planned for the current goal."""
+        plans = self.state[R_PLANS]
+        return 0 if math.isnan(plans) else int(plans)
+
+    @property
+    def escape_path(self) -> np.ndarray:
+        """The current escape path's way points (K, 3) m (empty in field mode)."""
+        if self.state[R_MODE] != MODE_PATH:
+            return np.zeros((0, 3))
+        return self.path[:int(self.state[R_COUNT]), 0:3].copy()
