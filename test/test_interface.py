@@ -805,3 +805,40 @@ def test_state_and_command_profiles_are_volatile_reliable():
     for profile in (qos.STATE, qos.COMMAND, qos.STATUS):
         assert profile.durability == DurabilityPolicy.VOLATILE
         assert profile.reliability == ReliabilityPolicy.RELIABLE
+
+
+# --- velocity estimate of moving markers ---------------------------------------------------
+
+
+def _moving_array(t_s: float, x_m: float, radius_m: float = 0.5) -> MarkerArray:
+    specs = [geo.sphere((x_m, 0.0, 2.0), radius_m), geo.cylinder((5.0, 5.0), 0.3)]
+    return om.marker_array_from_specs(specs, conv.s_to_stamp(t_s))
+
+
+def test_registry_estimates_velocity_from_successive_updates():
+    reg = om.ObstacleRegistry()
+    assert reg.apply(_moving_array(1.0, 0.0)) == []
+    assert not reg.obstacle_set().moving
+    reg.apply(_moving_array(1.1, 0.08))
+    rows = reg.obstacle_set().rows
+    np.testing.assert_allclose(rows[0, geo.COL_VX:geo.COL_VZ + 1], (0.8, 0.0, 0.0))
+    np.testing.assert_array_equal(rows[1, geo.COL_VX:geo.COL_VZ + 1], (0.0, 0.0, 0.0))
+    # The same sample again (the other durability's subscription) keeps the estimate.
+    version = reg.version
+    reg.apply(_moving_array(1.1, 0.08))
+    assert reg.version == version
+    assert reg.obstacle_set().rows[0, geo.COL_VX] == pytest.approx(0.8)
+    # Extrapolated to the planner's time, at most MAX_EXTRAPOLATION_S ahead.
+    at = reg.obstacle_set_at(1.35)
+    assert at.rows[0, geo.COL_CX] == pytest.approx(0.08 + 0.8 * 0.25)
+    assert at.rows[1, geo.COL_CX] == pytest.approx(5.0)
+    late = reg.obstacle_set_at(100.0)
+    assert late.rows[0, geo.COL_CX] == pytest.approx(0.08 + 0.8 * om.MAX_EXTRAPOLATION_S)
+
+
+def test_registry_resets_velocity_when_the_shape_changes():
+    reg = om.ObstacleRegistry()
+    reg.apply(_moving_array(1.0, 0.0))
+    reg.apply(_moving_array(1.1, 0.08))
+    reg.apply(_moving_array(1.2, 0.16, radius_m=0.7))
+    assert not reg.obstacle_set().moving

@@ -10,6 +10,11 @@ next planning instant triggers one evaluation of the field, so the planner follo
 clock (real time, faster than real time or lockstep) without a timer of its own, and stops
 commanding when odometry stops (the controller then holds position).
 
+The ``robust`` method keeps state across planning steps (:class:`RobustPlanner`: stuck detection
+and its escape path), reset by a new goal or a parameter change; it reads the obstacles' velocities
+that the registry estimates from successive marker updates, and the status adds its mode and how
+many escape paths it planned.
+
 Every gain is a declared parameter with a range; ``ros2 param set`` changes the method or a gain
 at run time, and a value the core refuses is refused with its reason.
 """
@@ -39,6 +44,7 @@ from apf_planner.core import fields
 from apf_planner.core.obstacles import min_clearance
 from apf_planner.core.params import ApfParams
 from apf_planner.core.progress import FlightState, ProgressRule, ReachMonitor
+from apf_planner.core.robust import RobustPlanner
 
 APF_RANGES = {
     'attractive_gain_1_s': FloatRange(0.0, 100.0, 'k_a, attraction gain, 1/s'),
@@ -48,6 +54,23 @@ APF_RANGES = {
     'virtual_gain_m3_s': FloatRange(0.0, 1e4, 'k_v of the virtual force, m^3/s'),
     'new_repulsive_gain_m2_s': FloatRange(0.0, 1e4, 'k_r of New APF / robust, m^2/s'),
     'min_distance_m': FloatRange(1e-6, 10.0, 'lower clamp of obstacle distance, m'),
+    'robust_safety_radius_m': FloatRange(0.01, 10.0, 'robust: clearance kept (vehicle radius '
+                                         '+ margin), m'),
+    'robust_brake_accel_m_s2': FloatRange(0.1, 50.0, 'robust: braking deceleration assumed, '
+                                          'm/s^2'),
+    'robust_response_s': FloatRange(0.0, 5.0, 'robust: velocity lag behind the setpoint, s'),
+    'robust_stuck_window_s': FloatRange(0.1, 60.0, 'robust: time without progress that means '
+                                        'stuck, s'),
+    'robust_stuck_progress_m': FloatRange(1e-3, 10.0, 'robust: progress that resets the stuck '
+                                          'window, m'),
+    'robust_stall_speed_m_s': FloatRange(1e-4, 1.0, 'robust: field speed under which it is '
+                                         'stuck at once, m/s'),
+    'robust_lookahead_m': FloatRange(0.1, 20.0, 'robust: sub-goal distance along the escape '
+                                     'path, m'),
+    'robust_grid_m': FloatRange(0.05, 5.0, 'robust: escape grid cell size, m'),
+    'robust_grid_margin_m': FloatRange(0.5, 100.0, 'robust: escape grid margin around vehicle '
+                                       'and goal, m'),
+    'robust_min_altitude_m': FloatRange(-1e3, 1e3, 'robust: lowest z of the escape grid, m'),
 }
 PROGRESS_RANGES = {
     'goal_tolerance_m': FloatRange(1e-3, 10.0, 'distance at which the goal is reached, m'),
@@ -65,7 +88,7 @@ STAMP_EPSILON_S = 1e-6
 
 
 class ApfPlannerNode(Node):
-    """Thin ROS wrapper of :mod:`apf_planner.core.fields`."""
+    """Thin ROS wrapper of :mod:`apf_planner.core.fields` and :mod:`apf_planner.core.robust`."""
 
     def __init__(self) -> None:
         super().__init__(names.PLANNER_NODE)
@@ -84,6 +107,7 @@ class ApfPlannerNode(Node):
 
         self._monitor = ReachMonitor(rule)
         self._obstacles = ObstacleRegistry()
+        self._robust = RobustPlanner()
         self._goal: np.ndarray | None = None
         self._goal_key: tuple | None = None
         self._next_plan_s = -np.inf
@@ -117,6 +141,7 @@ class ApfPlannerNode(Node):
         self._goal_key = key
         self._goal = goal
         self._monitor.reset(conv.stamp_to_s(msg.header.stamp))
+        self._robust.reset()
         self._next_plan_s = -np.inf
         self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
 
@@ -145,13 +170,19 @@ class ApfPlannerNode(Node):
 
     def _plan(self, odom: Odometry, t_s: float, state: np.ndarray) -> None:
         position, velocity = state[0:3], state[3:6]
-        obs = self._obstacles.obstacle_set()
+        obs = self._obstacles.obstacle_set_at(t_s)
         clearance = float(min_clearance(obs.rows, obs.vertices, position))
         if self._goal is None:
             self._publish_status(odom, FlightState.IDLE, float('nan'), clearance)
             return
-        command = fields.command(int(self._method), self._apf_array, position, self._goal,
-                                 obs.rows, obs.vertices)
+        if self._method is fields.Method.ROBUST:
+            plans = self._robust.escape_plans
+            command = self._robust.command(self._apf_array, t_s, position, self._goal, obs)
+            if self._robust.escape_plans != plans:
+                self._log_escape(t_s)
+        else:
+            command = fields.command(int(self._method), self._apf_array, position, self._goal,
+                                     obs.rows, obs.vertices)
         if not np.all(np.isfinite(command)):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return
@@ -162,6 +193,18 @@ class ApfPlannerNode(Node):
         if flight is not previous:
             self.get_logger().info(f'{flight.name} at t={t_s:.2f} s, {distance:.3f} m to goal')
         self._publish_status(odom, flight, distance, clearance)
+
+    def _log_escape(self, t_s: float) -> None:
+        path = self._robust.escape_path
+        if len(path):
+            length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+            self.get_logger().info(
+                f'robust: stuck at t={t_s:.2f} s; escape path {self._robust.escape_plans} with '
+                f'{len(path)} way points, {length:.2f} m')
+        else:
+            self.get_logger().warning(
+                f'robust: stuck at t={t_s:.2f} s and the escape grid holds no path; flying the '
+                'field and trying again after the stuck window')
 
     def _publish_status(self, odom: Odometry, flight: FlightState, distance_m: float,
                         clearance_m: float) -> None:
@@ -181,6 +224,9 @@ class ApfPlannerNode(Node):
                          else f'{self._monitor.time_to_goal_s:.3f}'),
             ],
         )
+        if self._method is fields.Method.ROBUST:
+            status.values += [KeyValue(key='robust_mode', value=self._robust.mode),
+                              KeyValue(key='escape_plans', value=str(self._robust.escape_plans))]
         self._status_pub.publish(DiagnosticArray(header=odom.header, status=[status]))
 
     # --- parameters --------------------------------------------------------------------------
@@ -204,6 +250,8 @@ class ApfPlannerNode(Node):
         if method is not self._method:
             self.get_logger().info(f'method {self._method.name.lower()} -> '
                                    f'{method.name.lower()}')
+        if method is not self._method or apf is not self._apf:
+            self._robust.reset()
         self._method, self._apf, self._apf_array = method, apf, apf.as_array()
         if rule is not self._monitor.rule:
             self._monitor = ReachMonitor(rule)

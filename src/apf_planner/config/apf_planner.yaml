@@ -12,6 +12,17 @@ apf_planner:
       virtual_gain_m3_s: 1.0           # k_v
       new_repulsive_gain_m2_s: 0.25    # k_r of new / robust
       min_distance_m: 0.01             # lower clamp of the obstacle distance
+      # robust only (apf_planner.core.robust): safety filter and escape planner
+      robust_safety_radius_m: 0.68     # clearance kept: vehicle radius 0.48 + 0.2 margin
+      robust_brake_accel_m_s2: 2.0     # braking deceleration the speed limit assumes
+      robust_response_s: 0.8           # velocity lag behind the setpoint
+      robust_stuck_window_s: 2.0       # no progress for this long = stuck
+      robust_stuck_progress_m: 0.1     # progress that resets the window
+      robust_stall_speed_m_s: 0.02     # a field this weak away from the goal = stuck at once
+      robust_lookahead_m: 1.5          # sub-goal distance along the escape path
+      robust_grid_m: 0.25              # escape grid cell size
+      robust_grid_margin_m: 5.0        # escape grid margin around vehicle and goal
+      robust_min_altitude_m: 0.3       # lowest z of the escape grid
     progress:
       goal_tolerance_m: 0.1
       speed_tolerance_m_s: 0.1

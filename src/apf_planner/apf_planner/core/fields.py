@@ -23,7 +23,10 @@ The virtual potential ``+-k_v / rho`` is cut to zero outside ``r_O`` as in the p
 the VIRTUAL and VIRTUAL_PRINTED potentials jump by ``k_v / r_O`` on the shell ``rho = r_O`` and
 their velocity jumps by ``k_v / r_O^2``. The Khatib and New terms are continuous there.
 
-ROBUST currently evaluates exactly like NEW; it is reserved for a later extension.
+ROBUST's field is NEW's: these stateless kernels evaluate it exactly like NEW. The robust method
+itself (stuck detection, escape sub-goals, the braking-aware safety filter) keeps state across
+planning steps and lives in :mod:`apf_planner.core.robust`; the runner and the planner node call
+it there.
 
 Below ``min_distance_m`` (on or inside a surface) the distance is clamped: the potential is that
 of ``rho = min_distance_m`` and the velocity the worst-case repulsion along the outward normal

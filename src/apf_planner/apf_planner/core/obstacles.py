@@ -276,6 +276,61 @@ def prism(
     return _spec(KIND_PRISM, row, poly)
 
 
+def _z_shift(a: np.ndarray, b: np.ndarray) -> float | None:
+    """How far b's z range lies above a's (m): 0 for an unbounded range; None if the ranges
+    are not the same range shifted."""
+    lo_a, hi_a, lo_b, hi_b = a[COL_ZMIN], a[COL_ZMAX], b[COL_ZMIN], b[COL_ZMAX]
+    if math.isfinite(lo_a) != math.isfinite(lo_b) or math.isfinite(hi_a) != math.isfinite(hi_b):
+        return None
+    if math.isfinite(lo_a) and math.isfinite(hi_a):
+        if not math.isclose(hi_a - lo_a, hi_b - lo_b, rel_tol=1e-9, abs_tol=1e-9):
+            return None
+        return float(lo_b - lo_a)
+    if math.isfinite(lo_a):
+        return float(lo_b - lo_a)
+    if math.isfinite(hi_a):
+        return float(hi_b - hi_a)
+    return 0.0
+
+
+def displacement(a: ObstacleSpec, b: ObstacleSpec) -> np.ndarray | None:
+    """How far obstacle ``b`` lies from ``a`` (3,) m if ``b`` is ``a`` translated (same kind,
+    size, yaw and polygon); ``None`` if it is another shape. Used to estimate the velocity of an
+    obstacle from two successive updates of the same marker."""
+    if a.kind != b.kind:
+        return None
+    ra, rb = a.row, b.row
+    if a.kind == KIND_SPHERE:
+        if ra[COL_RADIUS] != rb[COL_RADIUS]:
+            return None
+        return rb[COL_CX : COL_CZ + 1] - ra[COL_CX : COL_CZ + 1]
+    if a.kind == KIND_BOX:
+        if not (np.array_equal(ra[COL_HX : COL_HZ + 1], rb[COL_HX : COL_HZ + 1])
+                and ra[COL_YAW] == rb[COL_YAW]):
+            return None
+        return rb[COL_CX : COL_CZ + 1] - ra[COL_CX : COL_CZ + 1]
+    dz = _z_shift(ra, rb)
+    if dz is None:
+        return None
+    if a.kind == KIND_CYLINDER:
+        if ra[COL_RADIUS] != rb[COL_RADIUS]:
+            return None
+        return np.array([rb[COL_CX] - ra[COL_CX], rb[COL_CY] - ra[COL_CY], dz])
+    if a.vertices.shape != b.vertices.shape:
+        return None
+    shift = b.vertices.mean(axis=0) - a.vertices.mean(axis=0)
+    if not np.allclose(b.vertices - shift, a.vertices, rtol=0.0, atol=1e-9):
+        return None
+    return np.array([shift[0], shift[1], dz])
+
+
+def with_velocity(spec: ObstacleSpec, velocity: Sequence[float] | np.ndarray) -> ObstacleSpec:
+    """``spec`` with its velocity (3,) m/s replaced."""
+    row = spec.row.copy()
+    row[COL_VX : COL_VZ + 1] = as_finite_vector(velocity, "velocity")
+    return _spec(spec.kind, row, spec.vertices.copy())
+
+
 def _readonly(array: np.ndarray) -> np.ndarray:
     array.setflags(write=False)
     return array
@@ -327,21 +382,34 @@ class ObstacleSet:
     def __len__(self) -> int:
         return int(self.rows.shape[0])
 
-    def moved(self, dt_s: float) -> ObstacleSet:
-        """The set ``dt_s`` seconds later: centres, prism vertices and finite z bounds advanced
-        by each obstacle's velocity times ``dt_s``."""
-        dt = _finite_scalar(dt_s, "dt_s")
+    def moved(self, dt_s: float | Sequence[float] | np.ndarray) -> ObstacleSet:
+        """The set ``dt_s`` seconds later (one time for all, or one per obstacle): centres,
+        prism vertices and finite z bounds advanced by each obstacle's velocity times its
+        ``dt_s``."""
+        if np.ndim(dt_s) == 0:
+            dt = np.full(len(self), _finite_scalar(dt_s, "dt_s"))
+        else:
+            dt = np.asarray(dt_s, dtype=np.float64)
+            if dt.shape != (len(self),) or not np.isfinite(dt).all():
+                raise ValueError(
+                    f"dt_s must be finite, one per obstacle ({len(self)}), got {dt_s!r}"
+                )
         rows = self.rows.copy()
         vertices = self.vertices.copy()
-        velocity = rows[:, COL_VX : COL_VZ + 1]
-        rows[:, COL_CX : COL_CZ + 1] += velocity * dt
+        step = rows[:, COL_VX : COL_VZ + 1] * dt[:, None]
+        rows[:, COL_CX : COL_CZ + 1] += step
         # +-inf stays +-inf (the velocity is finite).
-        rows[:, COL_ZMIN] += velocity[:, 2] * dt
-        rows[:, COL_ZMAX] += velocity[:, 2] * dt
-        for row in rows[rows[:, COL_KIND] == KIND_PRISM]:
-            start, count = int(row[COL_VSTART]), int(row[COL_VCOUNT])
-            vertices[start : start + count] += row[COL_VX : COL_VY + 1] * dt
+        rows[:, COL_ZMIN] += step[:, 2]
+        rows[:, COL_ZMAX] += step[:, 2]
+        for k in np.flatnonzero(rows[:, COL_KIND] == KIND_PRISM):
+            start, count = int(rows[k, COL_VSTART]), int(rows[k, COL_VCOUNT])
+            vertices[start : start + count] += step[k, 0:2]
         return ObstacleSet(_readonly(rows), _readonly(vertices))
+
+    @property
+    def moving(self) -> bool:
+        """Whether any obstacle has a non-zero velocity."""
+        return bool(np.any(self.rows[:, COL_VX : COL_VZ + 1] != 0.0))
 
 
 # --------------------------------------------------------------------------------------------

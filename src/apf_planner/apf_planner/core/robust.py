@@ -318,10 +318,12 @@ class RobustPlanner:
         """Forget the goal (the next command starts afresh)."""
         self.state[:] = np.nan
 
-    def command(self, params: ApfParams, t_s: float, p: np.ndarray, goal: np.ndarray,
-                obstacles: ObstacleSet) -> np.ndarray:
-        """The setpoint (3,) m/s; inputs validated by the caller (finite ``p``/``goal``)."""
-        out: np.ndarray = robust_command(params.as_array(), self.state, self.path, float(t_s),
+    def command(self, params: ApfParams | np.ndarray, t_s: float, p: np.ndarray,
+                goal: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
+        """The setpoint (3,) m/s at time ``t_s`` (s); ``params`` as :class:`ApfParams` or its
+        packed array. Inputs validated by the caller (finite ``p``/``goal``)."""
+        prm = params.as_array() if isinstance(params, ApfParams) else params
+        out: np.ndarray = robust_command(prm, self.state, self.path, float(t_s),
                                          np.asarray(p, dtype=np.float64),
                                          np.asarray(goal, dtype=np.float64),
                                          obstacles.rows, obstacles.vertices)
