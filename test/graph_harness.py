@@ -20,18 +20,18 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 from apf_msgs_py.flight_monitor import FlightMonitor
-from apf_msgs_py.launching import Graph
+from apf_msgs_py.launching import DomainLease, Graph
 
-# Domain ids 100..199 for tests; the process id spreads parallel runs apart.
-_DOMAINS = itertools.count((os.getpid() * 7) % 60)
-DOMAIN_BASE = 100
-DOMAIN_SPAN = 100
+# Domain ids 100..199 for tests, leased so that parallel runs on this machine never share one;
+# the process id spreads the starting point.
+TEST_DOMAINS = tuple(range(100, 200))
+_NEXT = itertools.count((os.getpid() * 7) % len(TEST_DOMAINS))
 CONNECT_TIMEOUT_S = 30.0
 
 
-def next_domain_id() -> int:
-    """A domain id for the next harness of this test run."""
-    return DOMAIN_BASE + next(_DOMAINS) % DOMAIN_SPAN
+def lease_domain() -> DomainLease:
+    """A domain id of its own for the next harness (released by :meth:`GraphHarness.close`)."""
+    return DomainLease(TEST_DOMAINS, start=next(_NEXT))
 
 
 class GraphHarness:
@@ -39,7 +39,8 @@ class GraphHarness:
 
     def __init__(self, log_dir: Path, sim: dict | None = None, planner: dict | None = None,
                  controller: dict | None = None) -> None:
-        self.domain_id = next_domain_id()
+        self.lease = lease_domain()
+        self.domain_id = self.lease.domain_id
         self.graph = Graph(self.domain_id, {'lockstep': True, **(sim or {})}, planner or {},
                            controller or {}, log_dir=log_dir)
         self.context = Context()
@@ -96,3 +97,4 @@ class GraphHarness:
             self.executor.shutdown()
             self.probe.destroy_node()
             rclpy.try_shutdown(context=self.context)
+            self.lease.release()

@@ -208,3 +208,37 @@ def test_method_set_at_run_time_changes_behaviour(harnesses):
                'New APF to reach the goal')
     assert reached(h)
     assert h.probe.status.method == 'new'
+
+
+CROSSING_SCENARIO = """
+name: crossing_box
+description: a box crossing the straight path at 0.3 m/s (robust graph test)
+altitude_m: 2.0
+method: robust
+time_limit_s: 60
+obstacles:
+  - {type: box, center: [5.0, -1.5, 2.0], size: [1.0, 1.0, 4.0], velocity: [0.0, 0.3, 0.0]}
+tests:
+  - {id: 1, start: [0, 0], goal: [10, 0]}
+"""
+# Whenever the goal is sent in the first 4 simulated seconds, the box stands on the straight
+# path when the vehicle gets there (in-process New APF then collides, robust goes around).
+CROSSING_BUDGET_S = 30.0
+
+
+def test_robust_avoids_a_moving_obstacle_through_the_graph(harnesses, tmp_path):
+    world = tmp_path / 'crossing.yaml'
+    world.write_text(CROSSING_SCENARIO)
+    h = harnesses(sim={'scenario': str(world), 'obstacle_rate_hz': 10.0},
+                  planner={'method': 'robust'})
+    goal = np.array([10.0, 0.0, 2.0])
+    assert h.probe.t_s < 4.0, 'the graph took too long to connect for this scene'
+    h.probe.send_goal(goal)
+    t0 = h.probe.t_s
+    h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > CROSSING_BUDGET_S, WALL_LIMIT_S,
+               'the goal past the moving box')
+    assert reached(h), (h.probe.state, h.probe.t_s, t0, h.probe.position)
+    assert h.probe.min_clearance_m >= 0.58, f'{h.probe.min_clearance_m:.3f} m from the box'
+    # It had to go around: the straight line would have met the box.
+    assert np.max(np.abs(h.probe.trajectory()[:, 2])) > 1.0
+    assert 'COLLISION' not in h.log('quad_sim')

@@ -842,3 +842,19 @@ def test_registry_resets_velocity_when_the_shape_changes():
     reg.apply(_moving_array(1.1, 0.08))
     reg.apply(_moving_array(1.2, 0.16, radius_m=0.7))
     assert not reg.obstacle_set().moving
+
+
+def test_domain_leases_are_exclusive():
+    from apf_msgs_py.launching import DomainLease
+
+    ids = (230, 231)
+    a = DomainLease(ids)
+    b = DomainLease(ids)
+    assert {a.domain_id, b.domain_id} == set(ids)
+    with pytest.raises(RuntimeError, match='leased'):
+        DomainLease(ids)
+    a.release()
+    c = DomainLease(ids)
+    assert c.domain_id == a.domain_id
+    b.release()
+    c.release()

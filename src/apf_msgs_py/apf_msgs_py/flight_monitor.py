@@ -127,7 +127,7 @@ class FlightMonitor(Node):
         self.samples.append((t, *p, *v))
         if len(self.samples) > MAX_SAMPLES:
             self.samples = self.samples[::2]
-        obs = self.obstacles.obstacle_set()
+        obs = self.obstacles.obstacle_set_at(t)  # moving obstacles where they are now
         self.min_clearance_m = min(self.min_clearance_m,
                                    float(min_clearance(obs.rows, obs.vertices, p)))
         if self.goal is not None:

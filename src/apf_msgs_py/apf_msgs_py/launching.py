@@ -11,10 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+import fcntl
 import os
 from pathlib import Path
 import signal
 import subprocess
+import tempfile
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
@@ -45,6 +47,51 @@ def ros_environment(domain_id: int, base: Mapping[str, str] | None = None) -> di
     env.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', str(fastdds_profile()))
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'apf_ros_domains'
+"""One lock file per leased ROS domain id (see :class:`DomainLease`)."""
+
+
+class DomainLease:
+    """Exclusive use of one ROS domain id on this machine, among every process that leases
+    through this class (the topic tests, the graph benchmarks, the experiments' ROS backend),
+    so parallel runs never share a domain: with ``LOCALHOST`` discovery two graphs on one
+    domain hear each other's odometry.
+
+    The lease is an ``flock`` on ``DOMAIN_LOCK_DIR/<id>.lock``; the kernel drops it when the
+    holder exits, however it exits, so a crashed run leaves no stale lease behind.
+    """
+
+    def __init__(self, ids: Sequence[int], start: int = 0) -> None:
+        """Lease the first free id of ``ids``, trying them from position ``start`` on.
+
+        Raises:
+            RuntimeError: every id is leased.
+        """
+        if not ids:
+            raise ValueError('DomainLease needs at least one domain id')
+        DOMAIN_LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        self._fd: int | None = None
+        for k in range(len(ids)):
+            domain_id = ids[(start + k) % len(ids)]
+            fd = os.open(DOMAIN_LOCK_DIR / f'{domain_id}.lock', os.O_CREAT | os.O_RDWR, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                continue
+            self._fd = fd
+            self.domain_id = int(domain_id)
+            return
+        raise RuntimeError(f'every ROS domain id in {list(ids)[0]}..{list(ids)[-1]} is leased by '
+                           'another run on this machine')
+
+    def release(self) -> None:
+        """Give the id back (idempotent)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
 
 def param_arg(name: str, value: object) -> str:
@@ -106,6 +153,12 @@ class NodeProcess:
         if self.process is None:
             return None
         self.signal(signal.SIGINT)
+        return self.wait(grace_s)
+
+    def wait(self, grace_s: float = STOP_GRACE_S) -> int | None:
+        """Wait up to ``grace_s`` for the process to end, then SIGKILL; return the exit code."""
+        if self.process is None:
+            return None
         try:
             return self.process.wait(timeout=grace_s)
         except subprocess.TimeoutExpired:
@@ -154,7 +207,8 @@ class Graph:
                 if p.process is not None and p.returncode is not None}
 
     def stop(self) -> dict[str, int | None]:
-        """Stop every node (SIGINT to all first, so they shut down in parallel)."""
+        """Stop every node: one SIGINT to each first, so they shut down in parallel, then wait
+        (a second SIGINT would interrupt a node's own clean-up)."""
         for p in self.nodes.values():
             p.signal(signal.SIGINT)
-        return {n: p.stop() for n, p in self.nodes.items()}
+        return {n: p.wait() for n, p in self.nodes.items()}

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Mapping
 import dataclasses
 import math
+import signal
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
@@ -109,7 +110,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
     """Spin one node the Jazzy way: clean exit on Ctrl-C (SIGINT) and on SIGTERM.
 
     ``rclpy.init`` installs handlers for both signals; they shut the context down, which ends
-    ``spin`` with ``ExternalShutdownException`` (SIGTERM) or ``KeyboardInterrupt`` (SIGINT).
+    ``spin`` with ``ExternalShutdownException`` (SIGTERM) or ``KeyboardInterrupt`` (SIGINT). A
+    message being taken at that instant can fail inside rclpy with a ``RuntimeError``; once the
+    context is shut down that is the shutdown, not a fault. Further signals are ignored while the
+    node cleans up, so a second Ctrl-C cannot leave it half destroyed.
     """
     rclpy.init(args=args)
     node = None
@@ -118,7 +122,12 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise
     finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

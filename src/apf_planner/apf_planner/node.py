@@ -146,10 +146,12 @@ class ApfPlannerNode(Node):
         self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
+        count = len(self._obstacles)
         before = self._obstacles.version
         for rejection in self._obstacles.apply(msg):
             self.get_logger().error(str(rejection))
-        if self._obstacles.version != before:
+        # Moving obstacles change the set at every update: say only what changes the count.
+        if self._obstacles.version != before and (len(self._obstacles) != count or before == 0):
             self.get_logger().info(f'{len(self._obstacles)} obstacles')
 
     def _on_odom(self, msg: Odometry) -> None:
