@@ -21,6 +21,8 @@ at run time, and a value the core refuses is refused with its reason.
 
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
@@ -41,10 +43,10 @@ from apf_msgs_py.runtime import (
     set_result,
 )
 from apf_planner.core import fields
-from apf_planner.core.obstacles import min_clearance
+from apf_planner.core.obstacles import ObstacleSet, cylinder, min_clearance
 from apf_planner.core.params import ApfParams
 from apf_planner.core.progress import FlightState, ProgressRule, ReachMonitor
-from apf_planner.core.robust import RobustPlanner
+from apf_planner.core.robust import RobustPlanner, plan_escape
 
 APF_RANGES = {
     'attractive_gain_1_s': FloatRange(0.0, 100.0, 'k_a, attraction gain, 1/s'),
@@ -113,6 +115,7 @@ class ApfPlannerNode(Node):
         self._next_plan_s = -np.inf
         self._last_odom_error = ''
 
+        self._warm_up()
         self._cmd_pub = self.create_publisher(TwistStamped, names.CMD_VEL, qos.COMMAND)
         self._status_pub = self.create_publisher(DiagnosticArray, names.PLANNER_STATUS,
                                                  qos.STATUS)
@@ -124,6 +127,23 @@ class ApfPlannerNode(Node):
         self.get_logger().info(
             f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '
             f'on {self.resolve_topic_name(names.GOAL_POSE)}')
+
+    def _warm_up(self) -> None:
+        """Compile (or load from Numba's cache) every kernel the planner calls, escape search
+        included, before the first odometry: a real-time flight must not wait seconds for the
+        first setpoint or the first escape."""
+        start = time.perf_counter()  # wall time: the node's clock may be sim time, not running yet
+        obs = ObstacleSet.of([cylinder((0.0, 0.0), 0.5)])
+        p, goal = np.array([-2.0, 0.0, 2.0]), np.array([2.0, 0.0, 2.0])
+        fields.command(int(fields.Method.NEW), self._apf_array, p, goal, obs.rows, obs.vertices)
+        fields.velocity_terms(int(fields.Method.NEW), self._apf_array, p, goal, obs.rows,
+                              obs.vertices)
+        min_clearance(obs.rows, obs.vertices, p)
+        planner = RobustPlanner()
+        planner.command(self._apf_array, 0.0, p, goal, obs)
+        plan_escape(self._apf_array, planner.state, planner.path, p, goal, obs.rows,
+                    obs.vertices)
+        self.get_logger().debug(f'kernels ready in {time.perf_counter() - start:.2f} s')
 
     # --- inputs ------------------------------------------------------------------------------
 

@@ -87,10 +87,20 @@ class QuadControllerNode(Node):
         self._last_t_s: float | None = None
         self._last_error = ''
 
+        self._warm_up()
         self._rotor_pub = self.create_publisher(JointState, names.CMD_ROTOR_SPEEDS, qos.COMMAND)
         self.create_subscription(TwistStamped, names.CMD_VEL, self._on_cmd_vel, qos.COMMAND)
         self.create_subscription(Odometry, names.ODOM, self._on_odom, qos.STATE)
         self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s')
+
+    def _warm_up(self) -> None:
+        """Compile (or load from Numba's cache) the kernels before the first odometry, so the
+        first rotor command in real time is not seconds late."""
+        state = np.zeros(16)
+        state[12:16] = 1.0
+        braking_point(self._gains_array, state)
+        hold_position_setpoint(self._gains_array, state, np.zeros(3))
+        control(self._gains_array, self._vehicle_array, state, np.zeros(3), 0.0, 0.0, 0.004)
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         try:
