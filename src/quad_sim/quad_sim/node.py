@@ -84,8 +84,12 @@ class QuadSimNode(Node):
         self._lockstep = bool(self.declare_parameter('lockstep', False).value)
         self._resend_s = float(self.declare_parameter('lockstep_resend_s', 0.05).value)
         obstacle_rate_hz = float(self.declare_parameter('obstacle_rate_hz', 10.0).value)
+        clock_rate_hz = float(self.declare_parameter('clock_rate_hz', 100.0).value)
         motor_tau = float(self.declare_parameter('motor_time_constant_s', 0.0).value)
         self._check_ranges(odom_rate_hz, rtf, obstacle_rate_hz)
+        if not (math.isfinite(clock_rate_hz) and 1.0 <= clock_rate_hz <= odom_rate_hz):
+            raise ValueError(f'clock_rate_hz must lie in [1, odom_rate_hz={odom_rate_hz:g}], got '
+                             f'{clock_rate_hz!r}')
 
         self._scenario = resolve_scenario(scenario_name)
         test = self._pick_test(test_id)
@@ -106,6 +110,9 @@ class QuadSimNode(Node):
         self._moving = bool(len(self._obstacles0)) and bool(
             np.any(self._obstacles0.rows[:, COL_VX:COL_VZ + 1] != 0.0))
         self._obstacle_every = max(1, round(1.0 / (obstacle_rate_hz * self._period_s)))
+        # /clock at a lower rate than odometry: every subscriber wakes for each message, and
+        # the nodes time everything they do by odometry stamps, not by their clock.
+        self._clock_every = max(1, round(odom_rate_hz / clock_rate_hz))
         self._collided = False
         self._last_error = ''
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -236,7 +243,8 @@ class QuadSimNode(Node):
 
     def _publish_state(self) -> None:
         stamp = conv.s_to_stamp(self.t_s)
-        self._clock_pub.publish(ClockMsg(clock=stamp))
+        if (self._t_ns // self._step_ns) % self._clock_every == 0:
+            self._clock_pub.publish(ClockMsg(clock=stamp))
         conv.odometry_from_state(self._state, stamp, self._odom_msg)
         self._last_publish_wall_ns = self._wall.now().nanoseconds
         self._odom_pub.publish(self._odom_msg)
