@@ -15,6 +15,7 @@ A scenario file is YAML in ENU metres (world frame ``odom``)::
     tests:
       - {id: 1, start: [0, 8], goal: [2, -2], paper_reached: true}
       - {id: 2, start: [-8, 8, 2.0], goal: [2, -2, 3.0]}
+    tags: {category: gap, density: 0.031}   # optional: what generated the world
 
 Every obstacle may carry ``velocity: [vx, vy, vz]`` (m/s, constant; default static). Box ``size``
 holds full edge lengths (m), box ``yaw`` is in radians. A 2-D ``start``/``goal`` flies at
@@ -22,13 +23,17 @@ holds full edge lengths (m), box ``yaw`` is in radians. A 2-D ``start``/``goal``
 names the file, the path into the document and the reason, e.g.
 ``table_i.yaml: obstacles[1].radius: must be finite and >= 0``.
 
+``tags`` (optional) is a flat mapping of names to strings, numbers or booleans that the planner
+ignores: the random world generator (:mod:`quad_sim.core.worlds`) records a world's seed, index,
+category, density and whether it has moving obstacles there, so results can be grouped by them.
+
 This module is part of the ``quad_sim`` core: it never imports rclpy.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 from pathlib import Path
 import re
@@ -60,7 +65,7 @@ PAPER_TABLES: tuple[str, ...] = (
 """Built-in scenarios reproducing Tables I-VIII of the paper, in order."""
 
 _TOP_REQUIRED = ('name', 'altitude_m', 'method', 'time_limit_s', 'obstacles', 'tests')
-_TOP_OPTIONAL = ('description',)
+_TOP_OPTIONAL = ('description', 'tags')
 _TEST_REQUIRED = ('id', 'start', 'goal')
 _TEST_OPTIONAL = ('paper_reached',)
 # Obstacle fields per type: (required, optional); 'type' and 'velocity' are common to all.
@@ -105,6 +110,7 @@ class Scenario:
             filled in; read-only mappings), kept so a node can republish them as markers.
         tests: The start/goal tests in file order.
         source: The file the scenario was read from, or None.
+        tags: Free labels from the file's ``tags`` (read-only; empty when it has none).
     """
 
     name: str
@@ -116,6 +122,8 @@ class Scenario:
     obstacle_specs: tuple[Mapping[str, Any], ...]
     tests: tuple[ScenarioTest, ...]
     source: Path | None = None
+    tags: Mapping[str, str | int | float | bool] = field(
+        default_factory=lambda: MappingProxyType({}))
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
@@ -240,6 +248,8 @@ def parse_scenario(mapping: Any, source: str | Path = '<string>') -> Scenario:
         seen_ids[test.id] = i
         tests.append(test)
 
+    tags = _parse_tags(chk, doc.get('tags', {}))
+
     return Scenario(
         name=name,
         description=description,
@@ -250,7 +260,25 @@ def parse_scenario(mapping: Any, source: str | Path = '<string>') -> Scenario:
         obstacle_specs=specs,
         tests=tuple(tests),
         source=source if isinstance(source, Path) else None,
+        tags=tags,
     )
+
+
+def _parse_tags(chk: _Checker, raw: Any) -> Mapping[str, str | int | float | bool]:
+    if not isinstance(raw, Mapping):
+        raise chk.fail('tags', f'must be a mapping, got {type(raw).__name__}')
+    tags: dict[str, str | int | float | bool] = {}
+    for key, value in raw.items():
+        if not isinstance(key, str) or not _NAME_RE.match(key):
+            raise chk.fail('tags', f'tag names must be words, got {key!r}')
+        if isinstance(value, (bool, int, str)):
+            tags[key] = value
+        elif isinstance(value, float):
+            tags[key] = chk.number(value, _join('tags', key))
+        else:
+            raise chk.fail(_join('tags', key),
+                           f'must be a string, number or boolean, got {type(value).__name__}')
+    return MappingProxyType(tags)
 
 
 def _parse_obstacle(chk: _Checker, entry: Any, path: str) -> Mapping[str, Any]:
@@ -436,7 +464,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         if test.paper_reached is not None:
             entry['paper_reached'] = test.paper_reached
         tests.append(entry)
-    return {
+    doc: dict[str, Any] = {
         'name': scenario.name,
         'description': scenario.description,
         'altitude_m': scenario.altitude_m,
@@ -445,6 +473,9 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         'obstacles': obstacles,
         'tests': tests,
     }
+    if scenario.tags:
+        doc['tags'] = dict(scenario.tags)
+    return doc
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:
