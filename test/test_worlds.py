@@ -1,0 +1,265 @@
+"""The random world generator: determinism, the validity rules, the categories and their traps."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from apf_planner.core.obstacles import (
+    COL_VX,
+    COL_VZ,
+    ObstacleSet,
+    box,
+    min_clearance,
+    surface_distances,
+)
+from apf_planner.core.params import ApfParams
+from quad_sim.core.params import QuadrotorParams
+from quad_sim.core.scenario import parse_scenario, scenario_to_yaml
+from quad_sim.core.worlds import (
+    CATEGORIES,
+    WorldParams,
+    free_path,
+    occupancy,
+    random_suite,
+    random_world,
+    world_problem,
+    world_rng,
+)
+
+SEED = 1
+BATCH = 60
+PARAMS = WorldParams()
+APF = ApfParams()
+VEHICLE_RADIUS_M = QuadrotorParams().vehicle_radius_m
+PATH_SAMPLE_M = 0.05
+SPEED_RANGE_M_S = (0.3, 0.8)
+CROSS_WINDOW_S = (3.0, 8.0)
+GOAL_NEAR_M = (0.85, 1.2)
+# The validity rules of the issue (not read from WorldParams, so a changed default fails here).
+START_CLEARANCE_M = 1.0
+GOAL_CLEARANCE_M = 0.8
+MIN_START_GOAL_M = 8.0
+Z_RANGE_M = (1.0, 4.0)
+HALF_WIDTH_M = 10.0
+
+
+@pytest.fixture(scope='module')
+def batch():
+    """Worlds 0..BATCH-1 of SEED (generated once for the module)."""
+    return random_suite(SEED, BATCH)
+
+
+def _by_category(worlds, category):
+    return [w for w in worlds if w.tags['category'] == category]
+
+
+def _clearance(obstacles, p):
+    return float(min_clearance(obstacles.rows, obstacles.vertices, np.asarray(p, float)))
+
+
+def _segment(test, samples=401):
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    return test.start[None, :] * (1.0 - s) + test.goal[None, :] * s
+
+
+def _static(obstacles):
+    keep = ~np.any(obstacles.rows[:, COL_VX:COL_VZ + 1] != 0.0, axis=1)
+    return ObstacleSet(obstacles.rows[keep].copy(), obstacles.vertices.copy())
+
+
+# --- determinism ------------------------------------------------------------------------------
+
+def test_same_seed_same_worlds_and_world_k_independent_of_count(batch):
+    longer = [scenario_to_yaml(w) for w in batch]
+    assert [scenario_to_yaml(w) for w in random_suite(SEED, 3)] == longer[:3]
+    assert scenario_to_yaml(random_world(SEED, 7)) == longer[7]
+    assert scenario_to_yaml(random_world(SEED + 1, 0)) != longer[0]
+
+
+def test_world_stream_is_the_spawned_child_of_the_seed():
+    children = np.random.SeedSequence(SEED).spawn(7)
+    expected = np.random.default_rng(children[6]).random(4)
+    np.testing.assert_array_equal(world_rng(SEED, 6).random(4), expected)
+
+
+@pytest.mark.parametrize('seed, index', [(-1, 0), (1, -2), (1.5, 0), (True, 0)])
+def test_bad_seed_or_index_is_refused(seed, index):
+    with pytest.raises(ValueError):
+        random_world(seed, index)
+
+
+def test_yaml_round_trip_keeps_obstacles_and_tags(batch):
+    for world in batch[:12]:
+        again = parse_scenario(yaml.safe_load(scenario_to_yaml(world)))
+        np.testing.assert_array_equal(again.obstacles.rows, world.obstacles.rows)
+        np.testing.assert_array_equal(again.obstacles.vertices, world.obstacles.vertices)
+        np.testing.assert_array_equal(again.tests[0].start, world.tests[0].start)
+        np.testing.assert_array_equal(again.tests[0].goal, world.tests[0].goal)
+        assert dict(again.tags) == dict(world.tags)
+
+
+@pytest.mark.parametrize('tags, reason', [
+    ([1, 2], 'must be a mapping'),
+    ({'category': [1]}, 'tags.category: must be a string, number or boolean'),
+    ({'bad name': 1}, 'tag names must be words'),
+    ({'density': math.nan}, 'tags.density: must be finite'),
+])
+def test_bad_tags_are_refused(tags, reason):
+    doc = yaml.safe_load(scenario_to_yaml(random_world(SEED, 0)))
+    doc['tags'] = tags
+    with pytest.raises(ValueError, match=reason):
+        parse_scenario(doc, source='w.yaml')
+
+
+# --- validity ---------------------------------------------------------------------------------
+
+def test_every_world_satisfies_the_rules(batch):
+    for world in batch:
+        (test,) = world.tests
+        where = world.name
+        assert test.id == 1, where
+        assert np.linalg.norm(test.goal - test.start) >= MIN_START_GOAL_M, where
+        for p in (test.start, test.goal):
+            assert np.all(np.abs(p[:2]) <= HALF_WIDTH_M), where
+            assert Z_RANGE_M[0] <= p[2] <= Z_RANGE_M[1], where
+        assert _clearance(world.obstacles, test.start) >= START_CLEARANCE_M, where
+        assert _clearance(world.obstacles, test.goal) >= GOAL_CLEARANCE_M, where
+        assert world.time_limit_s == PARAMS.time_limit_s
+
+
+def test_every_world_has_a_free_path_that_really_keeps_clear(batch):
+    for world in batch:
+        (test,) = world.tests
+        static = _static(world.obstacles)
+        path = free_path(static, test.start, test.goal)
+        assert len(path) >= 2, world.name
+        np.testing.assert_array_equal(path[0], test.start)
+        np.testing.assert_array_equal(path[-1], test.goal)
+        # Independently of the grid: sample the polyline, exact distances.
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            steps = max(1, int(np.linalg.norm(b - a) / PATH_SAMPLE_M))
+            for s in np.linspace(0.0, 1.0, steps + 1):
+                p = a + s * (b - a)
+                assert _clearance(static, p) > VEHICLE_RADIUS_M, (world.name, p)
+
+
+def test_free_path_check_rejects_a_goal_shut_in_a_box():
+    goal = np.array([5.0, 0.0, 2.0])
+    start = np.array([-5.0, 0.0, 2.0])
+    half, wall = 1.5, 0.2  # inner half size and wall thickness, m
+    walls = []
+    for axis in range(3):
+        for side in (-1.0, 1.0):
+            centre = goal.copy()
+            centre[axis] += side * (half + 0.5 * wall)
+            size = np.full(3, 2.0 * (half + wall))
+            size[axis] = wall
+            walls.append({'type': 'box', 'center': centre.tolist(), 'size': size.tolist(),
+                          'yaw': 0.0})
+    problem = world_problem(walls, start, goal)
+    assert problem is not None and 'no collision-free path' in problem
+    # Take the wall facing the start away: the same check finds the way in.
+    assert world_problem(walls[1:], start, goal) is None
+    closed = ObstacleSet.of([box(w['center'], w['size']) for w in walls])
+    assert len(free_path(closed, start, goal)) == 0
+
+
+def test_clearance_rules_are_enforced():
+    start, goal = np.array([-5.0, 0.0, 2.0]), np.array([5.0, 0.0, 2.0])
+    pole = {'type': 'cylinder', 'radius': 0.5}
+    near_start = [dict(pole, center=[-5.0, 1.4])]   # 0.9 m from the start
+    near_goal = [dict(pole, center=[5.0, 1.25])]    # 0.75 m from the goal
+    assert 'start clearance' in world_problem(near_start, start, goal)
+    assert 'goal clearance' in world_problem(near_goal, start, goal)
+    assert 'start-goal distance' in world_problem([], start, start + [7.0, 0.0, 0.0])
+    runs_over_goal = [dict(pole, center=[5.0, 5.0], velocity=[0.0, -0.5, 0.0])]
+    assert 'moving obstacle' in world_problem(runs_over_goal, start, goal)
+
+
+# --- categories -------------------------------------------------------------------------------
+
+def test_every_category_appears_and_tags_are_consistent(batch):
+    assert {w.tags['category'] for w in batch} == set(CATEGORIES)
+    for world in batch:
+        tags = world.tags
+        assert (tags['generator'], tags['seed']) == ('random', SEED)
+        assert world.name.endswith(f'{tags["index"]:04d}')
+        moving = bool(np.any(world.obstacles.rows[:, COL_VX:COL_VZ + 1] != 0.0))
+        assert tags['moving'] == moving == (tags['category'] == 'crossing'), world.name
+        assert tags['density'] == pytest.approx(occupancy(world.obstacles), abs=1e-5)
+
+
+def test_clutter_densities_sweep_a_range(batch):
+    densities = [w.tags['density'] for w in _by_category(batch, 'clutter')]
+    assert min(densities) < 0.04 and max(densities) > 0.08
+
+
+def test_crossing_obstacles_move_across_the_line_and_never_start_on_start_or_goal(batch):
+    crossing = _by_category(batch, 'crossing')
+    assert crossing
+    for world in crossing:
+        (test,) = world.tests
+        rows = world.obstacles.rows
+        velocity = rows[:, COL_VX:COL_VZ + 1]
+        movers = np.flatnonzero(np.any(velocity != 0.0, axis=1))
+        assert len(movers) >= 1
+        speed = np.linalg.norm(velocity[movers], axis=1)
+        assert np.all((speed >= SPEED_RANGE_M_S[0]) & (speed <= SPEED_RANGE_M_S[1]))
+        assert np.all(velocity[movers, 2] == 0.0)
+        segment = _segment(test)
+        for t in np.arange(0.0, world.time_limit_s, 0.5):
+            moved = world.obstacles.moved(t)
+            assert _clearance(moved, test.goal) >= GOAL_CLEARANCE_M, (world.name, t)
+        assert _clearance(world.obstacles, test.start) >= START_CLEARANCE_M
+        # Each mover sits on the start-goal segment at some time of the crossing window.
+        for i in movers:
+            only = ObstacleSet(rows[[i]].copy(), world.obstacles.vertices.copy())
+            hit = False
+            for t in np.arange(CROSS_WINDOW_S[0] - 0.5, CROSS_WINDOW_S[1] + 0.5, 0.1):
+                moved = only.moved(t)
+                dist = [surface_distances(moved.rows, moved.vertices, p)[0][0] for p in segment]
+                if min(dist) < 0.0:
+                    hit = True
+                    break
+            assert hit, (world.name, i)
+
+
+def _mirror(test, p):
+    u = (test.goal[:2] - test.start[:2]) / np.linalg.norm(test.goal[:2] - test.start[:2])
+    reflect = 2.0 * np.outer(u, u) - np.eye(2)
+    q = p.copy()
+    q[:2] = test.start[:2] + reflect @ (p[:2] - test.start[:2])
+    return q
+
+
+def test_symmetric_worlds_are_mirror_symmetric_and_block_the_line(batch):
+    symmetric = _by_category(batch, 'symmetric')
+    assert symmetric
+    rng = np.random.default_rng(0)
+    for world in symmetric:
+        (test,) = world.tests
+        obs = world.obstacles
+        for p in rng.uniform([-10.0, -10.0, 0.0], [10.0, 10.0, 6.0], (40, 3)):
+            assert _clearance(obs, p) == pytest.approx(_clearance(obs, _mirror(test, p)),
+                                                       abs=1e-9)
+        assert min(_clearance(obs, p) for p in _segment(test)) < 0.0, world.name
+
+
+def test_u_walls_block_the_line_and_goal_near_worlds_have_a_close_obstacle(batch):
+    for world in _by_category(batch, 'u_wall'):
+        (test,) = world.tests
+        assert min(_clearance(world.obstacles, p) for p in _segment(test)) < 0.0, world.name
+    goal_near = _by_category(batch, 'goal_near')
+    assert goal_near
+    for world in goal_near:
+        c = _clearance(world.obstacles, world.tests[0].goal)
+        assert GOAL_NEAR_M[0] - 1e-3 <= c <= GOAL_NEAR_M[1] + 1e-3, world.name
+
+
+def test_gap_worlds_record_the_gap_width(batch):
+    gaps = _by_category(batch, 'gap')
+    assert gaps
+    widths = [w.tags['gap_m'] for w in gaps]
+    assert all(0.6 <= g <= 3.2 for g in widths)
