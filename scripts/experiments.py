@@ -1,10 +1,18 @@
 #!/usr/bin/env python3
-"""Fly the paper's experiments (Tables I-VIII) or scenario files and compare with the paper.
+"""Fly the paper's experiments (Tables I-VIII), random worlds or scenario files.
 
 Every test of every scenario is flown once, in-process (the numba closed loop of
 ``quad_sim.core.runner``, on all cores) or through the three-node ROS graph (``scripts/launch.py``
 per flight, at most ``--jobs`` graphs at a time on distinct domain ids). The results go to a JSON
 file, a Markdown report that sets them against the paper's "reach goal" column, and figures.
+
+``--suite random --seed S --count N`` flies worlds 0 .. N-1 of the seeded generator
+(``quad_sim.core.worlds``: clutter, symmetric starts, gaps, U-walls, goals near obstacles and
+obstacles crossing the path, each with a collision-free path checked when it is generated), each
+with the generated scenario's method (``robust``) unless ``--method`` says otherwise. Its report
+groups the runs by world category and lists every failure; its figures are top views of failed
+flights. ``scripts/benchmark_report.py`` flies every method on both suites for
+``docs/benchmark.md``.
 
 Examples::
 
@@ -14,6 +22,8 @@ Examples::
     scripts/ros_env.sh python scripts/experiments.py --suite paper --backend ros \\
         --json out/paper-ros.json
     python scripts/experiments.py --scenario my_world.yaml --method new --json out/mine.json
+    python scripts/experiments.py --suite random --seed 1 --count 1000 --method new \
+        --json out/random-new.json --markdown out/random-new.md
 
 The JSON holds one model's runs::
 
@@ -26,6 +36,15 @@ The JSON holds one model's runs::
 ``outcome`` is a ``quad_sim.core.runner.Outcome`` value (REACHED, STUCK, COLLIDED, TIMEOUT), or
 ERROR when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a world
 without obstacles (where it is infinite), and ``final_distance_m`` only after an ERROR.
+
+The random suite adds ``"seed": int, "count": int`` after ``runs`` at the top level, and to each
+run, after the keys above, the world's tags and what the flight left behind::
+
+    "index": int, "category": str, "density": float, "moving": bool,
+    "escape_plans": int or null, "final_position": [x, y, z] or null
+
+(``density`` is the fraction of the world volume inside obstacles; ``escape_plans`` counts the
+robust method's grid searches, 0 for the other methods, null when the ROS graph does not say).
 
 Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run, 2 on
 a usage or scenario error.
@@ -168,6 +187,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         args.suite = 'paper'
     if args.suite != 'random' and (args.seed is not None or args.count is not None):
         parser.error('--seed and --count go with --suite random')
+    if args.suite == 'random':
+        if args.seed is None or args.count is None:
+            parser.error('--suite random needs --seed S and --count N')
+        if args.seed < 0:
+            parser.error(f'--seed must be >= 0, got {args.seed}')
+        if args.count < 1:
+            parser.error(f'--count must be >= 1, got {args.count}')
     if not 1 <= args.jobs <= 4:
         parser.error(f'--jobs must lie in [1, 4], got {args.jobs}')
     if args.backend == 'ros' and args.model != '6dof':
@@ -214,9 +240,8 @@ def load_rows(args: argparse.Namespace) -> tuple[str, list[Any], list[Row]]:
     from quad_sim.core.scenario import load_scenario, paper_suite
 
     if args.suite == 'random':
-        raise UsageError('--suite random is not implemented yet (a later issue adds the random '
-                         'world generator); use --suite paper or --scenario FILE')
-    if args.suite == 'paper':
+        suite, scenarios = 'random', generate_worlds(args.seed, args.count)
+    elif args.suite == 'paper':
         suite, scenarios = 'paper', paper_suite()
     else:
         suite, scenarios = 'custom', []
@@ -227,6 +252,37 @@ def load_rows(args: argparse.Namespace) -> tuple[str, list[Any], list[Row]]:
                 raise UsageError(str(exc)) from exc
     rows = [Row(s, t, args.method or s.method) for s in scenarios for t in s.tests]
     return suite, scenarios, rows
+
+
+def generate_worlds(seed: int, count: int) -> list[Any]:
+    """Worlds ``0 .. count - 1`` of the random generator, with a progress bar."""
+    from quad_sim.core.worlds import random_world
+
+    bar = ProgressBar(count, 'random worlds ')
+    worlds = []
+    for k in range(count):
+        worlds.append(random_world(seed, k))
+        bar.advance(1, worlds[-1].tags['category'])
+    bar.close()
+    return worlds
+
+
+def write_world_files(scenarios: Sequence[Any], folder: Path) -> list[Any]:
+    """Each scenario as ``folder/<name>.yaml``, read back (so each has a ``source`` file)."""
+    from quad_sim.core.scenario import load_scenario, scenario_to_yaml
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for scenario in scenarios:
+        path = folder / f'{scenario.name}.yaml'
+        path.write_text(scenario_to_yaml(scenario), encoding='utf-8')
+        out.append(load_scenario(path))
+    return out
+
+
+def is_random_world(scenario: Any) -> bool:
+    """Whether ``scenario`` came from the random world generator (its tags say so)."""
+    return scenario.tags.get('generator') == 'random'
 
 
 # --------------------------------------------------------------------------------------------
@@ -289,9 +345,11 @@ def _finite_or_none(value: float | None) -> float | None:
 
 def run_record(row: Row, *, reached: bool, outcome: str, time_to_goal_s: float | None,
                final_distance_m: float | None, path_length_m: float, min_clearance_m: float,
-               collided: bool) -> dict[str, Any]:
-    """One entry of the JSON ``runs`` list (the schema of the module docstring, in its order)."""
-    return {
+               collided: bool, escape_plans: int | None = None,
+               final_position: Sequence[float] | None = None) -> dict[str, Any]:
+    """One entry of the JSON ``runs`` list (the schema of the module docstring, in its order);
+    a random world's run also gets its tags, ``escape_plans`` and ``final_position``."""
+    record = {
         'scenario': row.scenario.name,
         'test': int(row.test.id),
         'method': row.method,
@@ -306,6 +364,18 @@ def run_record(row: Row, *, reached: bool, outcome: str, time_to_goal_s: float |
         'min_clearance_m': _finite_or_none(min_clearance_m),
         'collided': bool(collided),
     }
+    if is_random_world(row.scenario):
+        tags = row.scenario.tags
+        record.update({
+            'index': int(tags['index']),
+            'category': str(tags['category']),
+            'density': float(tags['density']),
+            'moving': bool(tags['moving']),
+            'escape_plans': None if escape_plans is None else int(escape_plans),
+            'final_position': None if final_position is None else [float(v)
+                                                                   for v in final_position],
+        })
+    return record
 
 
 @dataclass
@@ -324,16 +394,17 @@ class ModelRun:
 # --------------------------------------------------------------------------------------------
 
 
-def run_inprocess(rows: Sequence[Row], model: str) -> ModelRun:
-    """All rows with ``fly_batch`` (numba ``prange`` over the flights, all cores), in chunks so the
-    progress bar moves."""
+def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> ModelRun:
+    """All rows with ``fly_batch`` (numba ``prange`` over the flights, all cores), in chunks of
+    ``chunk`` flights (default 4 per thread) so the progress bar moves. Larger chunks balance
+    the threads better when flight lengths differ (``prange`` splits a chunk evenly by count)."""
     import numba
 
     from apf_planner.core.fields import Method
     from quad_sim.core.runner import FlightSetup, Model, fly_batch
 
     setup = FlightSetup(model=Model(model), record_every_s=0.0)
-    chunk = 4 * numba.get_num_threads()
+    chunk = chunk or 4 * numba.get_num_threads()
     bar = ProgressBar(len(rows), f'in-process {model:5s}')
     runs: list[dict[str, Any]] = []
     finals: list[np.ndarray | None] = []
@@ -349,7 +420,8 @@ def run_inprocess(rows: Sequence[Row], model: str) -> ModelRun:
                 row, reached=res.reached, outcome=res.outcome.value,
                 time_to_goal_s=res.time_to_goal_s, final_distance_m=res.final_distance_m,
                 path_length_m=res.path_length_m, min_clearance_m=res.min_clearance_m,
-                collided=res.collided))
+                collided=res.collided, escape_plans=res.escape_plans,
+                final_position=res.final_position))
             finals.append(res.final_position)
         bar.advance(len(part), f'{part[-1].scenario.name}')
     return ModelRun('inprocess', model, runs, bar.close(), finals)
@@ -460,6 +532,7 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path) -> tuple[ModelRun, l
             time_to_goal_s=summary['time_to_goal_s'],
             final_distance_m=summary['final_distance_m'], path_length_m=summary['path_length_m'],
             min_clearance_m=summary['min_clearance_m'], collided=summary['collided'],
+            escape_plans=summary.get('escape_plans'), final_position=final,
         ), None if final is None else np.asarray(final, dtype=np.float64)
 
     with ThreadPoolExecutor(max_workers=jobs) as pool:
@@ -881,6 +954,10 @@ def make_plots(out_dir: Path, suite: str, scenarios: Sequence[Any], rows: Sequen
                runs_6dof: Sequence[dict[str, Any]] | None) -> list[Path]:
     """Every figure; returns the files written."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    if suite == 'random':
+        if runs_6dof is None:
+            runs_6dof = run_inprocess(rows, '6dof').runs
+        return plot_random_failures(out_dir, rows, runs_6dof, '6dof')
     trajs = trajectories(rows)
     if runs_6dof is None:  # the trajectories are 6-DOF; label them with their own outcomes
         runs_6dof = run_inprocess(rows, '6dof').runs
@@ -1123,18 +1200,359 @@ def _comparison(rows: Sequence[Row], ours: ModelRun, compare: dict[str, Any]) ->
 
 
 # --------------------------------------------------------------------------------------------
+# Random worlds: figures and report
+# --------------------------------------------------------------------------------------------
+
+MODEL_TITLES = {'6dof': '6-DOF', 'point': 'point'}
+MAX_FAILURE_FIGURES = 12
+"""Top views of failed flights that ``--plots`` writes for the random suite, at most."""
+MOVER_COLOUR = '#e07b00'
+VIEW_MARGIN_M = 2.5
+VIEW_MIN_M = 10.0
+"""m: a top view shows start, goal and path with this margin, and at least this wide."""
+APPROACH_WINDOW_S = 1.0
+"""s: how far back from the closest approach its approach speed is looked for."""
+LOW_TOP_M = 3.0
+"""m: obstacles whose top is below this are drawn lighter (a vehicle may pass over them)."""
+
+
+def recorded_flight(row: Row, model: str) -> Any:
+    """The flight of ``row`` with its trajectory (``quad_sim.core.runner.FlightResult``)."""
+    from apf_planner.core.fields import Method
+    from quad_sim.core.runner import FlightSetup, Model, fly
+
+    setup = FlightSetup(method=Method.parse(row.method), model=Model(model),
+                        time_limit_s=row.scenario.time_limit_s, record_every_s=0.02)
+    return fly(row.test.start, row.test.goal, row.scenario.obstacles, setup)
+
+
+@dataclass(frozen=True)
+class Approach:
+    """Where a recorded flight came closest to an obstacle."""
+
+    t_s: float
+    position: np.ndarray
+    clearance_m: float
+    obstacle: int
+    moving: bool
+    speed_m_s: float
+    """Vehicle speed there, m/s."""
+    closing_m_s: float
+    """Fastest the vehicle and that obstacle closed on each other in the ``APPROACH_WINDOW_S``
+    before, m/s (the speed it came in at)."""
+
+
+def closest_approach(obstacles: Any, traj: np.ndarray) -> Approach | None:
+    """The sample of ``traj`` (K, 7) closest to any obstacle surface (obstacles moved to each
+    sample's time); None without samples or obstacles."""
+    from apf_planner.core.obstacles import COL_VX, COL_VZ, obstacle_distance, surface_distances
+
+    if len(traj) == 0 or len(obstacles) == 0:
+        return None
+    best: tuple[float, int, int, np.ndarray] | None = None
+    for k, sample in enumerate(traj):
+        moved = obstacles.moved(float(sample[0]))
+        dist, normal = surface_distances(moved.rows, moved.vertices, sample[1:4].copy())
+        i = int(np.argmin(dist))
+        if best is None or dist[i] < best[0]:
+            best = (float(dist[i]), k, i, normal[i].copy())
+    assert best is not None
+    clearance_m, k, i, _ = best
+    velocity = obstacles.rows[i, COL_VX:COL_VZ + 1]
+    closing = 0.0
+    for j in range(k, -1, -1):
+        if traj[k, 0] - traj[j, 0] > APPROACH_WINDOW_S:
+            break
+        moved = obstacles.moved(float(traj[j, 0]))
+        _, nx, ny, nz = obstacle_distance(moved.rows, moved.vertices, i, *traj[j, 1:4])
+        closing = max(closing, -float(np.dot(traj[j, 4:7] - velocity, (nx, ny, nz))))
+    return Approach(t_s=float(traj[k, 0]), position=traj[k, 1:4].copy(), clearance_m=clearance_m,
+                    obstacle=i, moving=bool(np.any(velocity != 0.0)),
+                    speed_m_s=float(np.linalg.norm(traj[k, 4:7])), closing_m_s=closing)
+
+
+def draw_world(ax, obstacles, t_s: float = 0.0) -> None:  # noqa: ANN001
+    """Top view of ``obstacles`` at time ``t_s``: footprints (spheres as their equator), dark if
+    they reach above ``LOW_TOP_M``, moving ones in orange with their start outline (dashed),
+    their track and their velocity."""
+    from matplotlib.patches import Circle, Polygon
+
+    from apf_planner.core.obstacles import (
+        COL_CX,
+        COL_CY,
+        COL_CZ,
+        COL_HX,
+        COL_HY,
+        COL_HZ,
+        COL_KIND,
+        COL_RADIUS,
+        COL_VCOUNT,
+        COL_VSTART,
+        COL_VX,
+        COL_VY,
+        COL_YAW,
+        COL_ZMAX,
+        KIND_BOX,
+        KIND_PRISM,
+        KIND_SPHERE,
+    )
+
+    def outline(row: np.ndarray, offset: np.ndarray, **kw: Any) -> Any:
+        kind = int(row[COL_KIND])
+        if kind == KIND_BOX:
+            c, s = math.cos(row[COL_YAW]), math.sin(row[COL_YAW])
+            hx, hy = row[COL_HX], row[COL_HY]
+            corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+            pts = corners @ np.array([[c, s], [-s, c]]) + row[COL_CX:COL_CY + 1] + offset
+            return Polygon(pts, closed=True, **kw)
+        if kind == KIND_PRISM:
+            a, n = int(row[COL_VSTART]), int(row[COL_VCOUNT])
+            return Polygon(obstacles.vertices[a:a + n] + offset, closed=True, **kw)
+        centre = row[COL_CX:COL_CY + 1] + offset
+        return Circle(tuple(centre), max(float(row[COL_RADIUS]), 0.05), **kw)
+
+    for row in obstacles.rows:
+        kind = int(row[COL_KIND])
+        velocity = row[COL_VX:COL_VY + 1]
+        moving = bool(np.any(velocity != 0.0))
+        if kind == KIND_SPHERE:
+            top = row[COL_CZ] + row[COL_RADIUS]
+        elif kind == KIND_BOX:
+            top = row[COL_CZ] + row[COL_HZ]
+        else:
+            top = row[COL_ZMAX]
+        face = MOVER_COLOUR if moving else ('0.3' if top >= LOW_TOP_M else '0.65')
+        if kind == KIND_SPHERE and not moving:
+            face = '#5b8fc9'
+        ax.add_patch(outline(row, velocity * t_s, fc=face, ec='k', lw=0.6, alpha=0.85,
+                             zorder=2))
+        if moving:
+            ax.add_patch(outline(row, np.zeros(2), fill=False, ec=MOVER_COLOUR, ls='--', lw=1.0,
+                                 zorder=2))
+            c0 = row[COL_CX:COL_CY + 1]
+            track = np.array([c0 - 30.0 * velocity, c0 + 30.0 * velocity])
+            ax.plot(track[:, 0], track[:, 1], ls=':', color=MOVER_COLOUR, lw=0.8, zorder=1)
+            ax.annotate('', xy=tuple(c0 + 2.0 * velocity), xytext=tuple(c0),
+                        arrowprops={'arrowstyle': '->', 'color': MOVER_COLOUR, 'lw': 1.5},
+                        zorder=3)
+
+
+def plot_flight(row: Row, model: str, path: Path, title: str | None = None,
+                result: Any = None) -> Any:
+    """Top view of a random-world flight (``result``, or flown again with its trajectory) and
+    its clearance and distance to the goal over time; returns the ``FlightResult``."""
+    from quad_sim.core.params import QuadrotorParams
+
+    plt = _pyplot()
+    res = result if result is not None else recorded_flight(row, model)
+    traj = res.trajectory
+    radius = QuadrotorParams().vehicle_radius_m
+    approach = closest_approach(row.scenario.obstacles, traj)
+    fig, (ax, ax_t) = plt.subplots(1, 2, figsize=(13.0, 6.0),
+                                   gridspec_kw={'width_ratios': [1.35, 1.0]})
+    draw_world(ax, row.scenario.obstacles, approach.t_s if approach and approach.moving else 0.0)
+    start, goal = row.test.start, row.test.goal
+    ax.plot([start[0], goal[0]], [start[1], goal[1]], ls=':', color='0.5', lw=1.0)
+    if len(traj):
+        ax.plot(traj[:, 1], traj[:, 2], color='#1f5fd0', lw=1.8, zorder=4, label='path')
+        ax.plot(traj[-1, 1], traj[-1, 2], 'X', color='#1f5fd0', mec='k', ms=11, zorder=6,
+                label=f'end ({res.outcome.value.lower()})')
+    ax.plot(*start[:2], 'o', color='#2ca02c', mec='k', ms=10, zorder=6, label='start')
+    ax.plot(*goal[:2], '*', color='gold', mec='k', ms=18, zorder=6, label='goal')
+    if approach is not None:
+        hit = approach.clearance_m < radius
+        ax.add_patch(_pyplot().Circle(tuple(approach.position[:2]), radius, fill=False,
+                                      ec='r' if hit else '0.4', lw=1.6, zorder=5,
+                                      label=f'vehicle radius at closest approach '
+                                            f'({approach.clearance_m:.2f} m, '
+                                            f't = {approach.t_s:.1f} s)'))
+    # Zoom on start, goal and path (a square view, at least VIEW_MIN_M wide).
+    points = np.vstack([start[:2], goal[:2], traj[:, 1:3]]) if len(traj) else \
+        np.vstack([start[:2], goal[:2]])
+    lo, hi = points.min(axis=0) - VIEW_MARGIN_M, points.max(axis=0) + VIEW_MARGIN_M
+    centre, half = 0.5 * (lo + hi), max(0.5 * float(np.max(hi - lo)), 0.5 * VIEW_MIN_M)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_aspect('equal')
+    ax.grid(True, alpha=0.3)
+    ax.set_xlabel('x (m, east)')
+    ax.set_ylabel('y (m, north)')
+    ax.legend(loc='upper center', bbox_to_anchor=(0.5, -0.09), ncol=3, fontsize=8,
+              framealpha=0.9)
+    tags = row.scenario.tags
+    ax.set_title(title or f'{row.scenario.name} ({tags.get("category", "-")}): '
+                 f'{METHOD_TITLES.get(row.method, row.method)}, {MODEL_TITLES[model]}',
+                 fontsize=10)
+    if len(traj):
+        from apf_planner.core.obstacles import min_clearance
+
+        clear = [min_clearance(*_moved_arrays(row.scenario.obstacles, s[0]), s[1:4].copy())
+                 for s in traj]
+        dist = np.linalg.norm(traj[:, 1:4] - goal[None, :], axis=1)
+        ax_t.plot(traj[:, 0], clear, color='k', lw=1.4, label='clearance (m)')
+        ax_t.plot(traj[:, 0], dist, color='#1f5fd0', lw=1.4, label='distance to goal (m)')
+        ax_t.plot(traj[:, 0], traj[:, 3], color='#2ca02c', lw=1.0, ls='--', label='altitude (m)')
+        ax_t.axhline(radius, color='r', lw=1.0, ls=':', label=f'vehicle radius {radius:.2f} m')
+        ax_t.set_ylim(0.0, max(4.0, min(12.0, float(np.max(dist)) * 1.05)))
+    ax_t.set_xlabel('t (s)')
+    ax_t.grid(True, alpha=0.3)
+    ax_t.legend(loc='upper right', fontsize=8)
+    ax_t.set_title(f'{res.outcome.value}: final distance {res.final_distance_m:.2f} m, min '
+                   f'clearance {res.min_clearance_m:.2f} m, escape plans {res.escape_plans}',
+                   fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return res
+
+
+def _moved_arrays(obstacles: Any, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    moved = obstacles.moved(float(t_s))
+    return moved.rows, moved.vertices
+
+
+def plot_random_failures(out_dir: Path, rows: Sequence[Row], runs: Sequence[dict[str, Any]],
+                         model: str) -> list[Path]:
+    """Top views of the first ``MAX_FAILURE_FIGURES`` failed flights of ``model``."""
+    from quad_sim.core.benchmark import succeeded
+
+    written = []
+    failed = [k for k, run in enumerate(runs) if not succeeded(run)]
+    for k in failed[:MAX_FAILURE_FIGURES]:
+        path = out_dir / f'{rows[k].scenario.name}_{rows[k].method}_{model}.png'
+        plot_flight(rows[k], model, path)
+        written.append(path)
+    return written
+
+
+def _pct(part: int, whole: int) -> str:
+    return '-' if whole == 0 else f'{100.0 * part / whole:.1f} %'
+
+
+def _num(value: float, fmt: str = '.1f') -> str:
+    return '-' if not math.isfinite(value) else format(value, fmt)
+
+
+SUMMARY_HEADER = ('flights | success | collisions | median t goal (s) | median path / straight '
+                  '| stuck | timeout')
+
+
+def summary_cells(runs: Sequence[dict[str, Any]]) -> str:
+    """The cells of ``SUMMARY_HEADER`` for ``runs`` (Markdown, no outer pipes)."""
+    from quad_sim.core.benchmark import summarize
+
+    s = summarize(runs)
+    return (f'{s.flights} | {_pct(s.successes, s.flights)} | {_pct(s.collisions, s.flights)} | '
+            f'{_num(s.median_time_to_goal_s)} | {_num(s.median_path_ratio, ".2f")} | '
+            f'{s.outcomes.get("STUCK", 0)} | {s.outcomes.get("TIMEOUT", 0)}')
+
+
+def failure_line(run: dict[str, Any], model: str) -> str:
+    """One Markdown list item naming a failed random-world flight and what it left behind."""
+    from quad_sim.core.benchmark import failure_kind
+
+    final = run.get('final_position')
+    where = '' if final is None else f', ended at {_xyz(final)}'
+    plans = run.get('escape_plans')
+    return (f'- world **{run["index"]}** (`{run["scenario"]}`, {run["category"]}'
+            f'{", moving" if run["moving"] else ""}), {run["method"]}, {MODEL_TITLES[model]}: '
+            f'{run["outcome"]} ({failure_kind(run)}), final distance '
+            f'{_num(run["final_distance_m"] or math.nan, ".2f")} m, min clearance '
+            f'{_num(run["min_clearance_m"] or math.nan, ".2f")} m'
+            f'{"" if plans is None else f", {plans} escape plan(s)"}{where}')
+
+
+def _xyz(p: Sequence[float]) -> str:
+    return f'({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})'
+
+
+def write_random_markdown(path: Path, *, rows: Sequence[Row], model_runs: Sequence[ModelRun],
+                          figures: Sequence[Path], total_wall_s: float, command: str, seed: int,
+                          count: int) -> None:
+    """The random-suite report: figures per model, per category, the moving-obstacle worlds and
+    every failed flight."""
+    from quad_sim.core.benchmark import succeeded
+    from quad_sim.core.worlds import CATEGORIES
+
+    methods = sorted({r.method for r in rows})
+    lines = [
+        f'# Random worlds: seed {seed}, {count} worlds',
+        '',
+        f'Generated by `scripts/experiments.py`; do not edit by hand. Command: `{command}`. '
+        f'Method(s): {", ".join(methods)}; backend `{model_runs[0].backend}`. Whole run '
+        f'{total_wall_s:.1f} s wall on {os.cpu_count() or 1} core(s).',
+        '',
+        'A flight succeeds when it reaches the goal (within 0.1 m at under 0.1 m/s for 1 s, '
+        'within the time limit) and its clearance never falls below the vehicle radius; it '
+        'collides when the clearance does. Median time to goal and path length over the '
+        'straight start-goal distance are over the successful flights.',
+        '',
+        '## Summary',
+        '',
+        f'| model | method | {SUMMARY_HEADER} | flight wall time |',
+        '|---|---|' + '---|' * (SUMMARY_HEADER.count('|') + 1) + '---|',
+    ]
+    for mr in model_runs:
+        for method in methods:
+            runs = [r for r in mr.runs if r['method'] == method]
+            lines.append(f'| {MODEL_TITLES[mr.model]} | {method} | {summary_cells(runs)} | '
+                         f'{mr.wall_s:.1f} s |')
+    for mr in model_runs:
+        lines += ['', f'## By category ({MODEL_TITLES[mr.model]})', '',
+                  f'| category | method | {SUMMARY_HEADER} |',
+                  '|---|---|' + '---|' * (SUMMARY_HEADER.count('|') + 1)]
+        for category in CATEGORIES:
+            for method in methods:
+                runs = [r for r in mr.runs if r['category'] == category and r['method'] == method]
+                if runs:
+                    lines.append(f'| {category} | {method} | {summary_cells(runs)} |')
+        for method in methods:
+            runs = [r for r in mr.runs if r['moving'] and r['method'] == method]
+            if runs:
+                lines.append(f'| *moving obstacles* | {method} | {summary_cells(runs)} |')
+    lines += ['', '## Failed flights', '']
+    any_failure = False
+    for mr in model_runs:
+        for run in mr.runs:
+            if not succeeded(run):
+                any_failure = True
+                lines.append(failure_line(run, mr.model))
+    if not any_failure:
+        lines.append('None.')
+    if figures:
+        lines += ['', '## Figures', '']
+        for fig in figures:
+            lines += [f'![{fig.stem}]({os.path.relpath(fig, path.parent)})', '']
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text('\n'.join(lines).rstrip() + '\n', encoding='utf-8')
+
+
+# --------------------------------------------------------------------------------------------
 # Main
 # --------------------------------------------------------------------------------------------
 
 
-def write_json(path: Path, suite: str, run: ModelRun) -> None:
-    doc = {'suite': suite, 'backend': run.backend, 'model': run.model, 'runs': run.runs}
+def write_json(path: Path, suite: str, run: ModelRun, seed: int | None = None,
+               count: int | None = None) -> None:
+    doc: dict[str, Any] = {'suite': suite, 'backend': run.backend, 'model': run.model,
+                           'runs': run.runs}
+    if suite == 'random':
+        doc.update(seed=seed, count=count)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1, allow_nan=False) + '\n', encoding='utf-8')
 
 
 def _summary_line(run: ModelRun, write: Callable[[str], None]) -> None:
+    from quad_sim.core.benchmark import succeeded
+
     known = [r for r in run.runs if r['paper_reached'] is not None]
+    if not known:
+        ok = sum(succeeded(r) for r in run.runs)
+        coll = sum(r['collided'] for r in run.runs)
+        write(f'{run.backend} {run.model}: {len(run.runs)} flights in {run.wall_s:.1f} s wall, '
+              f'{ok} succeeded, {coll} collided')
+        return
     agree = sum(r['reached'] == r['paper_reached'] for r in known)
     coll = sum(r['collided'] for r in run.runs)
     write(f'{run.backend} {run.model}: {len(run.runs)} flights in {run.wall_s:.1f} s wall, '
@@ -1170,6 +1588,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     else:
         keep = args.ros_out is not None
         out_root = args.ros_out or Path(tempfile.mkdtemp(prefix='apf_experiments_ros_'))
+        if suite == 'random':  # the simulator reads its world from a file
+            scenarios = write_world_files(scenarios, out_root / 'worlds')
+            rows = [Row(s, t, args.method or s.method) for s in scenarios for t in s.tests]
         run, problems = run_ros(rows, args.jobs, out_root)
         model_runs.append(run)
         _summary_line(run, say)
@@ -1181,14 +1602,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif not keep:
             shutil.rmtree(out_root, ignore_errors=True)
     if args.json is not None:
-        write_json(args.json, suite, model_runs[0])
+        write_json(args.json, suite, model_runs[0], args.seed, args.count)
         say(f'wrote {args.json}')
     figures: list[Path] = []
     if args.plots is not None:
         six = next((mr.runs for mr in model_runs if mr.model == '6dof'), None)
         figures = make_plots(args.plots, suite, scenarios, rows, six)
         say(f'wrote {len(figures)} figures to {args.plots}')
-    if args.markdown is not None:
+    if args.markdown is not None and suite == 'random':
+        write_random_markdown(args.markdown, rows=rows, model_runs=model_runs, figures=figures,
+                              total_wall_s=time.monotonic() - t0, command=command_line(argv),
+                              seed=args.seed, count=args.count)
+        say(f'wrote {args.markdown}')
+    elif args.markdown is not None:
         write_markdown(args.markdown, suite=suite, rows=rows, model_runs=model_runs,
                        figures=figures, total_wall_s=time.monotonic() - t0,
                        command=command_line(argv), compare=compare)

@@ -117,10 +117,49 @@ def test_bad_arguments_exit_2(tmp_path: Path, args: tuple[str, ...]) -> None:
     assert 'error' in proc.stderr
 
 
-def test_random_suite_not_implemented_yet(tmp_path: Path) -> None:
-    proc = run('--suite', 'random', '--seed', '1', '--count', '5', cwd=tmp_path)
+RANDOM_KEYS = {
+    'index': int, 'category': str, 'density': float, 'moving': bool,
+    'escape_plans': int, 'final_position': list,
+}
+
+
+def test_random_suite_json_schema(tmp_path: Path) -> None:
+    out = tmp_path / 'random.json'
+    report = tmp_path / 'random.md'
+    proc = run('--suite', 'random', '--seed', '1', '--count', '6', '--json', str(out),
+               '--markdown', str(report), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(out.read_text())
+    assert list(doc) == ['suite', 'backend', 'model', 'runs', 'seed', 'count']
+    assert (doc['suite'], doc['backend'], doc['model']) == ('random', 'inprocess', '6dof')
+    assert (doc['seed'], doc['count']) == (1, 6)
+    assert [r['index'] for r in doc['runs']] == list(range(6))
+    for r in doc['runs']:
+        assert list(r) == list(RUN_KEYS) + list(RANDOM_KEYS)
+        for key, kind in {**RUN_KEYS, **RANDOM_KEYS}.items():
+            assert isinstance(r[key], kind), (key, r[key])
+        assert r['scenario'] == f'random_1_{r["index"]:04d}'
+        assert r['method'] == 'robust'  # the generated scenarios' own method
+        assert r['paper_reached'] is None and r['test'] == 1
+        assert r['outcome'] in OUTCOMES
+        assert 0.0 <= r['density'] < 1.0 and len(r['final_position']) == 3
+    text = report.read_text()
+    assert text.startswith('# Random worlds: seed 1, 6 worlds')
+    assert '| 6-DOF | robust | 6 |' in text
+    assert 'inprocess 6dof: 6 flights' in proc.stderr
+
+
+@pytest.mark.parametrize('args, reason', [
+    (('--suite', 'random', '--count', '5'), 'needs --seed'),
+    (('--suite', 'random', '--seed', '1'), 'needs --seed'),
+    (('--suite', 'random', '--seed', '-1', '--count', '5'), '--seed must be >= 0'),
+    (('--suite', 'random', '--seed', '1', '--count', '0'), '--count must be >= 1'),
+])
+def test_random_suite_needs_seed_and_count(tmp_path: Path, args: tuple[str, ...],
+                                           reason: str) -> None:
+    proc = run(*args, cwd=tmp_path)
     assert proc.returncode == 2
-    assert 'not implemented yet' in proc.stderr
+    assert reason in proc.stderr
 
 
 def test_missing_file_is_refused(tmp_path: Path) -> None:
