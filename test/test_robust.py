@@ -164,6 +164,17 @@ def test_filter_accounts_for_obstacle_velocity() -> None:
     assert _filtered(p, (0.0, 0.0, 0.0), coming)[0] == pytest.approx(1.0 - limit)
 
 
+def test_filter_limits_every_wall_of_a_concave_prism() -> None:
+    # Inside a U open toward -x, nearer to a side wall (y = +1) than to the bottom (x = 3):
+    # the closest point alone would leave the approach to the bottom unlimited.
+    u = ObstacleSet.of([prism([(0, 1), (3, 1), (3, -1.6), (0, -1.6), (0, -2), (3.4, -2),
+                               (3.4, 1.4), (0, 1.4)], 0.0, 4.0)])
+    p = (1.9, 0.2, 2.0)
+    out = _filtered(p, (2.0, 0.0, 0.0), u)
+    assert out[0] <= _closing_limit(3.0 - 1.9 - PRM.robust_safety_radius_m) + 1e-9
+    assert out[0] > 0.0
+
+
 def test_filter_never_speeds_up_toward_obstacles() -> None:
     rng = np.random.default_rng(7)
     obstacles = ObstacleSet.of([

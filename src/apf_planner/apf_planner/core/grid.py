@@ -8,9 +8,11 @@ so the cost grows with the obstacles' volume, not with the box.
 
 :func:`grid_path` runs A* over the 26-connected cells from a start to a goal:
 
-- a cell whose clearance is below ``hard_m`` is blocked (lower the threshold to the start's or the
-  goal's own clearance when either lies closer than that, so a vehicle already near a surface can
-  leave it and a goal near an obstacle stays reachable);
+- a cell whose clearance is below ``hard_m`` is blocked, except within ``RELAX_RADIUS_M`` of the
+  start, where a step may keep less if it loses no clearance (a vehicle near a surface climbs out
+  of the tight spot, and is not sent on through a gap narrower than the limit), and within
+  ``RELAX_RADIUS_M`` of the goal, where the limit drops to the goal's own clearance (a goal near an
+  obstacle stays reachable);
 - a step into a cell of clearance ``c`` costs its length times ``1 + weight * max(0, soft_m - c) /
   soft_m``, so among the free paths the search prefers those that keep away from surfaces;
 - the heuristic is the straight-line distance, admissible since every cost factor is >= 1.
@@ -49,6 +51,9 @@ from apf_planner.core.obstacles import (
     obstacle_distance,
 )
 
+RELAX_RADIUS_M = 1.5
+"""Within this distance (m) of the start or the goal a path may keep less than ``hard_m``, down to
+that point's own clearance (see the module docstring)."""
 MAX_CELLS = 1_500_000
 """Largest grid searched; :func:`fit_resolution` coarsens the cell size to stay under it."""
 
@@ -131,8 +136,12 @@ def _cell_of(p, origin, res, shape):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _astar(grid, start, goal, hard_m, soft_m, weight):  # type: ignore[no-untyped-def]
-    """Cell path (K, 3) int64 from ``start`` to ``goal`` cells; (0, 3) if none."""
+def _astar(grid, start, goal, hard_m, soft_m, weight, relax_start, relax_goal,
+           relax_cells):  # type: ignore[no-untyped-def]
+    """Cell path (K, 3) int64 from ``start`` to ``goal`` cells; (0, 3) if none. A cell below
+    ``hard_m`` is passable within ``relax_cells`` of the start if its clearance is at least
+    ``relax_start`` and no less than the cell the step comes from, and within ``relax_cells`` of
+    the goal if its clearance is at least ``relax_goal``."""
     nx, ny, nz = grid.shape
     n = nx * ny * nz
     cost = np.full(n, np.inf)
@@ -171,7 +180,15 @@ def _astar(grid, start, goal, hard_m, soft_m, weight):  # type: ignore[no-untype
                         continue
                     clear = grid[a, b, c]
                     if clear < hard_m and nxt != g:
-                        continue
+                        near_s = max(abs(a - start[0]), abs(b - start[1]),
+                                     abs(c - start[2])) <= relax_cells
+                        near_g = max(abs(a - goal[0]), abs(b - goal[1]),
+                                     abs(c - goal[2])) <= relax_cells
+                        # Near the start only a step that does not lose clearance: climbing out
+                        # of a tight spot, never through a gap narrower than the limit.
+                        climbing = near_s and clear >= max(relax_start, grid[ci, cj, ck])
+                        if not (climbing or (near_g and clear >= relax_goal)):
+                            continue
                     step = math.sqrt(di * di + dj * dj + dk * dk)
                     factor = 1.0
                     if clear < soft_m:
@@ -226,14 +243,11 @@ def grid_path(rows, vertices, start, goal, origin, res, shape, hard_m, soft_m,
     grid = clearance_grid(rows, vertices, origin, res, shape, soft_m)
     s = _cell_of(start, origin, res, shape)
     g = _cell_of(goal, origin, res, shape)
-    hard = hard_m
     c_start = grid[s[0], s[1], s[2]]
     c_goal = grid[g[0], g[1], g[2]]
-    if c_start < hard:
-        hard = c_start - 1e-9
-    if c_goal < hard:
-        hard = c_goal - 1e-9
-    cells = _astar(grid, s, g, hard, soft_m, weight)
+    relax_cells = int(math.ceil(RELAX_RADIUS_M / res))
+    cells = _astar(grid, s, g, hard_m, soft_m, weight, min(hard_m, c_start) - 1e-9,
+                   min(hard_m, c_goal) - 1e-9, relax_cells)
     k = cells.shape[0]
     if k == 0:
         return np.zeros((0, 3))

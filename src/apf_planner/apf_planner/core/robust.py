@@ -54,8 +54,22 @@ import numba
 import numpy as np
 
 from apf_planner.core.fields import _NEW, velocity
-from apf_planner.core.grid import MAX_CELLS, fit_resolution, grid_path
-from apf_planner.core.obstacles import COL_VX, COL_VY, COL_VZ, ObstacleSet, obstacle_distance
+from apf_planner.core.grid import MAX_CELLS, _segment_clear, fit_resolution, grid_path
+from apf_planner.core.obstacles import (
+    COL_KIND,
+    COL_VCOUNT,
+    COL_VSTART,
+    COL_VX,
+    COL_VY,
+    COL_VZ,
+    COL_ZMAX,
+    COL_ZMIN,
+    KIND_PRISM,
+    ObstacleSet,
+    _extruded,
+    min_clearance,
+    obstacle_distance,
+)
 from apf_planner.core.params import (
     P_BRAKE,
     P_GRID,
@@ -81,24 +95,33 @@ R_SEG = 4        # segment of the escape path the vehicle is on
 R_PLANS = 5      # escape plans made for this goal
 R_GX = 6         # goal this state belongs to (3 entries)
 R_STUCK = 9      # 1.0 on the planning step that found the flight stuck, else 0.0
-R_SIZE = 10
+R_SX = 10        # where the vehicle was when the goal came (3 entries)
+R_SIZE = 13
 
 MODE_FIELD = 0
 MODE_PATH = 1
 MAX_PATH = 1024
 """Most way points an escape path keeps (after the line-of-sight shortcut)."""
 
+HARD_EXTRA_M = 0.1
+"""The escape grid's hard limit lies this much (m) above the safety radius (see plan_escape)."""
 SOFT_EXTRA_M = 0.75
 """The escape grid prefers clearance up to the safety radius plus this (m)."""
 SOFT_WEIGHT = 2.0
 """Cost factor of the escape grid at the safety radius: a step costs up to 1 + this."""
 GOAL_MARGIN_M = 0.05
+SIGHT_SLACK_M = 0.001
+"""How much less than the safety radius the line to a sub-goal may keep (m)."""
+SIGHT_SPACING_M = 0.1
+"""Sample spacing of that line-of-sight check (m)."""
+SIGHT_STEP_M = 0.1
+"""Step (m) by which the sub-goal comes closer until the vehicle sees it."""
 """Margin under a near-goal obstacle's clearance at the goal that the filter keeps (m)."""
 
 
 @numba.njit(cache=True)
-def robust_reset(state, t_s, goal):  # type: ignore[no-untyped-def]
-    """Start a new goal (3,) at time ``t_s``."""
+def robust_reset(state, t_s, goal, p):  # type: ignore[no-untyped-def]
+    """Start a new goal (3,) at time ``t_s`` with the vehicle at ``p`` (3,)."""
     state[R_MODE] = MODE_FIELD
     state[R_BEST] = np.inf
     state[R_T_BEST] = t_s
@@ -109,6 +132,9 @@ def robust_reset(state, t_s, goal):  # type: ignore[no-untyped-def]
     state[R_GX + 1] = goal[1]
     state[R_GX + 2] = goal[2]
     state[R_STUCK] = 0.0
+    state[R_SX] = p[0]
+    state[R_SX + 1] = p[1]
+    state[R_SX + 2] = p[2]
 
 
 @numba.njit(cache=True)
@@ -134,10 +160,30 @@ def _segment_projection(path, k, p):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _sub_goal(prm, state, path, p):  # type: ignore[no-untyped-def]
-    """The sub-goal (3,) ``robust_lookahead_m`` ahead of the vehicle's projection on the escape
-    path, and the path length still ahead of the vehicle (m, its offset from the path
-    included). Moves the current segment forward (never back)."""
+def _point_at(path, k, s_target):  # type: ignore[no-untyped-def]
+    """The point of ``path`` at arc length ``s_target`` (m), searching from segment k on."""
+    n = path.shape[0]
+    target = np.empty(3)
+    j = k
+    while j < n - 2 and path[j + 1, 3] < s_target:
+        j += 1
+    span = path[j + 1, 3] - path[j, 3]
+    f = min(max((s_target - path[j, 3]) / span, 0.0), 1.0) if span > 0.0 else 1.0
+    for a in range(3):
+        target[a] = path[j, a] + f * (path[j + 1, a] - path[j, a])
+    return target
+
+
+@numba.njit(cache=True)
+def _sub_goal(prm, state, path, p, rows, vertices):  # type: ignore[no-untyped-def]
+    """The sub-goal (3,) up to ``robust_lookahead_m`` ahead of the vehicle's projection on the
+    escape path, and the path length still ahead of the vehicle (m, its offset from the path
+    included). Moves the current segment forward (never back).
+
+    The sub-goal is the farthest point within the look-ahead that the vehicle sees along a
+    straight line keeping the safety radius (or its own clearance, if less): a sub-goal chased
+    around a corner or over an obstacle's top would cut the corner into the obstacle, where the
+    safety filter stops the vehicle."""
     n = int(state[R_COUNT])
     k = int(state[R_SEG])
     t, off = _segment_projection(path, k, p)
@@ -151,37 +197,55 @@ def _sub_goal(prm, state, path, p):  # type: ignore[no-untyped-def]
     state[R_SEG] = k
     s = path[k, 3] + t * (path[k + 1, 3] - path[k, 3])
     total = path[n - 1, 3]
-    target = np.empty(3)
-    s_target = s + prm[P_LOOKAHEAD]
-    if s_target >= total:
-        target[:] = path[n - 1, 0:3]
-    else:
-        j = k
-        while path[j + 1, 3] < s_target:
-            j += 1
-        span = path[j + 1, 3] - path[j, 3]
-        f = (s_target - path[j, 3]) / span if span > 0.0 else 1.0
-        for a in range(3):
-            target[a] = path[j, a] + f * (path[j + 1, a] - path[j, a])
+    view = path[:n]
+    need = min(prm[P_SAFE], min_clearance(rows, vertices, p)) - SIGHT_SLACK_M
+    look = prm[P_LOOKAHEAD]
+    target = _point_at(view, k, min(s + look, total))
+    while look > SIGHT_STEP_M:
+        if _segment_clear(rows, vertices, p, target, SIGHT_SPACING_M, need):
+            break
+        look -= SIGHT_STEP_M
+        target = _point_at(view, k, min(s + look, total))
     return target, (total - s) + off
+
+
+@numba.njit(cache=True)
+def search_box(prm, p, goal, start, grow):  # type: ignore[no-untyped-def]
+    """The escape grid's box ``(lo (3,), hi (3,))`` (m): the bounds of the vehicle ``p``, the
+    ``goal`` and where the flight began (``start``), grown by ``grow`` horizontally and half of
+    it vertically, never below ``robust_min_altitude_m`` unless a point is."""
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        g = grow if a < 2 else 0.5 * grow
+        lo[a] = min(p[a], goal[a], start[a]) - g
+        hi[a] = max(p[a], goal[a], start[a]) + g
+    lo[2] = max(lo[2], min(prm[P_MIN_ALT], p[2], goal[2], start[2]))
+    return lo, hi
 
 
 @numba.njit(cache=True)
 def plan_escape(prm, state, path, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
     """Search an escape path from ``p`` to ``goal`` into ``path``; return its way point count
-    (0 when the grid holds no path; the state is then left in field mode)."""
-    margin = prm[P_GRID_MARGIN]
-    lo = np.empty(3)
-    hi = np.empty(3)
-    for a in range(3):
-        grow = margin if a < 2 else 0.5 * margin
-        lo[a] = min(p[a], goal[a]) - grow
-        hi[a] = max(p[a], goal[a]) + grow
-    lo[2] = max(lo[2], min(prm[P_MIN_ALT], p[2], goal[2]))
-    res, shape = fit_resolution(lo, hi, prm[P_GRID], MAX_CELLS)
+    (0 when the grid holds no path; the state is then left in field mode).
+
+    The path keeps ``HARD_EXTRA_M`` more than the safety radius at the grid's cell centres, so
+    the safety filter (which holds the vehicle at the safety radius) leaves room to pass between
+    them. The box always holds where the flight began, so a world that had a free path from
+    there still has one in the box wherever the vehicle has got to. If the search finds none, it
+    runs again at the bare safety radius, then in a box grown twice as much."""
     safe = prm[P_SAFE]
-    way = grid_path(rows, vertices, p, goal, lo, res, shape, safe, safe + SOFT_EXTRA_M,
-                    SOFT_WEIGHT)
+    start = state[R_SX:R_SX + 3].copy()
+    way = np.zeros((0, 3))
+    for attempt in range(3):
+        grow = prm[P_GRID_MARGIN] * (2.0 if attempt == 2 else 1.0)
+        hard = safe + HARD_EXTRA_M if attempt == 0 else safe
+        lo, hi = search_box(prm, p, goal, start, grow)
+        res, shape = fit_resolution(lo, hi, prm[P_GRID], MAX_CELLS)
+        way = grid_path(rows, vertices, p, goal, lo, res, shape, hard, safe + SOFT_EXTRA_M,
+                        SOFT_WEIGHT)
+        if way.shape[0] >= 2:
+            break
     n = min(way.shape[0], MAX_PATH)
     state[R_PLANS] += 1.0
     if n < 2:
@@ -204,9 +268,43 @@ def plan_escape(prm, state, path, p, goal, rows, vertices):  # type: ignore[no-u
 
 
 @numba.njit(cache=True)
+def _closing_limit(h, a, tau):  # type: ignore[no-untyped-def]
+    """Closing speed (m/s) from which the vehicle stops within ``h`` (m) with deceleration
+    ``a`` and lag ``tau``; negative (move away) when ``h < 0``."""
+    if h >= 0.0:
+        return a * (math.sqrt(tau * tau + 2.0 * h / a) - tau)
+    return h / max(tau, 0.1)
+
+
+@numba.njit(cache=True)
+def _edge_distance(vertices, k, k_next, px, py):  # type: ignore[no-untyped-def]
+    """Distance (m, >= 0) from (px, py) to polygon edge k -> k_next and the unit direction from
+    the edge's closest point to the point (the edge's outward normal when on it)."""
+    ax = vertices[k, 0]
+    ay = vertices[k, 1]
+    ex = vertices[k_next, 0] - ax
+    ey = vertices[k_next, 1] - ay
+    length2 = ex * ex + ey * ey
+    t = min(max(((px - ax) * ex + (py - ay) * ey) / length2, 0.0), 1.0)
+    dx = px - (ax + t * ex)
+    dy = py - (ay + t * ey)
+    d = math.sqrt(dx * dx + dy * dy)
+    if d == 0.0:
+        length = math.sqrt(length2)
+        return 0.0, ey / length, -ex / length
+    return d, dx / d, dy / d
+
+
+@numba.njit(cache=True)
 def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-def]
     """Limit ``v`` (3,) in place so the vehicle can brake before every obstacle's surface plus
-    the safety radius (see the module docstring); returns the number of active limits."""
+    the safety radius (see the module docstring); returns the number of active limits.
+
+    Convex obstacles give one limit, at their closest point. A prism's polygon may be concave
+    (an L, a U), where the closest point jumps from one wall to another as the vehicle moves, so
+    each of its walls (edge extruded over the prism's z range) gives a limit of its own: the
+    closest wall alone would let the vehicle close on the next one at full speed.
+    """
     n = rows.shape[0]
     if n == 0:
         return 0
@@ -214,27 +312,43 @@ def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-d
     a = prm[P_BRAKE]
     tau = prm[P_RESPONSE]
     v_max = prm[P_VMAX]
-    cons = np.empty((n, 4))
+    walls = 0
+    for i in range(n):
+        if int(rows[i, COL_KIND]) == KIND_PRISM:
+            walls += int(rows[i, COL_VCOUNT])
+    cons = np.empty((n + walls, 4))
     m = 0
     for i in range(n):
-        d, nx, ny, nz = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
         margin = safe
         dg, _, _, _ = obstacle_distance(rows, vertices, i, goal[0], goal[1], goal[2])
         if dg < safe + GOAL_MARGIN_M:
             margin = max(dg - GOAL_MARGIN_M, 0.0)
-        h = d - margin
-        if h >= 0.0:
-            u_max = a * (math.sqrt(tau * tau + 2.0 * h / a) - tau)
-        else:
-            u_max = h / max(tau, 0.1)
-        c = nx * rows[i, COL_VX] + ny * rows[i, COL_VY] + nz * rows[i, COL_VZ] - u_max
-        if c <= -v_max:
-            continue  # any command within v_max satisfies this limit
-        cons[m, 0] = nx
-        cons[m, 1] = ny
-        cons[m, 2] = nz
-        cons[m, 3] = c
-        m += 1
+        vx = rows[i, COL_VX]
+        vy = rows[i, COL_VY]
+        vz = rows[i, COL_VZ]
+        d, nx, ny, nz = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
+        c = nx * vx + ny * vy + nz * vz - _closing_limit(d - margin, a, tau)
+        if c > -v_max:  # else any command within v_max satisfies this limit
+            cons[m, 0] = nx
+            cons[m, 1] = ny
+            cons[m, 2] = nz
+            cons[m, 3] = c
+            m += 1
+        if int(rows[i, COL_KIND]) != KIND_PRISM:
+            continue
+        start = int(rows[i, COL_VSTART])
+        count = int(rows[i, COL_VCOUNT])
+        for k in range(count):
+            k_next = start + k + 1 if k + 1 < count else start
+            dr, ux, uy = _edge_distance(vertices, start + k, k_next, p[0], p[1])
+            dw, wx, wy, wz = _extruded(dr, ux, uy, p[2], rows[i, COL_ZMIN], rows[i, COL_ZMAX])
+            c = wx * vx + wy * vy + wz * vz - _closing_limit(dw - margin, a, tau)
+            if c > -v_max:
+                cons[m, 0] = wx
+                cons[m, 1] = wy
+                cons[m, 2] = wz
+                cons[m, 3] = c
+                m += 1
     if m == 0:
         return 0
     cap = v_max
@@ -267,11 +381,11 @@ def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ign
     ``goal`` (3,); updates ``state`` and ``path``. A new goal resets the state."""
     if (np.isnan(state[R_T_BEST]) or state[R_GX] != goal[0] or state[R_GX + 1] != goal[1]
             or state[R_GX + 2] != goal[2]):
-        robust_reset(state, t_s, goal)
+        robust_reset(state, t_s, goal, p)
     state[R_STUCK] = 0.0
     dist_goal = _norm(p[0] - goal[0], p[1] - goal[1], p[2] - goal[2])
     if state[R_MODE] == MODE_PATH:
-        target, measure = _sub_goal(prm, state, path, p)
+        target, measure = _sub_goal(prm, state, path, p, rows, vertices)
     else:
         target = goal.copy()
         measure = dist_goal
@@ -290,7 +404,7 @@ def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ign
         state[R_STUCK] = 1.0
         state[R_T_BEST] = t_s
         if plan_escape(prm, state, path, p, goal, rows, vertices) > 0:
-            target, measure = _sub_goal(prm, state, path, p)
+            target, measure = _sub_goal(prm, state, path, p, rows, vertices)
             state[R_BEST] = measure
             v = velocity(_NEW, prm, p, target, rows, vertices)
     speed = _norm(v[0], v[1], v[2])

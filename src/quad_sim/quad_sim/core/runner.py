@@ -168,7 +168,7 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     robust = method == _ROBUST
     rstate = np.empty(R_SIZE)
     rpath = np.empty((MAX_PATH if robust else 1, 4))
-    robust_reset(rstate, 0.0, goal)
+    robust_reset(rstate, 0.0, goal, state0[0:3])
     moving = False
     for i in range(rows.shape[0]):
         for k in range(COL_VX, COL_VZ + 1):

@@ -58,6 +58,7 @@ from apf_planner.core.obstacles import (
     surface_distances,
 )
 from apf_planner.core.params import ApfParams
+from apf_planner.core.robust import search_box
 from quad_sim.core.scenario import Scenario, parse_scenario
 
 CATEGORIES: tuple[str, ...] = ('clutter', 'symmetric', 'gap', 'u_wall', 'goal_near', 'crossing')
@@ -135,11 +136,7 @@ def escape_search_box(apf: ApfParams, start: np.ndarray,
     ``goal`` (the rule of :func:`apf_planner.core.robust.plan_escape`): their bounding box grown
     by ``robust_grid_margin_m`` horizontally and half of it vertically, no lower than
     ``robust_min_altitude_m`` (or the lower of the two points)."""
-    margin = apf.robust_grid_margin_m
-    grow = np.array([margin, margin, 0.5 * margin])
-    lo = np.minimum(start, goal) - grow
-    hi = np.maximum(start, goal) + grow
-    lo[2] = max(lo[2], min(apf.robust_min_altitude_m, start[2], goal[2]))
+    lo, hi = search_box(apf.as_array(), start, goal, start, apf.robust_grid_margin_m)
     return lo, hi
 
 
