@@ -1,0 +1,392 @@
+"""RViz-ready visualisation of a flight: the flown ``path`` and the ``planner_markers``.
+
+Pure builders (message <- core data) and the small buffer that decimates the path; no node and no
+clock here. Everything is in the world frame ``odom`` (ENU, m), so RViz or Foxglove with ``odom``
+as fixed frame needs no TF tree.
+
+``planner_markers`` (visualization_msgs/MarkerArray) starts with a DELETEALL, so obstacles that
+went away disappear, then holds, by namespace:
+
+- ``goal`` 0: SPHERE at the goal, diameter twice the goal tolerance (the sphere the vehicle has to
+  rest in to reach it);
+- ``influence`` i: closed LINE_STRIP around obstacle i at the vehicle's altitude, where the surface
+  distance equals the influence radius ``r_O`` (outside it the obstacle does not act);
+- ``attractive``, ``repulsive``, ``command`` 0: ARROW from the vehicle position ``p`` to
+  ``p + v`` for each velocity term (m/s drawn as m: one second of travel at that velocity);
+- ``state`` 0: TEXT_VIEW_FACING above the vehicle: flight state, method, distance, clearance.
+
+Without a goal the goal and the three arrows are left out (the DELETEALL removes old ones), and
+so is an arrow shorter than :data:`MIN_ARROW_M` (RViz cannot orient it) and the ring of an
+obstacle that the vehicle's altitude does not come within ``r_O`` of.
+
+The planner node declares :class:`VizParams` as ``viz.*`` parameters with
+:func:`declare_viz_params` and takes run-time changes through :func:`update_viz_params`.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable
+import dataclasses
+from dataclasses import dataclass
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, PoseStamped, Quaternion
+from nav_msgs.msg import Path
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from visualization_msgs.msg import Marker, MarkerArray
+
+from apf_msgs_py import names
+from apf_planner.core import obstacles as geo
+
+# Largest angle (rad) between two points of a ring's arc: 36 points on a full circle.
+ARC_STEP_RAD = math.radians(10.0)
+# Relative error of its distance beyond which a point of a grown polygon is dropped as folded
+# (rounding of the arcs' trigonometry stays far below).
+FOLD_TOLERANCE = 1e-9
+# Line width of the influence rings and the path, m.
+RING_LINE_WIDTH_M = 0.03
+# Arrow shaft and head diameters, m.
+ARROW_SHAFT_M = 0.05
+ARROW_HEAD_M = 0.12
+# Arrows shorter than this are left out, m.
+MIN_ARROW_M = 1e-3
+# Height of the state text and its offset above the vehicle, m.
+TEXT_HEIGHT_M = 0.3
+TEXT_OFFSET_M = 0.8
+
+Color = tuple[float, float, float, float]
+GOAL_COLOR: Color = (0.1, 0.8, 0.2, 0.8)
+INFLUENCE_COLOR: Color = (0.6, 0.6, 0.6, 0.6)
+ATTRACTIVE_COLOR: Color = (0.2, 0.4, 1.0, 1.0)
+REPULSIVE_COLOR: Color = (1.0, 0.3, 0.2, 1.0)
+COMMAND_COLOR: Color = (1.0, 0.9, 0.1, 1.0)
+TEXT_COLOR: Color = (1.0, 1.0, 1.0, 1.0)
+
+NS_GOAL = 'goal'
+NS_INFLUENCE = 'influence'
+NS_ATTRACTIVE = 'attractive'
+NS_REPULSIVE = 'repulsive'
+NS_COMMAND = 'command'
+NS_STATE = 'state'
+
+
+@dataclass(frozen=True)
+class VizParams:
+    """What the planner publishes for RViz, and how often."""
+
+    enabled: bool = True
+    """Publish ``path`` and ``planner_markers`` at all."""
+    rate_hz: float = 10.0
+    """Rate of both topics on odometry (simulated) time, Hz; at most the planning rate."""
+    path_min_step_m: float = 0.05
+    """A pose joins the path when the vehicle has moved this far from the last one kept, m."""
+    path_max_poses: int = 2000
+    """Poses the path keeps at most (the oldest go first)."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_hz) and 0.1 <= self.rate_hz <= 100.0):
+            raise ValueError(f'viz rate_hz must lie in [0.1, 100], got {self.rate_hz!r}')
+        if not (math.isfinite(self.path_min_step_m) and 0.0 <= self.path_min_step_m <= 10.0):
+            raise ValueError(f'viz path_min_step_m must lie in [0, 10], got '
+                             f'{self.path_min_step_m!r}')
+        if not 2 <= self.path_max_poses <= 100_000:
+            raise ValueError(f'viz path_max_poses must lie in [2, 100000], got '
+                             f'{self.path_max_poses!r}')
+
+
+VIZ_PREFIX = 'viz'
+_VIZ_DESCRIPTORS = {
+    'enabled': ParameterDescriptor(
+        description='publish path and planner_markers (RViz, fixed frame odom)'),
+    'rate_hz': ParameterDescriptor(
+        description='rate of path and planner_markers on odometry time, Hz',
+        floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]),
+    'path_min_step_m': ParameterDescriptor(
+        description='distance the vehicle moves before the path gets a new pose, m',
+        floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0, step=0.0)]),
+    'path_max_poses': ParameterDescriptor(
+        description='poses the path keeps at most (the oldest go first)',
+        integer_range=[IntegerRange(from_value=2, to_value=100_000, step=1)]),
+}
+
+
+def declare_viz_params(node: Node, prefix: str = VIZ_PREFIX) -> VizParams:
+    """Declare one ``viz.*`` parameter per field of :class:`VizParams` and return them.
+
+    Raises:
+        ValueError: a declared value (params file, command line) is out of range, with the
+            reason.
+    """
+    base = VizParams()
+    values = {f.name: node.declare_parameter(f'{prefix}.{f.name}', getattr(base, f.name),
+                                             _VIZ_DESCRIPTORS[f.name]).value
+              for f in dataclasses.fields(VizParams)}
+    return VizParams(**values)
+
+
+def update_viz_params(current: VizParams, params: Iterable[Parameter],
+                      prefix: str = VIZ_PREFIX) -> tuple[VizParams | None, str]:
+    """Apply the ``viz.*`` parameters of one set request: ``(new, '')`` (``current`` when none
+    is in it) or ``(None, reason)``. rclpy has already checked each value's type."""
+    known = {f.name for f in dataclasses.fields(VizParams)}
+    changes = {p.name[len(prefix) + 1:]: p.value for p in params
+               if p.name.startswith(prefix + '.') and p.name[len(prefix) + 1:] in known}
+    if not changes:
+        return current, ''
+    try:
+        return dataclasses.replace(current, **changes), ''
+    except ValueError as exc:
+        return None, str(exc)
+
+
+@dataclass(frozen=True)
+class VelocityTerms:
+    """The planner's velocity terms at the vehicle, m/s, world ENU, each (3,)."""
+
+    attractive: np.ndarray
+    repulsive: np.ndarray
+    command: np.ndarray
+    """The saturated setpoint that was sent on ``cmd_vel``."""
+
+
+# --- path ------------------------------------------------------------------------------------
+
+class DecimatedPath:
+    """The flown trajectory, decimated by distance and bounded in length.
+
+    A pose is kept when it lies at least ``min_step_m`` from the last kept one (the first is
+    always kept), so a hovering vehicle adds nothing; at most ``max_poses`` are kept, the oldest
+    dropped first.
+    """
+
+    def __init__(self, min_step_m: float, max_poses: int) -> None:
+        self.min_step_m = float(min_step_m)
+        self._poses: deque[PoseStamped] = deque(maxlen=int(max_poses))
+        self._last: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    def add(self, stamp: Time, position: np.ndarray, orientation: Quaternion) -> bool:
+        """Offer one odometry pose (position (3,) m in ``odom``); return whether it was kept."""
+        p = np.asarray(position, dtype=np.float64)
+        if self._last is not None and float(np.linalg.norm(p - self._last)) < self.min_step_m:
+            return False
+        pose = PoseStamped()
+        pose.header.stamp = stamp
+        pose.header.frame_id = names.WORLD_FRAME
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
+        pose.pose.orientation = Quaternion(x=orientation.x, y=orientation.y, z=orientation.z,
+                                           w=orientation.w)
+        self._poses.append(pose)
+        self._last = p.copy()
+        return True
+
+    def positions(self) -> np.ndarray:
+        """The kept positions (K, 3), m, oldest first."""
+        return np.array([(q.pose.position.x, q.pose.position.y, q.pose.position.z)
+                         for q in self._poses]).reshape(-1, 3)
+
+    def message(self, stamp: Time) -> Path:
+        """The nav_msgs/Path of the kept poses, in ``odom``."""
+        msg = Path()
+        msg.header.stamp = stamp
+        msg.header.frame_id = names.WORLD_FRAME
+        msg.poses = list(self._poses)
+        return msg
+
+
+# --- influence rings -------------------------------------------------------------------------
+
+def circle(center_xy: np.ndarray, radius_m: float, step_rad: float = ARC_STEP_RAD) -> np.ndarray:
+    """Points (K, 2) m of a circle, counter-clockwise, not closed (the first is not repeated)."""
+    count = max(8, math.ceil(2.0 * math.pi / step_rad))
+    a = np.linspace(0.0, 2.0 * math.pi, count, endpoint=False)
+    return np.asarray(center_xy, dtype=np.float64) + radius_m * np.column_stack(
+        (np.cos(a), np.sin(a)))
+
+
+def polygon_distance(vertices: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Unsigned distance (K,) m from each of ``points`` (K, 2) to the boundary of the polygon
+    ``vertices`` (N, 2)."""
+    a = np.asarray(vertices, dtype=np.float64)
+    e = np.roll(a, -1, axis=0) - a
+    q = np.asarray(points, dtype=np.float64)[:, None, :] - a[None, :, :]       # (K, N, 2)
+    t = np.clip(np.einsum('knj,nj->kn', q, e) / np.einsum('nj,nj->n', e, e), 0.0, 1.0)
+    d = q - t[:, :, None] * e[None, :, :]
+    out: np.ndarray = np.sqrt(np.min(np.einsum('knj,knj->kn', d, d), axis=1))
+    return out
+
+
+def offset_polygon(vertices: np.ndarray, offset_m: float,
+                   step_rad: float = ARC_STEP_RAD) -> np.ndarray:
+    """The outline (K, 2) m at distance ``offset_m`` >= 0 outside a counter-clockwise simple
+    polygon (N, 2), not closed.
+
+    Each edge moves out along its normal; a convex corner gets a circular arc about the vertex,
+    a reflex corner the intersection of its two moved edges. Where the offset is wider than a
+    notch of a non-convex polygon, arcs fold over each other and the corner's intersection point
+    lies beyond the others' reach: points whose distance to the polygon is not ``offset_m`` are
+    dropped, so every point returned lies on the grown polygon's boundary, and a dropped fold is
+    bridged by one straight segment.
+    """
+    poly = np.asarray(vertices, dtype=np.float64)
+    if offset_m <= 0.0:
+        return poly.copy()
+    edges = np.roll(poly, -1, axis=0) - poly                     # edge k: vertex k -> k+1
+    normals = np.column_stack((edges[:, 1], -edges[:, 0]))       # outward for CCW
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    out: list[np.ndarray] = []
+    convex = True
+    for k in range(len(poly)):
+        n_in, n_out = normals[k - 1], normals[k]                 # edges before and after vertex k
+        e_in, e_out = edges[k - 1], edges[k]
+        turn = e_in[0] * e_out[1] - e_in[1] * e_out[0]
+        if turn > 0.0:                                           # convex: arc from n_in to n_out
+            a0 = math.atan2(n_in[1], n_in[0])
+            sweep = (math.atan2(n_out[1], n_out[0]) - a0) % (2.0 * math.pi)
+            steps = max(1, math.ceil(sweep / step_rad))
+            a = a0 + sweep * np.arange(steps + 1) / steps
+            out.append(poly[k] + offset_m * np.column_stack((np.cos(a), np.sin(a))))
+        else:                                                    # reflex or straight: miter
+            convex = convex and turn == 0.0
+            out.append((poly[k] + offset_m * (n_in + n_out) / (1.0 + float(n_in @ n_out)))[None])
+    ring = np.concatenate(out)
+    if convex:
+        return ring
+    keep = np.abs(polygon_distance(poly, ring) - offset_m) <= FOLD_TOLERANCE * offset_m
+    return ring[keep]
+
+
+def _box_footprint(row: np.ndarray) -> np.ndarray:
+    hx, hy, yaw = float(row[geo.COL_HX]), float(row[geo.COL_HY]), float(row[geo.COL_YAW])
+    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])   # counter-clockwise
+    c, s = math.cos(yaw), math.sin(yaw)
+    return local @ np.array([[c, s], [-s, c]]) + row[geo.COL_CX:geo.COL_CY + 1]
+
+
+def influence_ring(obstacles: geo.ObstacleSet, index: int, z_m: float,
+                   distance_m: float) -> np.ndarray:
+    """Where the horizontal plane at height ``z_m`` (m) is ``distance_m`` (m, >= 0) from the
+    surface of obstacle ``index``: points (K, 2) m in ``odom``, not closed; (0, 2) when the
+    plane lies farther than that from the obstacle.
+
+    Every obstacle is a vertical extrusion of a footprint (circle, rectangle, polygon) except
+    the sphere, so at a height ``dz`` outside its z range the level set is its footprint grown by
+    ``sqrt(distance^2 - dz^2)``. With ``distance_m = 0`` this is the footprint's outline at that
+    height.
+    """
+    row = obstacles.rows[index]
+    kind = int(row[geo.COL_KIND])
+    if kind == geo.KIND_SPHERE:
+        reach = float(row[geo.COL_RADIUS]) + distance_m
+        dz = abs(z_m - float(row[geo.COL_CZ]))
+        if dz > reach:
+            return np.zeros((0, 2))
+        return circle(row[geo.COL_CX:geo.COL_CY + 1], math.sqrt(reach * reach - dz * dz))
+    if kind == geo.KIND_BOX:
+        z_lo = float(row[geo.COL_CZ] - row[geo.COL_HZ])
+        z_hi = float(row[geo.COL_CZ] + row[geo.COL_HZ])
+    else:
+        z_lo, z_hi = float(row[geo.COL_ZMIN]), float(row[geo.COL_ZMAX])
+    dz = max(0.0, z_lo - z_m, z_m - z_hi)
+    if dz > distance_m:
+        return np.zeros((0, 2))
+    grow = math.sqrt(distance_m * distance_m - dz * dz)
+    if kind == geo.KIND_CYLINDER:
+        return circle(row[geo.COL_CX:geo.COL_CY + 1], float(row[geo.COL_RADIUS]) + grow)
+    if kind == geo.KIND_BOX:
+        return offset_polygon(_box_footprint(row), grow)
+    start, count = int(row[geo.COL_VSTART]), int(row[geo.COL_VCOUNT])
+    return offset_polygon(obstacles.vertices[start:start + count], grow)
+
+
+# --- markers ---------------------------------------------------------------------------------
+
+def _marker(kind: int, ns: str, marker_id: int, stamp: Time, color: Color) -> Marker:
+    m = Marker()
+    m.header.stamp = stamp
+    m.header.frame_id = names.WORLD_FRAME
+    m.ns = ns
+    m.id = marker_id
+    m.type = kind
+    m.action = Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.color.r, m.color.g, m.color.b, m.color.a = color
+    return m
+
+
+def _point(p: np.ndarray) -> Point:
+    return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+
+def arrow_marker(ns: str, start: np.ndarray, vector: np.ndarray, stamp: Time,
+                 color: Color) -> Marker:
+    """An ARROW from ``start`` (3,) m to ``start + vector`` (``vector`` (3,) in m/s drawn as m)."""
+    m = _marker(Marker.ARROW, ns, 0, stamp, color)
+    m.points = [_point(start), _point(np.asarray(start) + np.asarray(vector))]
+    m.scale.x, m.scale.y, m.scale.z = ARROW_SHAFT_M, ARROW_HEAD_M, 0.0   # head length: default
+    return m
+
+
+def ring_marker(ns: str, marker_id: int, ring_xy: np.ndarray, z_m: float, stamp: Time,
+                color: Color = INFLUENCE_COLOR) -> Marker:
+    """A closed LINE_STRIP through the points (K, 2) m at height ``z_m``."""
+    m = _marker(Marker.LINE_STRIP, ns, marker_id, stamp, color)
+    m.scale.x = RING_LINE_WIDTH_M
+    m.points = [Point(x=float(x), y=float(y), z=float(z_m)) for x, y in ring_xy]
+    if m.points:
+        m.points.append(m.points[0])
+    return m
+
+
+def state_text(state: str, method: str, distance_m: float, clearance_m: float) -> str:
+    """The text shown above the vehicle."""
+    lines = [f'{state} ({method})']
+    if math.isfinite(distance_m):
+        lines.append(f'{distance_m:.2f} m to goal')
+    if math.isfinite(clearance_m):
+        lines.append(f'clearance {clearance_m:.2f} m')
+    return '\n'.join(lines)
+
+
+def planner_markers(stamp: Time, position: np.ndarray, goal: np.ndarray | None,
+                    obstacles: geo.ObstacleSet, influence_radius_m: float,
+                    goal_tolerance_m: float, terms: VelocityTerms | None,
+                    text: str) -> MarkerArray:
+    """The ``planner_markers`` array (see the module docstring) at vehicle ``position`` (3,) m.
+
+    ``goal`` (3,) m or None, ``terms`` None when there is no goal (no arrows then), radii m.
+    """
+    p = np.asarray(position, dtype=np.float64)
+    clear = Marker()
+    clear.header.stamp = stamp
+    clear.header.frame_id = names.WORLD_FRAME
+    clear.action = Marker.DELETEALL
+    markers = [clear]
+    if goal is not None:
+        m = _marker(Marker.SPHERE, NS_GOAL, 0, stamp, GOAL_COLOR)
+        m.pose.position = _point(goal)
+        m.scale.x = m.scale.y = m.scale.z = 2.0 * goal_tolerance_m
+        markers.append(m)
+    for i in range(len(obstacles)):
+        ring = influence_ring(obstacles, i, float(p[2]), influence_radius_m)
+        if len(ring):
+            markers.append(ring_marker(NS_INFLUENCE, i, ring, float(p[2]), stamp))
+    if terms is not None:
+        for ns, vector, color in ((NS_ATTRACTIVE, terms.attractive, ATTRACTIVE_COLOR),
+                                  (NS_REPULSIVE, terms.repulsive, REPULSIVE_COLOR),
+                                  (NS_COMMAND, terms.command, COMMAND_COLOR)):
+            if float(np.linalg.norm(vector)) >= MIN_ARROW_M:
+                markers.append(arrow_marker(ns, p, vector, stamp, color))
+    m = _marker(Marker.TEXT_VIEW_FACING, NS_STATE, 0, stamp, TEXT_COLOR)
+    m.pose.position = _point(p + np.array([0.0, 0.0, TEXT_OFFSET_M]))
+    m.scale.z = TEXT_HEIGHT_M
+    m.text = text
+    markers.append(m)
+    return MarkerArray(markers=markers)
