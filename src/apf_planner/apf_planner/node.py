@@ -3,7 +3,10 @@
 Subscribes ``odom`` (nav_msgs/Odometry), ``goal_pose`` (geometry_msgs/PoseStamped) and
 ``obstacles`` (visualization_msgs/MarkerArray); publishes ``cmd_vel`` (geometry_msgs/TwistStamped,
 world ``odom`` frame) and ``planner_status`` (diagnostic_msgs/DiagnosticArray: state, distance to
-goal, nearest clearance, method).
+goal, nearest clearance, method). For RViz (frame ``odom``, switch off with ``viz.enabled``) it
+also publishes the flown ``path`` (nav_msgs/Path) and ``planner_markers``
+(visualization_msgs/MarkerArray: goal, influence rings, the velocity terms, the state), see
+:mod:`apf_msgs_py.viz`.
 
 Planning runs at ``plan_rate_hz`` on odometry time: each odometry message whose stamp reaches the
 next planning instant triggers one evaluation of the field, so the planner follows the simulator's
@@ -25,7 +28,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
@@ -33,7 +36,7 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
-from apf_msgs_py import names, qos
+from apf_msgs_py import names, qos, viz
 from apf_msgs_py.obstacle_markers import ObstacleRegistry
 from apf_msgs_py.runtime import (
     FloatRange,
@@ -124,6 +127,7 @@ class ApfPlannerNode(Node):
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
             self.create_subscription(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
             self.create_subscription(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)
+        self._setup_viz()
         self.get_logger().info(
             f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '
             f'on {self.resolve_topic_name(names.GOAL_POSE)}')
@@ -187,6 +191,7 @@ class ApfPlannerNode(Node):
             return
         self._next_plan_s = t_s + self._plan_period_s
         self._plan(msg, t_s, state)
+        self._publish_viz(msg, t_s, state)
 
     # --- planning ----------------------------------------------------------------------------
 
@@ -280,6 +285,59 @@ class ApfPlannerNode(Node):
             if self._goal is not None:
                 self._monitor.reset(self._next_plan_s)
         return set_result('')
+
+    # --- visualisation (RViz: path and planner markers in odom) ------------------------------
+
+    def _setup_viz(self) -> None:
+        """Declare ``viz.*`` and create the ``path`` and ``planner_markers`` publishers."""
+        self._viz = viz.declare_viz_params(self)
+        self._viz_path = viz.DecimatedPath(self._viz.path_min_step_m, self._viz.path_max_poses)
+        self._next_viz_s = -np.inf
+        self._path_pub = self.create_publisher(Path, names.PATH, qos.STATUS)
+        self._markers_pub = self.create_publisher(MarkerArray, names.PLANNER_MARKERS, qos.STATUS)
+        self.add_on_set_parameters_callback(self._check_viz_parameters)
+        self.add_post_set_parameters_callback(self._apply_viz_parameters)
+
+    def _publish_viz(self, odom: Odometry, t_s: float, state: np.ndarray) -> None:
+        """After planning (the setpoint is already out): extend the path and, at ``viz.rate_hz``
+        of odometry time, publish it and the markers."""
+        if not self._viz.enabled:
+            return
+        position = state[0:3]
+        self._viz_path.add(odom.header.stamp, position, odom.pose.pose.orientation)
+        if t_s < self._next_viz_s - STAMP_EPSILON_S:
+            return
+        self._next_viz_s = t_s + 1.0 / self._viz.rate_hz
+        obs = self._obstacles.obstacle_set()
+        clearance = float(min_clearance(obs.rows, obs.vertices, position))
+        terms, distance, flight = None, float('nan'), FlightState.IDLE
+        if self._goal is not None:
+            method = int(self._method)
+            attractive, repulsive = fields.velocity_terms(method, self._apf_array, position,
+                                                          self._goal, obs.rows, obs.vertices)
+            command = fields.command(method, self._apf_array, position, self._goal, obs.rows,
+                                     obs.vertices)
+            terms = viz.VelocityTerms(attractive, repulsive, command)
+            distance = float(np.linalg.norm(position - self._goal))
+            flight = self._monitor.state
+        text = viz.state_text(flight.name, self._method.name.lower(), distance, clearance)
+        stamp = odom.header.stamp
+        self._markers_pub.publish(viz.planner_markers(
+            stamp, position, self._goal, obs, self._apf.influence_radius_m,
+            self._monitor.rule.goal_tolerance_m, terms, text))
+        self._path_pub.publish(self._viz_path.message(stamp))
+
+    def _check_viz_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy type)
+        return set_result(viz.update_viz_params(self._viz, params)[1])
+
+    def _apply_viz_parameters(self, params: list[Parameter]) -> None:
+        new, _ = viz.update_viz_params(self._viz, params)
+        if new is None or new is self._viz:
+            return
+        if (new.path_min_step_m, new.path_max_poses) != (self._viz.path_min_step_m,
+                                                          self._viz.path_max_poses):
+            self._viz_path = viz.DecimatedPath(new.path_min_step_m, new.path_max_poses)
+        self._viz = new
 
 
 def main(args: list[str] | None = None) -> None:

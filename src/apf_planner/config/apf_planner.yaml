@@ -29,3 +29,8 @@ apf_planner:
       hold_s: 1.0
       stuck_window_s: 5.0
       stuck_progress_m: 0.05
+    viz:                               # path and planner_markers for RViz (frame odom)
+      enabled: true
+      rate_hz: 10.0                    # on odometry (simulated) time, at most plan_rate_hz
+      path_min_step_m: 0.05            # decimation of the path by distance
+      path_max_poses: 2000             # bound on the path's length
