@@ -10,6 +10,7 @@ Examples::
     scripts/ros_env.sh python scripts/launch.py --fast --goal 2 -2 2 --exit-on-reached
     scripts/ros_env.sh python scripts/launch.py --scenario table_iii --method khatib --goal 2 2 2
     scripts/ros_env.sh python scripts/launch.py          # then send goals with ros2 topic pub
+    scripts/ros_env.sh python scripts/launch.py --fast --goal 2 -2 2 --record out/bag
 
 Exit code: 0 when the goal was reached (or, with no goal, on Ctrl-C / --timeout), 1 when it was
 not, 2 when the graph could not start or a node died, 130 on Ctrl-C during a flight.
@@ -57,6 +58,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help='ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or 0)')
     parser.add_argument('--out', type=Path, default=None,
                         help='folder for summary.json, trajectory.png and the node logs')
+    parser.add_argument('--record', type=Path, default=None, metavar='DIR',
+                        help='record every topic to the rosbag2 folder DIR (MCAP, simulated '
+                             'time), replacing an earlier recording there')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='extra parameter, e.g. apf_planner:apf.max_speed_m_s=1.5')
     args = parser.parse_args(argv)
@@ -102,8 +106,23 @@ class Launcher:
                **params.get(names.SIM_NODE, {})}
         planner = {'method': self.method, **params.get(names.PLANNER_NODE, {})}
         log_dir = args.out / 'logs' if args.out else None
+        if args.record is not None:
+            self._prepare_recording(args.record)
         self.graph = Graph(args.domain_id, sim, planner, params.get(names.CONTROLLER_NODE, {}),
-                           log_dir=log_dir)
+                           log_dir=log_dir, record_dir=args.record)
+
+    @staticmethod
+    def _prepare_recording(bag: Path) -> None:
+        """Fail before flying if ``bag`` cannot be written; replace an earlier recording."""
+        from apf_msgs_py.recorder import prepare_bag_path
+
+        try:
+            done = prepare_bag_path(bag)
+        except ValueError as exc:
+            print(f'--record {bag}: {exc}', file=sys.stderr, flush=True)
+            raise SystemExit(2) from None
+        if done:
+            print(done, flush=True)
 
     def run(self) -> int:
         import rclpy
@@ -162,6 +181,10 @@ class Launcher:
             'rotor commands from quad_controller':
                 lambda: m.count_publishers(names.CMD_ROTOR_SPEEDS) >= 1,
         }
+        if self.args.record is not None:
+            checks['graph_recorder on odom'] = lambda: any(
+                info.node_name == names.RECORDER_NODE
+                for info in m.get_subscriptions_info_by_topic(names.ODOM))
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=SPIN_PERIOD_S)
@@ -248,6 +271,11 @@ class Launcher:
         }
 
     def _report(self, code: int) -> None:
+        if self.args.record is not None:
+            closed = (self.args.record / 'metadata.yaml').exists()
+            print(f'recording {self.args.record} ' + ('written' if closed else
+                  'NOT closed (no metadata.yaml; see the graph_recorder log)'),
+                  file=sys.stdout if closed else sys.stderr, flush=True)
         if not hasattr(self, 'monitor') or self.monitor.odom_count == 0:
             return
         s = self.summary()

@@ -236,7 +236,8 @@ def test_path_is_bounded_and_keeps_the_newest():
 # --- parameters ------------------------------------------------------------------------------
 
 def test_viz_params_refuse_out_of_range():
-    for bad in ({'rate_hz': 0.0}, {'rate_hz': math.nan}, {'path_min_step_m': -0.1},
+    for bad in ({'rate_hz': 0.0}, {'rate_hz': math.nan}, {'path_rate_hz': 200.0},
+                {'path_min_step_m': -0.1},
                 {'path_max_poses': 1}):
         with pytest.raises(ValueError, match='viz'):
             viz.VizParams(**bad)
@@ -249,5 +250,6 @@ def test_update_viz_params():
     new, reason = viz.update_viz_params(current, [Parameter('viz.enabled', value=False),
                                                   Parameter('viz.rate_hz', value=5.0)])
     assert reason == '' and new == viz.VizParams(enabled=False, rate_hz=5.0)
+    assert viz.update_viz_params(current, [Parameter('viz.path_rate_hz', value=0.0)])[0] is None
     refused, reason = viz.update_viz_params(current, [Parameter('viz.path_max_poses', value=1)])
     assert refused is None and 'path_max_poses' in reason

@@ -15,7 +15,11 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- graph_recorder also needs the rosbags library from PyPI (pip install rosbags), which
+       rosdep has no key for. -->
 
   <test_depend>python3-pytest</test_depend>
 

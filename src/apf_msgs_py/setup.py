@@ -26,6 +26,8 @@ setup(
     ),
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [],
+        'console_scripts': [
+            'graph_recorder = apf_msgs_py.recorder:main',
+        ],
     },
 )

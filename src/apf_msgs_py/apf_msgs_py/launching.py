@@ -4,7 +4,8 @@ ROS 2 launch is not available on every machine this project runs on, so the laun
 (``scripts/launch.py``) and the topic-level tests share this small process manager: it finds the
 installed executables through the ament index (as ``ros2 run`` does), passes each node its
 installed params file plus overrides, sets discovery for this machine and can stop, kill and
-restart any node.
+restart any node. With ``record_dir`` the graph gets one more process, the recorder
+(:mod:`apf_msgs_py.recorder`), which writes every topic to a rosbag2 folder.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ NODE_EXECUTABLES = {
     names.SIM_NODE: ('quad_sim', 'quad_sim_node'),
     names.PLANNER_NODE: ('apf_planner', 'apf_planner_node'),
     names.CONTROLLER_NODE: ('quad_controller', 'quad_controller_node'),
+    names.RECORDER_NODE: ('apf_msgs_py', 'graph_recorder'),
 }
 
 
@@ -181,11 +183,18 @@ class Graph:
     planner_params: dict[str, object] = field(default_factory=dict)
     controller_params: dict[str, object] = field(default_factory=dict)
     log_dir: Path | None = None
+    record_dir: Path | None = None
+    """rosbag2 folder to record to (it must not exist); None: no recorder."""
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.env = ros_environment(self.domain_id)
+        # The recorder first, so that it is listening when the simulator starts publishing.
+        recorder = {} if self.record_dir is None else {
+            names.RECORDER_NODE: {'use_sim_time': True,
+                                 'bag_path': str(Path(self.record_dir).resolve())}}
         per_node = {
+            **recorder,
             names.SIM_NODE: dict(self.sim_params),
             names.PLANNER_NODE: {'use_sim_time': True, **self.planner_params},
             names.CONTROLLER_NODE: {'use_sim_time': True, **self.controller_params},

@@ -29,3 +29,4 @@ ROTOR_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')
 SIM_NODE = 'quad_sim'
 PLANNER_NODE = 'apf_planner'
 CONTROLLER_NODE = 'quad_controller'
+RECORDER_NODE = 'graph_recorder'

@@ -82,15 +82,20 @@ class VizParams:
     enabled: bool = True
     """Publish ``path`` and ``planner_markers`` at all."""
     rate_hz: float = 10.0
-    """Rate of both topics on odometry (simulated) time, Hz; at most the planning rate."""
-    path_min_step_m: float = 0.05
+    """Rate of ``planner_markers`` on odometry (simulated) time, Hz; at most the planning rate."""
+    path_rate_hz: float = 2.0
+    """Rate of ``path``, Hz of odometry time. A path message costs about 10 us per pose to
+    publish from Python, so it goes out less often than the markers."""
+    path_min_step_m: float = 0.1
     """A pose joins the path when the vehicle has moved this far from the last one kept, m."""
-    path_max_poses: int = 2000
+    path_max_poses: int = 500
     """Poses the path keeps at most (the oldest go first)."""
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rate_hz) and 0.1 <= self.rate_hz <= 100.0):
-            raise ValueError(f'viz rate_hz must lie in [0.1, 100], got {self.rate_hz!r}')
+        for name in ('rate_hz', 'path_rate_hz'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.1 <= value <= 100.0):
+                raise ValueError(f'viz {name} must lie in [0.1, 100], got {value!r}')
         if not (math.isfinite(self.path_min_step_m) and 0.0 <= self.path_min_step_m <= 10.0):
             raise ValueError(f'viz path_min_step_m must lie in [0, 10], got '
                              f'{self.path_min_step_m!r}')
@@ -104,7 +109,10 @@ _VIZ_DESCRIPTORS = {
     'enabled': ParameterDescriptor(
         description='publish path and planner_markers (RViz, fixed frame odom)'),
     'rate_hz': ParameterDescriptor(
-        description='rate of path and planner_markers on odometry time, Hz',
+        description='rate of planner_markers on odometry time, Hz',
+        floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]),
+    'path_rate_hz': ParameterDescriptor(
+        description='rate of path on odometry time, Hz',
         floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]),
     'path_min_step_m': ParameterDescriptor(
         description='distance the vehicle moves before the path gets a new pose, m',

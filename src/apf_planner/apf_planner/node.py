@@ -292,19 +292,22 @@ class ApfPlannerNode(Node):
         """Declare ``viz.*`` and create the ``path`` and ``planner_markers`` publishers."""
         self._viz = viz.declare_viz_params(self)
         self._viz_path = viz.DecimatedPath(self._viz.path_min_step_m, self._viz.path_max_poses)
-        self._next_viz_s = -np.inf
+        self._next_viz_s = self._next_path_s = -np.inf
         self._path_pub = self.create_publisher(Path, names.PATH, qos.STATUS)
         self._markers_pub = self.create_publisher(MarkerArray, names.PLANNER_MARKERS, qos.STATUS)
         self.add_on_set_parameters_callback(self._check_viz_parameters)
         self.add_post_set_parameters_callback(self._apply_viz_parameters)
 
     def _publish_viz(self, odom: Odometry, t_s: float, state: np.ndarray) -> None:
-        """After planning (the setpoint is already out): extend the path and, at ``viz.rate_hz``
-        of odometry time, publish it and the markers."""
+        """After planning (the setpoint is already out): extend the path, publish it at
+        ``viz.path_rate_hz`` and the markers at ``viz.rate_hz`` of odometry time."""
         if not self._viz.enabled:
             return
         position = state[0:3]
         self._viz_path.add(odom.header.stamp, position, odom.pose.pose.orientation)
+        if t_s >= self._next_path_s - STAMP_EPSILON_S:
+            self._next_path_s = t_s + 1.0 / self._viz.path_rate_hz
+            self._path_pub.publish(self._viz_path.message(odom.header.stamp))
         if t_s < self._next_viz_s - STAMP_EPSILON_S:
             return
         self._next_viz_s = t_s + 1.0 / self._viz.rate_hz
@@ -325,7 +328,6 @@ class ApfPlannerNode(Node):
         self._markers_pub.publish(viz.planner_markers(
             stamp, position, self._goal, obs, self._apf.influence_radius_m,
             self._monitor.rule.goal_tolerance_m, terms, text))
-        self._path_pub.publish(self._viz_path.message(stamp))
 
     def _check_viz_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy type)
         return set_result(viz.update_viz_params(self._viz, params)[1])

@@ -31,6 +31,7 @@ apf_planner:
       stuck_progress_m: 0.05
     viz:                               # path and planner_markers for RViz (frame odom)
       enabled: true
-      rate_hz: 10.0                    # on odometry (simulated) time, at most plan_rate_hz
-      path_min_step_m: 0.05            # decimation of the path by distance
-      path_max_poses: 2000             # bound on the path's length
+      rate_hz: 10.0                    # planner_markers, Hz of odometry time (<= plan_rate_hz)
+      path_rate_hz: 2.0                # path, Hz of odometry time
+      path_min_step_m: 0.1             # decimation of the path by distance
+      path_max_poses: 500              # bound on the path's length
