@@ -23,6 +23,7 @@ import json
 import math
 import os
 from pathlib import Path
+import signal
 import sys
 import time
 
@@ -131,6 +132,10 @@ class Launcher:
         from apf_msgs_py.flight_monitor import FlightMonitor
 
         os.environ.update(self.graph.env)
+        # SIGTERM stops the launcher as Ctrl-C does (the graph stopped, a recording closed):
+        # rclpy's own SIGTERM handler only shuts the context down, and the next spin then fails
+        # with an RCLError; installed first, this handler is the one rclpy's hands on to.
+        signal.signal(signal.SIGTERM, _interrupt)
         rclpy.init()
         self.graph.start()
         monitor = FlightMonitor('launch_monitor')
@@ -293,6 +298,11 @@ class Launcher:
                         self.args.out / 'trajectory.png', f"{s['scenario']} / {s['method']}: "
                         f"{s['outcome']}")
         print(f'wrote {self.args.out}/summary.json and trajectory.png', flush=True)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """A signal handler that raises KeyboardInterrupt, as Python's own does for SIGINT."""
+    raise KeyboardInterrupt
 
 
 def plot_trajectory(traj: np.ndarray, scenario, goal, path: Path, title: str) -> None:  # noqa: ANN001
