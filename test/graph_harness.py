@@ -19,6 +19,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from apf_msgs_py import names
 from apf_msgs_py.flight_monitor import FlightMonitor
 from apf_msgs_py.launching import DomainLease, Graph
 
@@ -38,11 +39,11 @@ class GraphHarness:
     """A running graph and a probe (:class:`FlightMonitor`) on its domain."""
 
     def __init__(self, log_dir: Path, sim: dict | None = None, planner: dict | None = None,
-                 controller: dict | None = None) -> None:
+                 controller: dict | None = None, record_dir: Path | None = None) -> None:
         self.lease = lease_domain()
         self.domain_id = self.lease.domain_id
         self.graph = Graph(self.domain_id, {'lockstep': True, **(sim or {})}, planner or {},
-                           controller or {}, log_dir=log_dir)
+                           controller or {}, log_dir=log_dir, record_dir=record_dir)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.probe = FlightMonitor('test_probe', context=self.context)
@@ -55,6 +56,11 @@ class GraphHarness:
         self.graph.start()
         self.wait_for(lambda: self.probe.odom_count > 0 and bool(self.probe.status.state),
                       CONNECT_TIMEOUT_S, 'the graph to connect')
+        if self.graph.record_dir is not None:
+            self.wait_for(lambda: any(
+                i.node_name == names.RECORDER_NODE
+                for i in self.probe.get_subscriptions_info_by_topic(names.ODOM)),
+                CONNECT_TIMEOUT_S, 'the recorder to subscribe')
 
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
         """Spin the probe until ``predicate()`` holds; fail naming ``what`` after ``timeout_s``
