@@ -26,7 +26,7 @@ install/.built: $(VENV)/.installed $(PKG_SOURCES)
 
 demo: install/.built
 	$(RUN) python scripts/launch.py --scenario demo --goal 2 -2 2 --fast --exit-on-reached \
-	  --timeout 300 --out out/demo
+	  --timeout 300 --out out/demo --record out/demo/bag
 
 lint: $(VENV)/.installed
 	$(RUN) ruff check src scripts test

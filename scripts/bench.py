@@ -20,7 +20,9 @@ benchmarks ``graph_rtf_fast`` and ``graph_latency_p99_ms`` belong in ``GRAPH_BEN
 
 JSON keys read by other tools (top level): ``apf_evals_per_s`` (object keyed by obstacle count
 "2", "10", "100", "1000"), ``sim_rtf_single``, ``batch_scenario_s_per_s``. ``details`` holds the
-per-benchmark measurements, ``environment`` the machine and library versions.
+per-benchmark measurements, ``environment`` the machine and library versions. Graph keys:
+``graph_rtf_fast``, ``graph_latency_p99_ms`` (planner RViz topics on, the default),
+``graph_latency_p99_ms_viz_off`` (off) and ``graph_latency_p99_ms_recording`` (with --record).
 """
 
 from __future__ import annotations
@@ -381,22 +383,43 @@ def bench_graph_rtf_fast(cfg: BenchConfig) -> BenchResult:
         'flight_sim_s': s['flight_sim_s'], 'flight_wall_s': s['flight_wall_s']})
 
 
-def bench_graph_latency(cfg: BenchConfig) -> BenchResult:
-    """Odometry stamp (publish) to rotor command receipt at the simulator, wall ms, p99, in
-    real-time mode: the simulator measures each answered odometry."""
+def _latency(*flags: str) -> BenchResult:
+    """p99 of the simulator's odometry-to-rotor-command latency over one real-time flight."""
     with tempfile.TemporaryDirectory() as tmp:
-        s = _launch(Path(tmp), '--rtf', '1', '--time-limit', str(GRAPH_LATENCY_SIM_S))
+        s = _launch(Path(tmp), '--rtf', '1', '--time-limit', str(GRAPH_LATENCY_SIM_S), *flags)
     match = LATENCY_LINE.search(s['sim_log'])
     if match is None:
         raise RuntimeError('the simulator reported no latency line')
     n, median, p99, worst = match.groups()
     return BenchResult(float(p99), 'ms', {'samples': int(n), 'median_ms': float(median),
-                                          'max_ms': float(worst)})
+                                          'max_ms': float(worst), 'flags': list(flags)})
+
+
+def bench_graph_latency(cfg: BenchConfig) -> BenchResult:
+    """Odometry stamp (publish) to rotor command receipt at the simulator, wall ms, p99, in
+    real-time mode: the simulator measures each answered odometry. The planner publishes its
+    RViz topics (``path``, ``planner_markers``), as by default."""
+    return _latency()
+
+
+def bench_graph_latency_viz_off(cfg: BenchConfig) -> BenchResult:
+    """``graph_latency_p99_ms`` with the planner's RViz topics switched off (``viz.enabled``
+    false): the difference is what publishing them costs the control loop."""
+    return _latency('-p', 'apf_planner:viz.enabled=false')
+
+
+def bench_graph_latency_recording(cfg: BenchConfig) -> BenchResult:
+    """``graph_latency_p99_ms`` with the flight recorded (``--record``): what the recorder
+    costs the control loop."""
+    with tempfile.TemporaryDirectory() as tmp:
+        return _latency('--record', str(Path(tmp) / 'bag'))
 
 
 GRAPH_BENCHMARKS: dict[str, Callable[[BenchConfig], BenchResult]] = {
     'graph_rtf_fast': bench_graph_rtf_fast,
     'graph_latency_p99_ms': bench_graph_latency,
+    'graph_latency_p99_ms_viz_off': bench_graph_latency_viz_off,
+    'graph_latency_p99_ms_recording': bench_graph_latency_recording,
 }
 """Benchmarks of the three-node ROS graph, run with ``--graph`` (they start processes)."""
 

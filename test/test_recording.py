@@ -21,15 +21,25 @@ import threading
 import time
 
 from graph_harness import GraphHarness, lease_domain
+from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
+from rclpy.duration import Duration
+from rclpy.qos import QoSProfile
+from rosbags.interfaces import QosDurability, QosHistory, QosReliability, QosTime
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from visualization_msgs.msg import Marker
 import yaml
 
-from apf_msgs_py import names
-from apf_msgs_py.recorder import GRAPH_TOPICS, prepare_bag_path, type_name
+from apf_msgs_py import names, qos
+from apf_msgs_py.recorder import (
+    GRAPH_TOPICS,
+    bag_qos,
+    import_type,
+    prepare_bag_path,
+    type_name,
+)
 from apf_msgs_py.viz import NS_GOAL, NS_INFLUENCE, VizParams
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -293,6 +303,21 @@ def test_prepare_bag_path(tmp_path):
     assert (other / 'notes.txt').exists()
     with pytest.raises(ValueError, match='not a folder'):
         prepare_bag_path(other / 'notes.txt')
+
+
+def test_bag_qos_and_type_names():
+    latched = bag_qos(qos.LATCHED)
+    assert (latched.history, latched.depth, latched.reliability, latched.durability) == \
+        (QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL)
+    infinite = QoSProfile(depth=1, deadline=Duration(nanoseconds=2**63 - 1),
+                          lifespan=Duration(seconds=10))
+    q = bag_qos(infinite)
+    assert q.deadline == QosTime(9_223_372_036, 854_775_807)   # as rosbag2 writes infinity
+    assert q.lifespan == QosTime(10, 0)
+    assert type_name(Odometry) == 'nav_msgs/msg/Odometry'
+    assert import_type('nav_msgs/msg/Odometry') is Odometry
+    with pytest.raises(ImportError):
+        import_type('no_such_pkg/msg/Thing')
 
 
 # --- the recorder and the loop ---------------------------------------------------------------
