@@ -203,6 +203,21 @@ def test_zero_term_gets_no_arrow():
     assert viz.NS_INFLUENCE not in groups or len(groups[viz.NS_INFLUENCE]) == 1
 
 
+def test_escape_path_is_drawn_while_followed():
+    escape = np.array([[0.0, 0.0, 2.0], [1.0, 0.5, 2.0], [2.0, 2.0, 2.0]])
+    obstacles = scene()
+    terms = terms_at(VEHICLE, obstacles)
+    with_path = by_ns(viz.planner_markers(STAMP, VEHICLE, GOAL, obstacles, R_O_M,
+                                          GOAL_TOLERANCE_M, terms, '', escape))
+    (line,) = with_path[viz.NS_ESCAPE]
+    assert line.type == Marker.LINE_STRIP and line.header.frame_id == names.WORLD_FRAME
+    np.testing.assert_allclose([[q.x, q.y, q.z] for q in line.points], escape)
+    assert viz.NS_ESCAPE not in by_ns(markers_for(GOAL, terms, obstacles))
+    single = viz.planner_markers(STAMP, VEHICLE, GOAL, obstacles, R_O_M, GOAL_TOLERANCE_M,
+                                 terms, '', escape[:1])
+    assert viz.NS_ESCAPE not in by_ns(single)
+
+
 def test_state_text_leaves_out_unknown_numbers():
     assert viz.state_text('IDLE', 'khatib', math.nan, math.inf) == 'IDLE (khatib)'
 

@@ -315,13 +315,8 @@ class GraphRecorder(Node):
               f'{len(counts)} topics', file=sys.stderr, flush=True)
 
     def destroy_node(self) -> None:
-        """Close the bag (MCAP summary and metadata.yaml) before going.
-
-        The node is on its way out by now: a second Ctrl-C or SIGTERM (the launcher's stop sends
-        SIGINT twice) must not cut the bag's closing short, so both are ignored from here on.
-        """
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
+        """Close the bag (MCAP summary and metadata.yaml) before going. :func:`main` ignores
+        further signals by now, so a second Ctrl-C cannot cut the closing short."""
         try:
             self._close()
         finally:
@@ -344,9 +339,9 @@ def make_executor() -> Executor:
 
 
 def main(args: list[str] | None = None) -> None:
-    """Entry point of ``graph_recorder``: the Jazzy ``main()`` shape (see
-    :func:`apf_msgs_py.runtime.run_node`) with :func:`make_executor`; the bag is closed on a
-    normal end, Ctrl-C (SIGINT) and SIGTERM alike."""
+    """Entry point of ``graph_recorder``: :func:`apf_msgs_py.runtime.run_node`'s shape with
+    :func:`make_executor`; the bag is closed on a normal end, Ctrl-C (SIGINT) and SIGTERM
+    alike."""
     rclpy.init(args=args)
     node = None
     try:
@@ -359,7 +354,12 @@ def main(args: list[str] | None = None) -> None:
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise  # a take failing at the instant of shutdown is the shutdown, not a fault
     finally:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

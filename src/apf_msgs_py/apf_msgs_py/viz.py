@@ -13,7 +13,8 @@ went away disappear, then holds, by namespace:
   distance equals the influence radius ``r_O`` (outside it the obstacle does not act);
 - ``attractive``, ``repulsive``, ``command`` 0: ARROW from the vehicle position ``p`` to
   ``p + v`` for each velocity term (m/s drawn as m: one second of travel at that velocity);
-- ``state`` 0: TEXT_VIEW_FACING above the vehicle: flight state, method, distance, clearance.
+- ``state`` 0: TEXT_VIEW_FACING above the vehicle: flight state, method, distance, clearance;
+- ``escape`` 0: LINE_STRIP of the ``robust`` method's escape path, while it follows one.
 
 Without a goal the goal and the three arrows are left out (the DELETEALL removes old ones), and
 so is an arrow shorter than :data:`MIN_ARROW_M` (RViz cannot orient it) and the ring of an
@@ -73,6 +74,8 @@ NS_ATTRACTIVE = 'attractive'
 NS_REPULSIVE = 'repulsive'
 NS_COMMAND = 'command'
 NS_STATE = 'state'
+NS_ESCAPE = 'escape'
+ESCAPE_COLOR: Color = (0.9, 0.2, 0.9, 1.0)
 
 
 @dataclass(frozen=True)
@@ -159,7 +162,8 @@ class VelocityTerms:
     attractive: np.ndarray
     repulsive: np.ndarray
     command: np.ndarray
-    """The saturated setpoint that was sent on ``cmd_vel``."""
+    """The setpoint that was sent on ``cmd_vel`` (the saturated field; for ``robust`` also
+    filtered for braking, or the escape path's)."""
 
 
 # --- path ------------------------------------------------------------------------------------
@@ -366,10 +370,11 @@ def state_text(state: str, method: str, distance_m: float, clearance_m: float) -
 def planner_markers(stamp: Time, position: np.ndarray, goal: np.ndarray | None,
                     obstacles: geo.ObstacleSet, influence_radius_m: float,
                     goal_tolerance_m: float, terms: VelocityTerms | None,
-                    text: str) -> MarkerArray:
+                    text: str, escape_path: np.ndarray | None = None) -> MarkerArray:
     """The ``planner_markers`` array (see the module docstring) at vehicle ``position`` (3,) m.
 
-    ``goal`` (3,) m or None, ``terms`` None when there is no goal (no arrows then), radii m.
+    ``goal`` (3,) m or None, ``terms`` None when there is no goal (no arrows then), radii m,
+    ``escape_path`` (K, 3) m way points or None.
     """
     p = np.asarray(position, dtype=np.float64)
     clear = Marker()
@@ -392,6 +397,11 @@ def planner_markers(stamp: Time, position: np.ndarray, goal: np.ndarray | None,
                                   (NS_COMMAND, terms.command, COMMAND_COLOR)):
             if float(np.linalg.norm(vector)) >= MIN_ARROW_M:
                 markers.append(arrow_marker(ns, p, vector, stamp, color))
+    if escape_path is not None and len(escape_path) >= 2:
+        m = _marker(Marker.LINE_STRIP, NS_ESCAPE, 0, stamp, ESCAPE_COLOR)
+        m.scale.x = 2.0 * RING_LINE_WIDTH_M
+        m.points = [_point(q) for q in escape_path]
+        markers.append(m)
     m = _marker(Marker.TEXT_VIEW_FACING, NS_STATE, 0, stamp, TEXT_COLOR)
     m.pose.position = _point(p + np.array([0.0, 0.0, TEXT_OFFSET_M]))
     m.scale.z = TEXT_HEIGHT_M

@@ -214,6 +214,7 @@ class ApfPlannerNode(Node):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return
         self._cmd_pub.publish(conv.twist_from_velocity(command, 0.0, odom.header.stamp))
+        self._last_command = command  # shown by _publish_viz
         distance = float(np.linalg.norm(position - self._goal))
         previous = self._monitor.state
         flight = self._monitor.update(t_s, distance, float(np.linalg.norm(velocity)))
@@ -293,6 +294,7 @@ class ApfPlannerNode(Node):
         self._viz = viz.declare_viz_params(self)
         self._viz_path = viz.DecimatedPath(self._viz.path_min_step_m, self._viz.path_max_poses)
         self._next_viz_s = self._next_path_s = -np.inf
+        self._last_command: np.ndarray | None = None
         self._path_pub = self.create_publisher(Path, names.PATH, qos.STATUS)
         self._markers_pub = self.create_publisher(MarkerArray, names.PLANNER_MARKERS, qos.STATUS)
         self.add_on_set_parameters_callback(self._check_viz_parameters)
@@ -311,23 +313,24 @@ class ApfPlannerNode(Node):
         if t_s < self._next_viz_s - STAMP_EPSILON_S:
             return
         self._next_viz_s = t_s + 1.0 / self._viz.rate_hz
-        obs = self._obstacles.obstacle_set()
+        obs = self._obstacles.obstacle_set_at(t_s)
         clearance = float(min_clearance(obs.rows, obs.vertices, position))
         terms, distance, flight = None, float('nan'), FlightState.IDLE
-        if self._goal is not None:
-            method = int(self._method)
-            attractive, repulsive = fields.velocity_terms(method, self._apf_array, position,
-                                                          self._goal, obs.rows, obs.vertices)
-            command = fields.command(method, self._apf_array, position, self._goal, obs.rows,
-                                     obs.vertices)
-            terms = viz.VelocityTerms(attractive, repulsive, command)
+        if self._goal is not None and self._last_command is not None:
+            attractive, repulsive = fields.velocity_terms(int(self._method), self._apf_array,
+                                                          position, self._goal, obs.rows,
+                                                          obs.vertices)
+            terms = viz.VelocityTerms(attractive, repulsive, self._last_command)
             distance = float(np.linalg.norm(position - self._goal))
             flight = self._monitor.state
-        text = viz.state_text(flight.name, self._method.name.lower(), distance, clearance)
+        robust = self._method is fields.Method.ROBUST
+        text = viz.state_text(flight.name, self._method.name.lower() + (
+            f' {self._robust.mode}' if robust else ''), distance, clearance)
         stamp = odom.header.stamp
         self._markers_pub.publish(viz.planner_markers(
             stamp, position, self._goal, obs, self._apf.influence_radius_m,
-            self._monitor.rule.goal_tolerance_m, terms, text))
+            self._monitor.rule.goal_tolerance_m, terms, text,
+            self._robust.escape_path if robust else None))
 
     def _check_viz_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy type)
         return set_result(viz.update_viz_params(self._viz, params)[1])
