@@ -154,7 +154,11 @@ class Launcher:
             else:
                 print('waiting for goals on goal_pose (Ctrl-C to stop)', flush=True)
             code = self._fly()
-        except (KeyboardInterrupt, ExternalShutdownException):
+        except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
+            # A message being taken when the signal shuts the context down fails inside rclpy
+            # with a RuntimeError: then it is the interruption, not a fault (as in run_node).
+            if isinstance(exc, RuntimeError) and rclpy.ok():
+                raise
             print('\ninterrupted', flush=True)
             code = 130 if self.args.goal is not None else 0
         finally:

@@ -14,12 +14,14 @@ from dataclasses import dataclass
 import os
 from pathlib import Path
 import queue
+import re
 import signal
 import subprocess
 import sys
 import threading
 import time
 
+from ament_index_python.packages import get_package_share_directory
 from graph_harness import GraphHarness, lease_domain
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -52,10 +54,17 @@ GOAL_TOL_M = 0.1
 LAUNCH_WALL_S = 120.0
 ODOM_HZ = 250.0
 PLAN_HZ = 50.0
+# The simulator's /clock: every round(odom / clock_rate_hz)-th odometry step, from its installed
+# defaults (125 Hz for clock_rate_hz 100).
+_SIM = yaml.safe_load((Path(get_package_share_directory('quad_sim')) / 'config' /
+                       'quad_sim.yaml').read_text())['quad_sim']['ros__parameters']
+CLOCK_HZ = ODOM_HZ / max(1, round(ODOM_HZ / float(_SIM['clock_rate_hz'])))
 VIZ = VizParams()
-# Odometry, /clock and rotor commands come one per simulated step in lockstep; the bag may miss
-# none but the few the simulator published before the recorder had matched.
-LOCKSTEP_COUNT_TOL = 0.02
+# Odometry and rotor commands come one per simulated step in lockstep, /clock one every few. A
+# publisher keeps 10 samples (qos.STATE) for a late reader, so a recorder that the machine starves
+# for longer than 10 steps while the loop runs loses the rest: seen once, 1.9 % of odometry, with
+# the 2 cores loaded 2-3 times over. Double or missing recording is off by far more.
+LOCKSTEP_COUNT_TOL = 0.05
 # The planner is not in the lockstep: on a loaded machine it may skip planning instants, never
 # add any. Its topics must hold at least this share of their nominal count.
 PLANNER_MIN_SHARE = 0.5
@@ -65,6 +74,9 @@ SIM_TIME_LIMIT_NS = 3600 * 10**9
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 MIN_PNG_BYTES = 10_000
 FROZEN_S = 3.0
+# Simulated time the loop runs, recorder listening, before the launcher is stopped.
+MIN_RECORDED_S = 0.5
+PROGRESS = re.compile(r't=\s*([\d.]+) s')
 EXPECTED_TOPICS = {f'/{t.name.lstrip("/")}': type_name(t.msg_type) for t in GRAPH_TOPICS}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -166,13 +178,14 @@ def test_counts_follow_the_rates(recorded):
     with Reader(recorded.bag) as reader:
         odom = stamps_s(reader, '/odom')
         span = float(odom.max() - odom.min())
-        steps = round(span * ODOM_HZ) + 1
         assert span > 2.0
         assert abs(reader.duration * 1e-9 - span) < 0.1, 'bag time is not odometry time'
-        for topic in ('/odom', '/clock', '/cmd_rotor_speeds'):
+        for topic, rate_hz in (('/odom', ODOM_HZ), ('/clock', CLOCK_HZ),
+                               ('/cmd_rotor_speeds', ODOM_HZ)):
+            expected = span * rate_hz + 1
             distinct = len(np.unique(stamps_s(reader, topic)))
-            assert abs(distinct - steps) <= LOCKSTEP_COUNT_TOL * steps, \
-                f'{topic}: {distinct} distinct stamps, {steps} odometry steps'
+            assert abs(distinct - expected) <= LOCKSTEP_COUNT_TOL * expected + 1, \
+                f'{topic}: {distinct} distinct stamps over {span:.3f} s at {rate_hz:g} Hz'
         # The planner's status restarts its schedule when the goal arrives: one extra message.
         for topic, rate_hz, extra in (('/cmd_vel', PLAN_HZ, 0), ('/planner_status', PLAN_HZ, 1),
                                       ('/planner_markers', VIZ.rate_hz, 0),
@@ -232,8 +245,8 @@ def _lines(proc: subprocess.Popen) -> queue.Queue:
     return lines
 
 
-def wait_line(lines: queue.Queue, text: str, timeout_s: float) -> str:
-    """Read the launcher's output until a line holds ``text``."""
+def wait_line(lines: queue.Queue, text: str | re.Pattern, timeout_s: float) -> str:
+    """Read the launcher's output until a line holds ``text`` (or matches it)."""
     deadline = time.monotonic() + timeout_s
     seen = []
     while time.monotonic() < deadline:
@@ -242,9 +255,27 @@ def wait_line(lines: queue.Queue, text: str, timeout_s: float) -> str:
         except queue.Empty:
             continue
         seen.append(line)
-        if text in line:
+        if (text.search(line) if isinstance(text, re.Pattern) else text in line):
             return line
     raise AssertionError(f'no {text!r} within {timeout_s:g} s; got:\n{"".join(seen)}')
+
+
+def wait_sim_time(lines: queue.Queue, t_s: float, timeout_s: float) -> None:
+    """Read the launcher's progress lines until simulated time reaches ``t_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        line = wait_line(lines, PROGRESS, max(0.1, deadline - time.monotonic()))
+        if float(PROGRESS.search(line).group(1)) >= t_s:
+            return
+
+
+def drain(lines: queue.Queue) -> str:
+    """What the launcher printed since the last read (its end, once it has exited)."""
+    out = []
+    with contextlib.suppress(queue.Empty):
+        while True:
+            out.append(lines.get(timeout=1.0))
+    return ''.join(out)[-3000:]
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
@@ -257,8 +288,10 @@ def test_bag_closes_when_the_launcher_is_stopped(tmp_path, sig):
         try:
             lines = _lines(proc)
             wait_line(lines, 'waiting for goals', 60.0)   # connected, the recorder listening
+            wait_sim_time(lines, MIN_RECORDED_S, 60.0)
             proc.send_signal(sig)
-            assert proc.wait(timeout=30) == 0
+            code = proc.wait(timeout=30)
+            assert code == 0, f'launcher exited {code}:\n{drain(lines)}'
         finally:
             if proc.poll() is None:
                 proc.kill()

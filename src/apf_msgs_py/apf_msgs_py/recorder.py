@@ -5,7 +5,8 @@ The ``graph_recorder`` node writes ``BAG/metadata.yaml`` and ``BAG/BAG.mcap`` wi
 ``ros2 bag play`` and Foxglove read it. Every message goes to the bag as the CDR bytes it came in
 (raw subscriptions: nothing is deserialised), stamped with the recorder's ROS clock at receipt;
 the graph's nodes run on the simulator's ``/clock`` and so does the recorder (``use_sim_time``),
-so a bag's time axis is simulated time and a topic's count over it follows its rate.
+so a bag's time axis is simulated time (to the clock's period) and a topic's count over it
+follows its rate.
 
 What is recorded:
 
