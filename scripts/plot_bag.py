@@ -230,7 +230,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('bag', type=Path, help='rosbag2 folder (with metadata.yaml)')
     parser.add_argument('--out', type=Path, default=None,
                         help='folder for the PNG files (default: plots/ beside the bag)')
-    parser.add_argument('--title', default=None, help='title of the plots (default: the bag)')
+    parser.add_argument('--title', default=None,
+                        help='title of the plots (default: the bag folder and its parent)')
     args = parser.parse_args(argv)
     if not (args.bag / 'metadata.yaml').is_file():
         parser.error(f'{args.bag} is not a rosbag2 folder (no metadata.yaml); was the recording '
@@ -241,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
     flight = read_flight(args.bag)
     out = args.out or args.bag.resolve().parent / 'plots'
     out.mkdir(parents=True, exist_ok=True)
-    title = args.title or args.bag.resolve().name
+    bag = args.bag.resolve()
+    title = args.title or f'{bag.parent.name}/{bag.name}'
     for name, plot in zip(PLOTS, (plot_trajectory, plot_speed, plot_clearance,
                                   plot_rotor_speeds), strict=True):
         plot(flight, out / name, title)
