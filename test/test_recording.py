@@ -55,7 +55,7 @@ LAUNCH_WALL_S = 120.0
 ODOM_HZ = 250.0
 PLAN_HZ = 50.0
 # The simulator's /clock: every round(odom / clock_rate_hz)-th odometry step, from its installed
-# defaults (125 Hz for clock_rate_hz 100).
+# defaults (125 Hz: every second odometry).
 _SIM = yaml.safe_load((Path(get_package_share_directory('quad_sim')) / 'config' /
                        'quad_sim.yaml').read_text())['quad_sim']['ros__parameters']
 CLOCK_HZ = ODOM_HZ / max(1, round(ODOM_HZ / float(_SIM['clock_rate_hz'])))

@@ -11,5 +11,5 @@ quad_sim:
     lockstep: false                    # fast mode: step when the controller has answered
     lockstep_resend_s: 0.05
     obstacle_rate_hz: 10.0             # republish rate while obstacles move
-    clock_rate_hz: 100.0               # /clock rate (<= odom_rate_hz); nodes time by odometry
+    clock_rate_hz: 125.0               # /clock with every 2nd odometry; nodes time by odometry
     motor_time_constant_s: 0.0

@@ -84,7 +84,7 @@ class QuadSimNode(Node):
         self._lockstep = bool(self.declare_parameter('lockstep', False).value)
         self._resend_s = float(self.declare_parameter('lockstep_resend_s', 0.05).value)
         obstacle_rate_hz = float(self.declare_parameter('obstacle_rate_hz', 10.0).value)
-        clock_rate_hz = float(self.declare_parameter('clock_rate_hz', 100.0).value)
+        clock_rate_hz = float(self.declare_parameter('clock_rate_hz', 125.0).value)
         motor_tau = float(self.declare_parameter('motor_time_constant_s', 0.0).value)
         self._check_ranges(odom_rate_hz, rtf, obstacle_rate_hz)
         if not (math.isfinite(clock_rate_hz) and 1.0 <= clock_rate_hz <= odom_rate_hz):
@@ -111,7 +111,8 @@ class QuadSimNode(Node):
             np.any(self._obstacles0.rows[:, COL_VX:COL_VZ + 1] != 0.0))
         self._obstacle_every = max(1, round(1.0 / (obstacle_rate_hz * self._period_s)))
         # /clock at a lower rate than odometry: every subscriber wakes for each message, and
-        # the nodes time everything they do by odometry stamps, not by their clock.
+        # the nodes time everything they do by odometry stamps, not by their clock. It goes with
+        # every round(odom_rate_hz / clock_rate_hz)-th odometry (125 Hz: every second one).
         self._clock_every = max(1, round(odom_rate_hz / clock_rate_hz))
         self._collided = False
         self._last_error = ''
