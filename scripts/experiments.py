@@ -1426,11 +1426,15 @@ def plot_random_failures(out_dir: Path, rows: Sequence[Row], runs: Sequence[dict
     return written
 
 
-def _pct(part: int, whole: int) -> str:
+def percent(part: int, whole: int) -> str:
+    """``part`` of ``whole`` as a percentage with one decimal, '-' for an empty whole."""
     return '-' if whole == 0 else f'{100.0 * part / whole:.1f} %'
 
 
-def _num(value: float, fmt: str = '.1f') -> str:
+def num_text(value: float | None, fmt: str = '.1f') -> str:
+    """``value`` formatted, '-' for None, NaN or an infinity."""
+    if value is None:
+        return '-'
     return '-' if not math.isfinite(value) else format(value, fmt)
 
 
@@ -1443,9 +1447,10 @@ def summary_cells(runs: Sequence[dict[str, Any]]) -> str:
     from quad_sim.core.benchmark import summarize
 
     s = summarize(runs)
-    return (f'{s.flights} | {_pct(s.successes, s.flights)} | {_pct(s.collisions, s.flights)} | '
-            f'{_num(s.median_time_to_goal_s)} | {_num(s.median_path_ratio, ".2f")} | '
-            f'{s.outcomes.get("STUCK", 0)} | {s.outcomes.get("TIMEOUT", 0)}')
+    return (f'{s.flights} | {percent(s.successes, s.flights)} | '
+            f'{percent(s.collisions, s.flights)} | {num_text(s.median_time_to_goal_s)} | '
+            f'{num_text(s.median_path_ratio, ".2f")} | {s.outcomes.get("STUCK", 0)} | '
+            f'{s.outcomes.get("TIMEOUT", 0)}')
 
 
 def failure_line(run: dict[str, Any], model: str) -> str:
@@ -1453,17 +1458,18 @@ def failure_line(run: dict[str, Any], model: str) -> str:
     from quad_sim.core.benchmark import failure_kind
 
     final = run.get('final_position')
-    where = '' if final is None else f', ended at {_xyz(final)}'
+    where = '' if final is None else f', ended at {xyz_text(final)}'
     plans = run.get('escape_plans')
     return (f'- world **{run["index"]}** (`{run["scenario"]}`, {run["category"]}'
             f'{", moving" if run["moving"] else ""}), {run["method"]}, {MODEL_TITLES[model]}: '
             f'{run["outcome"]} ({failure_kind(run)}), final distance '
-            f'{_num(run["final_distance_m"] or math.nan, ".2f")} m, min clearance '
-            f'{_num(run["min_clearance_m"] or math.nan, ".2f")} m'
+            f'{num_text(run["final_distance_m"], ".2f")} m, min clearance '
+            f'{num_text(run["min_clearance_m"], ".2f")} m'
             f'{"" if plans is None else f", {plans} escape plan(s)"}{where}')
 
 
-def _xyz(p: Sequence[float]) -> str:
+def xyz_text(p: Sequence[float]) -> str:
+    """``(x, y, z)`` in m with two decimals."""
     return f'({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})'
 
 
