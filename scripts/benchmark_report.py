@@ -199,45 +199,36 @@ class Diagnosis:
 
 
 def escape_from(row: ex.Row, result: Any) -> tuple[str, str]:
-    """What the escape planner's grid sees from where a flight ended: a search from the end
-    point to the goal over the escape box (``quad_sim.core.worlds.free_path`` with no slack:
-    clearance ``robust_safety_radius_m``), the obstacles where they are at the end. Returns
-    ``(kind, sentence)``."""
-    from dataclasses import replace
-
-    from apf_planner.core.obstacles import COL_VX, COL_VZ, ObstacleSet, min_clearance
+    """What the robust method's escape planner finds from where a flight ended: its own search
+    (``apf_planner.core.robust.plan_escape``, for this flight's start and goal) from the end
+    point, the obstacles where they are at the end. Returns ``(kind, sentence)``."""
+    from apf_planner.core.obstacles import min_clearance
     from apf_planner.core.params import ApfParams
-    from quad_sim.core.worlds import WorldParams, escape_search_box, free_path
+    from apf_planner.core.robust import MAX_PATH, R_SIZE, plan_escape, robust_reset
 
     apf = ApfParams()
     end = np.asarray(result.final_position, dtype=np.float64)
     goal = row.test.goal
     moved = row.scenario.obstacles.moved(result.sim_time_s)
-    lo, hi = escape_search_box(apf, end, goal)
-    box = f'box z {lo[2]:.1f}-{hi[2]:.1f} m'
-    path = free_path(moved, end, goal, apf, replace(WorldParams(), path_slack_m=0.0))
-    if len(path) < 2:
-        # The generator's check: the static obstacles (rows without velocity; the vertex array
-        # is kept whole, so prism slices stay valid), from the start.
-        rows = row.scenario.obstacles.rows
-        still = ~np.any(rows[:, COL_VX:COL_VZ + 1] != 0.0, axis=1)
-        static = ObstacleSet(rows[still].copy(), row.scenario.obstacles.vertices.copy())
-        first = free_path(static, row.test.start, goal, apf)
-        climb = (f'; the generator\'s search from the start found one over its own box, climbing '
-                 f'to z {float(np.max(first[:, 2])):.1f} m' if len(first) >= 2 else '')
-        return 'no path', (f'from where it stopped, a grid search over the escape box ({box}) '
-                           f'finds no path keeping {apf.robust_safety_radius_m:g} m{climb}')
-    samples = [a + t * (b - a) for a, b in zip(path[:-1], path[1:], strict=True)
+    state = np.empty(R_SIZE)
+    path = np.zeros((MAX_PATH, 4))
+    robust_reset(state, 0.0, goal, row.test.start)
+    n = plan_escape(apf.as_array(), state, path, end, goal, moved.rows, moved.vertices)
+    if n < 2:
+        return 'no path', ('from where it stopped, the escape planner\'s own search finds no '
+                           'path')
+    way = path[:n, 0:3]
+    samples = [a + t * (b - a) for a, b in zip(way[:-1], way[1:], strict=True)
                for t in np.linspace(0.0, 1.0, 21)]
     least = min(float(min_clearance(moved.rows, moved.vertices, q)) for q in samples)
-    length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+    length = float(path[n - 1, 3])
     if least < apf.robust_safety_radius_m - 0.01:
         return 'a path below the safety radius', (
-            f'from where it stopped, the grid search ({box}) finds a {length:.1f} m path whose '
-            f'exact clearance dips to {least:.2f} m, under the {apf.robust_safety_radius_m:g} m '
-            'the safety filter keeps, so the filter does not let the vehicle follow it')
-    return 'a clear path', (f'from where it stopped, the grid search ({box}) finds a {length:.1f} '
-                            f'm path with clearance >= {least:.2f} m')
+            f'from where it stopped, the escape planner finds a {length:.1f} m path whose exact '
+            f'clearance dips to {least:.2f} m, under the {apf.robust_safety_radius_m:g} m the '
+            'safety filter keeps')
+    return 'a clear path', (f'from where it stopped, the escape planner finds a {length:.1f} m '
+                            f'path with clearance >= {least:.2f} m')
 
 
 def diagnose(row: ex.Row, model: str, result: Any) -> Diagnosis:

@@ -15,12 +15,12 @@ from apf_planner.core.obstacles import (
     surface_distances,
 )
 from apf_planner.core.params import ApfParams
-from apf_planner.core.robust import MAX_PATH, R_SIZE, plan_escape, robust_reset
 from quad_sim.core.params import QuadrotorParams
 from quad_sim.core.scenario import parse_scenario, scenario_to_yaml
 from quad_sim.core.worlds import (
     CATEGORIES,
     WorldParams,
+    escape_search_box,
     free_path,
     occupancy,
     random_suite,
@@ -167,15 +167,6 @@ def test_free_path_check_rejects_a_goal_shut_in_a_box():
     assert len(free_path(closed, start, goal)) == 0
 
 
-def _plan_escape_finds(obstacles, start, goal):
-    """Whether the robust method's own escape planner finds a path (its box, its grid)."""
-    state = np.empty(R_SIZE)
-    path = np.zeros((MAX_PATH, 4))
-    robust_reset(state, 0.0, goal)
-    return plan_escape(APF.as_array(), state, path, start, goal, obstacles.rows,
-                       obstacles.vertices) > 0
-
-
 @pytest.mark.parametrize('half_length_m, top_m', [
     (4.0, 10.0),   # a wall across the line: the way round its end lies inside the search box
     (4.5, 10.0),   # ... outside it
@@ -184,11 +175,12 @@ def _plan_escape_finds(obstacles, start, goal):
 ])
 def test_free_path_searches_the_escape_planners_box(half_length_m, top_m):
     start, goal = np.array([-5.0, 0.0, 2.0]), np.array([5.0, 0.0, 2.0])
+    lo, hi = escape_search_box(APF, start, goal)
+    np.testing.assert_array_equal(lo, [-10.0, -5.0, 0.3])
+    np.testing.assert_array_equal(hi, [10.0, 5.0, 4.5])
     wall = ObstacleSet.of([box([0.0, 0.0, 0.5 * (top_m - 2.0)], [0.4, 2.0 * half_length_m,
                                                                 top_m + 2.0])])
-    same_radius = WorldParams(path_slack_m=0.0)
-    found = len(free_path(wall, start, goal, APF, same_radius)) >= 2
-    assert found == _plan_escape_finds(wall, start, goal)
+    found = len(free_path(wall, start, goal, APF, WorldParams(path_slack_m=0.0))) >= 2
     assert found == (half_length_m == 4.0 or top_m == 3.5)
 
 

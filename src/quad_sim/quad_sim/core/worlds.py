@@ -132,10 +132,13 @@ class WorldParams:
 
 def escape_search_box(apf: ApfParams, start: np.ndarray,
                       goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(lo, hi)`` (3,) m: the box the robust method's escape planner searches from ``start`` to
-    ``goal`` (the rule of :func:`apf_planner.core.robust.plan_escape`): their bounding box grown
-    by ``robust_grid_margin_m`` horizontally and half of it vertically, no lower than
-    ``robust_min_altitude_m`` (or the lower of the two points)."""
+    """``(lo, hi)`` (3,) m: the box the robust method's escape planner first searches when it is
+    stuck at ``start`` (:func:`apf_planner.core.robust.search_box` with the vehicle at the
+    flight's start): the bounds of start and goal grown by ``robust_grid_margin_m``
+    horizontally and half of it vertically, no lower than ``robust_min_altitude_m`` (or the
+    lower of the two points)."""
+    start = np.asarray(start, dtype=np.float64)
+    goal = np.asarray(goal, dtype=np.float64)
     lo, hi = search_box(apf.as_array(), start, goal, start, apf.robust_grid_margin_m)
     return lo, hi
 
