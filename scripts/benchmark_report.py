@@ -364,8 +364,8 @@ def _robust_failure_section(flights_by_model: dict[str, Flights],
             text += '; collisions by what was hit: ' + ', '.join(
                 f'{k} {v}' for k, v in sorted(hits.items(), key=lambda kv: -kv[1]))
         if escapes:
-            text += ('; flights that came to rest, by what a grid search from where they '
-                     'stopped finds: ' + ', '.join(f'{k} {v}' for k, v in sorted(
+            text += ('; flights that came to rest, by what the escape planner finds from '
+                     'where they stopped: ' + ', '.join(f'{k} {v}' for k, v in sorted(
                          escapes.items(), key=lambda kv: -kv[1])))
         lines.append(text + '.')
     lines.append('')
@@ -374,13 +374,17 @@ def _robust_failure_section(flights_by_model: dict[str, Flights],
     return lines
 
 
-def _git_revision() -> str:
+def _git_revision(outputs: Sequence[Path]) -> str:
+    """The checked-out commit, and whether tracked files other than ``outputs`` (this report's
+    own files, which a rerun replaces) differ from it."""
     root = Path(__file__).resolve().parents[1]
+    excludes = [f':(exclude){os.path.relpath(p.resolve(), root)}' for p in outputs]
     try:
         rev = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=root, check=True,
                              capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no'],
-                               cwd=root, check=True, capture_output=True, text=True).stdout
+        dirty = subprocess.run(['git', 'status', '--porcelain', '--untracked-files=no', '--',
+                                '.', *excludes], cwd=root, check=True, capture_output=True,
+                               text=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return 'unknown (not a git checkout)'
     return f'`{rev}`' + (' with uncommitted changes' if dirty.strip() else '')
@@ -628,7 +632,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     t0 = time.monotonic()
     args = parse_args(argv)
-    revision = _git_revision()  # of the code that runs, before anything is written
+    fig_dir = args.out / 'figures' / 'benchmark'
+    # The code that runs, before anything is written (this report's own files excepted).
+    revision = _git_revision([args.out / 'benchmark.md', fig_dir])
     load = os.getloadavg()[0] if hasattr(os, 'getloadavg') else math.nan
     words = list(sys.argv[1:] if argv is None else argv)
     command = 'scripts/ros_env.sh python scripts/benchmark_report.py ' + \
@@ -655,7 +661,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             say(f'wrote {path}')
 
     t = time.monotonic()
-    fig_dir = args.out / 'figures' / 'benchmark'
     figures = {'density': fig_dir / 'density.png'}
     six = flights_by_model['6dof']
     plot_density(figures['density'], six)
