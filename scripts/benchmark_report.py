@@ -661,6 +661,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             say(f'wrote {path}')
 
     t = time.monotonic()
+    for stale in fig_dir.glob('*.png'):  # the folder holds this run's figures only
+        stale.unlink()
     figures = {'density': fig_dir / 'density.png'}
     six = flights_by_model['6dof']
     plot_density(figures['density'], six)
