@@ -20,6 +20,7 @@ from quad_sim.core.scenario import parse_scenario, scenario_to_yaml
 from quad_sim.core.worlds import (
     CATEGORIES,
     WorldParams,
+    escape_search_box,
     free_path,
     occupancy,
     random_suite,
@@ -164,6 +165,23 @@ def test_free_path_check_rejects_a_goal_shut_in_a_box():
     assert world_problem(walls[1:], start, goal) is None
     closed = ObstacleSet.of([box(w['center'], w['size']) for w in walls])
     assert len(free_path(closed, start, goal)) == 0
+
+
+@pytest.mark.parametrize('half_length_m, top_m', [
+    (4.0, 10.0),   # a wall across the line: the way round its end lies inside the search box
+    (4.5, 10.0),   # ... outside it
+    (20.0, 3.5),   # a long low wall: the way over it lies inside the box (top 2 + 2.5 m)
+    (20.0, 4.0),   # ... outside it
+])
+def test_free_path_searches_the_escape_planners_box(half_length_m, top_m):
+    start, goal = np.array([-5.0, 0.0, 2.0]), np.array([5.0, 0.0, 2.0])
+    lo, hi = escape_search_box(APF, start, goal)
+    np.testing.assert_array_equal(lo, [-10.0, -5.0, 0.3])
+    np.testing.assert_array_equal(hi, [10.0, 5.0, 4.5])
+    wall = ObstacleSet.of([box([0.0, 0.0, 0.5 * (top_m - 2.0)], [0.4, 2.0 * half_length_m,
+                                                                top_m + 2.0])])
+    found = len(free_path(wall, start, goal, APF, WorldParams(path_slack_m=0.0))) >= 2
+    assert found == (half_length_m == 4.0 or top_m == 3.5)
 
 
 def test_clearance_rules_are_enforced():
