@@ -365,6 +365,10 @@ def test_frozen_recorder_does_not_stall_the_loop_and_viz_off_publishes_nothing(t
         h.start()
         h.probe.send_goal(np.array(SHORT_GOAL))
         h.wait_sim_time(h.probe.t_s + 0.5)
+        # The recorder has matched the planner's status before it is frozen (the probe is the
+        # other subscriber); a frozen process does no discovery.
+        h.wait_for(lambda: h.probe.count_subscribers(names.PLANNER_STATUS) >= 2, 20.0,
+                   'the recorder to subscribe to the planner status')
         recorder = h.graph.nodes[names.RECORDER_NODE].process
         assert recorder is not None
         os.kill(recorder.pid, signal.SIGSTOP)
@@ -373,6 +377,8 @@ def test_frozen_recorder_does_not_stall_the_loop_and_viz_off_publishes_nothing(t
             h.wait_sim_time(t0 + FROZEN_S, timeout_s=60.0)
         finally:
             os.kill(recorder.pid, signal.SIGCONT)
+        # Let it drain what queued while it was frozen before the graph stops.
+        h.wait_sim_time(h.probe.t_s + 0.5, timeout_s=60.0)
     finally:
         h.close()
     with Reader(bag) as reader:
