@@ -14,11 +14,12 @@ things on top of New APF, each deterministic (no reliance on numerical noise):
 
 2. **Escape by a virtual sub-goal.** When stuck, an A* search over a 3-D clearance grid
    (:mod:`apf_planner.core.grid`) finds a path from the vehicle to the goal that keeps the safety
-   radius and prefers more clearance, and the method flies New APF toward a sub-goal that runs
-   ``robust_lookahead_m`` ahead of the vehicle along that path; the last stretch is New APF to the
-   goal itself. We chose a grid sub-goal over the alternatives the literature offers: a vortex or
-   tangential field escapes a convex obstacle but not a U-shaped wall, boundary following needs a
-   turning rule that fails in 3-D, and a navigation function needs a sphere world. The grid
+   radius and prefers more clearance, and the method flies New APF toward a sub-goal on that path:
+   the farthest point up to ``robust_lookahead_m`` ahead that the vehicle sees along a line
+   keeping the safety radius; the last stretch is New APF to the goal itself. We chose a grid
+   sub-goal over the alternatives the literature offers: a vortex or tangential field escapes a
+   convex obstacle but not a U-shaped wall, boundary following needs a turning rule that fails in
+   3-D, and a navigation function needs a sphere world. The grid
    search is complete at its resolution (it finds a path whenever the inflated free space holds
    one), its tie-breaking is fixed, and it runs only when the field has failed.
 
@@ -36,7 +37,8 @@ things on top of New APF, each deterministic (no reliance on numerical noise):
 
 Moving obstacles: rows carry each obstacle's velocity (``COL_VX..COL_VZ``); the filter uses it as
 above. The planner node estimates it from successive updates of the same marker
-(:mod:`apf_planner.core.tracking`); the in-process runner passes the true velocity, which is what
+(``apf_msgs_py.obstacle_markers.ObstacleRegistry``, with :func:`apf_planner.core.obstacles.
+displacement`); the in-process runner passes the true velocity, which is what
 that estimate converges to for an obstacle at constant velocity.
 
 Deviation from the paper: the paper's New APF has none of this; ``robust`` is this project's
