@@ -29,7 +29,11 @@ import time
 
 import numpy as np
 
-STARTUP_TIMEOUT_S = 30.0
+STARTUP_TIMEOUT_S = 180.0
+"""Wall time the graph gets to connect. The nodes compile their Numba kernels before they join
+(the planner's escape search among them): seconds from a warm cache, but on a fresh clone the
+first run compiles from scratch, 30-60 s on a 2-core machine."""
+SLOW_STARTUP_NOTE_S = 10.0
 PROGRESS_PERIOD_S = 1.0
 SPIN_PERIOD_S = 0.05
 
@@ -195,11 +199,16 @@ class Launcher:
                 info.node_name == names.RECORDER_NODE
                 for info in m.get_subscriptions_info_by_topic(names.ODOM))
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        noted = False
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=SPIN_PERIOD_S)
             if self._dead():
                 return False
             missing = [k for k, ok in checks.items() if not ok()]
+            if missing and not noted and time.monotonic() - self.wall0 > SLOW_STARTUP_NOTE_S:
+                noted = True
+                print(f'still waiting for {", ".join(missing)} (the first run after a change '
+                      'compiles the Numba kernels; up to a minute)', flush=True)
             if not missing:
                 print(f'graph connected in {time.monotonic() - self.wall0:.1f} s '
                       f'(domain {self.args.domain_id})', flush=True)

@@ -27,7 +27,7 @@ from apf_msgs_py.launching import DomainLease, Graph
 # the process id spreads the starting point.
 TEST_DOMAINS = tuple(range(100, 200))
 _NEXT = itertools.count((os.getpid() * 7) % len(TEST_DOMAINS))
-CONNECT_TIMEOUT_S = 30.0
+CONNECT_TIMEOUT_S = 180.0  # a cold Numba cache: the nodes compile their kernels first
 
 
 def lease_domain() -> DomainLease:
