@@ -34,6 +34,8 @@ STARTUP_TIMEOUT_S = 180.0
 (the planner's escape search among them): seconds from a warm cache, but on a fresh clone the
 first run compiles from scratch, 30-60 s on a 2-core machine."""
 SLOW_STARTUP_NOTE_S = 10.0
+TAKE_RACE = 'Unable to convert call argument'
+"""What rclpy's take_message says when a signal shuts the context down under it."""
 PROGRESS_PERIOD_S = 1.0
 SPIN_PERIOD_S = 0.05
 
@@ -161,7 +163,9 @@ class Launcher:
         except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
             # A message being taken when the signal shuts the context down fails inside rclpy
             # with a RuntimeError: then it is the interruption, not a fault (as in run_node).
-            if isinstance(exc, RuntimeError) and rclpy.ok():
+            # The context may not be shut down yet when that take fails (the signal's handlers
+            # run in turn), so the take failure itself counts as the interruption too.
+            if isinstance(exc, RuntimeError) and rclpy.ok() and TAKE_RACE not in str(exc):
                 raise
             print('\ninterrupted', flush=True)
             code = 130 if self.args.goal is not None else 0
