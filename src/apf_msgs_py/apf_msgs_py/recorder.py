@@ -34,7 +34,6 @@ from dataclasses import dataclass
 import importlib
 from pathlib import Path
 import shutil
-import signal
 import sys
 import tempfile
 
@@ -45,7 +44,7 @@ from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
@@ -64,6 +63,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import names, qos
+from apf_msgs_py.runtime import run_node
 
 # rosbag2 metadata version written (Jazzy's).
 BAG_VERSION = 9
@@ -339,31 +339,20 @@ def make_executor() -> Executor:
     return EventsExecutor()
 
 
+def _spin(node: Node) -> None:
+    """Spin in :func:`make_executor` until shutdown: ``spin_once`` in a loop, not ``spin()``,
+    because this rclpy's events executor does not return from ``spin()`` when a signal shuts the
+    context down."""
+    executor = make_executor()
+    executor.add_node(node)
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+
+
 def main(args: list[str] | None = None) -> None:
-    """Entry point of ``graph_recorder``: :func:`apf_msgs_py.runtime.run_node`'s shape with
-    :func:`make_executor`; the bag is closed on a normal end, Ctrl-C (SIGINT) and SIGTERM
-    alike."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = GraphRecorder()
-        executor = make_executor()
-        executor.add_node(node)
-        # spin_once in a loop, not spin(): this rclpy's events executor does not return from
-        # spin() when the context is shut down by a signal.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        if rclpy.ok():
-            raise  # a take failing at the instant of shutdown is the shutdown, not a fault
-    finally:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, signal.SIG_IGN)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Entry point of ``graph_recorder``: :func:`apf_msgs_py.runtime.run_node` with the
+    recorder's executor; the bag is closed on a normal end, Ctrl-C (SIGINT) and SIGTERM alike."""
+    run_node(GraphRecorder, args, spin=_spin)
 
 
 if __name__ == '__main__':

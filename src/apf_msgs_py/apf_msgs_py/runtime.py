@@ -106,20 +106,22 @@ def set_result(reason: str) -> SetParametersResult:
     return SetParametersResult(successful=not reason, reason=reason)
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> None:
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             spin: Callable[[Node], None] = rclpy.spin) -> None:
     """Spin one node the Jazzy way: clean exit on Ctrl-C (SIGINT) and on SIGTERM.
 
     ``rclpy.init`` installs handlers for both signals; they shut the context down, which ends
     ``spin`` with ``ExternalShutdownException`` (SIGTERM) or ``KeyboardInterrupt`` (SIGINT). A
     message being taken at that instant can fail inside rclpy with a ``RuntimeError``; once the
     context is shut down that is the shutdown, not a fault. Further signals are ignored while the
-    node cleans up, so a second Ctrl-C cannot leave it half destroyed.
+    node cleans up, so a second Ctrl-C cannot leave it half destroyed. ``spin`` runs the node
+    until shutdown (default ``rclpy.spin``).
     """
     rclpy.init(args=args)
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

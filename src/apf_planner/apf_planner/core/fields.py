@@ -182,16 +182,21 @@ def velocity(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-d
 
 
 @numba.njit(cache=True)
+def saturate(v, limit):  # type: ignore[no-untyped-def]
+    """Scale ``v`` (3,) in place to at most ``limit`` in norm, its direction kept."""
+    speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if speed > limit:
+        scale = limit / speed
+        v[0] *= scale
+        v[1] *= scale
+        v[2] *= scale
+
+
+@numba.njit(cache=True)
 def command(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
     """:func:`velocity` saturated to ``max_speed_m_s`` with its direction kept, float64 (3,)."""
     out = velocity(method, prm, p, goal, rows, vertices)
-    speed = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
-    v_max = prm[P_VMAX]
-    if speed > v_max:
-        scale = v_max / speed
-        out[0] *= scale
-        out[1] *= scale
-        out[2] *= scale
+    saturate(out, prm[P_VMAX])
     return out
 
 

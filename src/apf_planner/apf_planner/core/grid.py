@@ -48,6 +48,7 @@ from apf_planner.core.obstacles import (
     KIND_BOX,
     KIND_CYLINDER,
     KIND_SPHERE,
+    min_clearance,
     obstacle_distance,
 )
 
@@ -227,10 +228,8 @@ def _segment_clear(rows, vertices, p, q, spacing, need):  # type: ignore[no-unty
         t = k / steps
         for a in range(3):
             x[a] = p[a] + t * (q[a] - p[a])
-        for i in range(rows.shape[0]):
-            d, _, _, _ = obstacle_distance(rows, vertices, i, x[0], x[1], x[2])
-            if d < need:
-                return False
+        if min_clearance(rows, vertices, x) < need:
+            return False
     return True
 
 

@@ -55,7 +55,7 @@ import math
 import numba
 import numpy as np
 
-from apf_planner.core.fields import _NEW, velocity
+from apf_planner.core.fields import _NEW, saturate, velocity
 from apf_planner.core.grid import MAX_CELLS, _segment_clear, fit_resolution, grid_path
 from apf_planner.core.obstacles import (
     COL_KIND,
@@ -368,12 +368,7 @@ def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-d
             break
     for j in range(m):
         cap = max(cap, cons[j, 3])
-    speed = _norm(v[0], v[1], v[2])
-    if speed > cap:
-        scale = cap / speed
-        v[0] *= scale
-        v[1] *= scale
-        v[2] *= scale
+    saturate(v, cap)
     return m
 
 
@@ -409,13 +404,7 @@ def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ign
             target, measure = _sub_goal(prm, state, path, p, rows, vertices)
             state[R_BEST] = measure
             v = velocity(_NEW, prm, p, target, rows, vertices)
-    speed = _norm(v[0], v[1], v[2])
-    v_max = prm[P_VMAX]
-    if speed > v_max:
-        scale = v_max / speed
-        v[0] *= scale
-        v[1] *= scale
-        v[2] *= scale
+    saturate(v, prm[P_VMAX])
     safety_filter(prm, p, goal, v, rows, vertices)
     return v
 
