@@ -133,7 +133,7 @@ class Launcher:
 
     def run(self) -> int:
         import rclpy
-        from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+        from rclpy.executors import ExternalShutdownException
 
         from apf_msgs_py.flight_monitor import FlightMonitor
 
@@ -145,9 +145,7 @@ class Launcher:
         rclpy.init()
         self.graph.start()
         monitor = FlightMonitor('launch_monitor')
-        executor = SingleThreadedExecutor()
-        executor.add_node(monitor)
-        self.monitor, self.executor = monitor, executor
+        self.monitor = monitor
         self.wall0 = time.monotonic()
         code = 2
         try:
@@ -172,7 +170,6 @@ class Launcher:
         finally:
             self.graph.stop()
             self._report(code)
-            executor.shutdown()
             monitor.destroy_node()
             rclpy.try_shutdown()
         return code
@@ -205,7 +202,7 @@ class Launcher:
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         noted = False
         while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            self.monitor.spin_once(SPIN_PERIOD_S)
             if self._dead():
                 return False
             missing = [k for k, ok in checks.items() if not ok()]
@@ -228,7 +225,7 @@ class Launcher:
         t_start = m.t_s
         next_print = time.monotonic()
         while True:
-            self.executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            self.monitor.spin_once(SPIN_PERIOD_S)
             now = time.monotonic()
             if self._dead():
                 return 2

@@ -17,7 +17,6 @@ import time
 
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 
 from apf_msgs_py import names
 from apf_msgs_py.flight_monitor import FlightMonitor
@@ -47,8 +46,6 @@ class GraphHarness:
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.probe = FlightMonitor('test_probe', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.probe)
         self.killed: set[str] = set()
 
     def start(self) -> None:
@@ -74,7 +71,7 @@ class GraphHarness:
             if time.monotonic() > deadline:
                 raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}; '
                                      f'logs in {self.graph.log_dir}')
-            self.executor.spin_once(timeout_sec=0.05)
+            self.probe.spin_once(0.05)
 
     def kill(self, node: str) -> None:
         """SIGKILL a node, as a crash would."""
@@ -100,7 +97,6 @@ class GraphHarness:
         try:
             self.graph.stop()
         finally:
-            self.executor.shutdown()
             self.probe.destroy_node()
             rclpy.try_shutdown(context=self.context)
             self.lease.release()

@@ -37,6 +37,8 @@ HOLD_WINDOW_S = 3.0
 HOLD_BRAKE_S = 1.5
 # Agreement of the graph with the in-process runner on the final position.
 FINAL_POSITION_TOL_M = 0.1
+LOCKSTEP_PATH_TOL_M = 0.005
+LOCKSTEP_CLEARANCE_TOL_M = 0.001
 # Simulated time of the agreement flights (Khatib's GNRON end point is stuck well before).
 AGREEMENT_LIMIT_S = 15.0
 
@@ -115,26 +117,31 @@ def test_bad_inputs_are_refused_and_the_flight_goes_on(harnesses):
     assert np.linalg.norm(h.probe.position - DEMO_GOAL) < 0.1
 
 
-def held_position(controller_log: str) -> np.ndarray:
-    """The position the controller announced it holds after losing its setpoints."""
-    match = re.search(r'no setpoint for [^:]*: holding position \[([^\]]*)\]', controller_log)
+RESUMED = re.compile(r'setpoints resumed at t=([\d.]+) s')
+
+
+def held_position(controller_log: str) -> tuple[np.ndarray, float]:
+    """The position the controller announced it holds after losing its setpoints, and the
+    simulated time it began to (from its log line: the probe's own clock may lag behind)."""
+    match = re.search(r'no setpoint for [^:]*: holding position \[([^\]]*)\] at t=([\d.]+) s',
+                      controller_log)
     assert match, 'the controller did not announce the position it holds'
-    return np.array([float(v) for v in match.group(1).split(',')])
+    return np.array([float(v) for v in match.group(1).split(',')]), float(match.group(2))
 
 
 def test_planner_killed_controller_holds_and_restarted_planner_resumes(harnesses):
     h = harnesses()
     h.probe.send_goal(DEMO_GOAL)  # latched: a restarted planner gets it again
-    h.wait_sim_time(3.0)
+    h.wait_for(lambda: h.probe.status.state == FlightState.TRACKING.name, 30.0,
+               'the planner to track the goal')
+    h.wait_sim_time(h.probe.t_s + 3.0)  # three seconds into the flight, at speed
     h.kill(names.PLANNER_NODE)
-    h.wait_for(lambda: 'no setpoint for' in h.log(names.CONTROLLER_NODE), 20.0,
-               'the controller to hold position')
-    t_hold = h.probe.t_s
-    h.wait_sim_time(t_hold + HOLD_BRAKE_S)
-    start = len(h.probe.samples)
-    h.wait_sim_time(h.probe.t_s + HOLD_WINDOW_S)
-    window = np.asarray(h.probe.samples[start:])
-    hold = held_position(h.log(names.CONTROLLER_NODE))
+    h.wait_for(lambda: 'holding position' in h.log(names.CONTROLLER_NODE).split(
+        'setpoints resumed')[-1], 20.0, 'the controller to hold position')
+    hold, t_hold = held_position(h.log(names.CONTROLLER_NODE))
+    h.wait_sim_time(t_hold + HOLD_BRAKE_S + HOLD_WINDOW_S)
+    samples = np.asarray(h.probe.samples)
+    window = samples[samples[:, 0] >= t_hold + HOLD_BRAKE_S]
     drift = np.max(np.linalg.norm(window[:, 1:3] - hold[:2], axis=1))
     altitude_error = np.max(np.abs(window[:, 3] - hold[2]))
     assert drift < HOLD_DRIFT_TOL_M, f'horizontal drift {drift:.3f} m while holding'
@@ -142,9 +149,11 @@ def test_planner_killed_controller_holds_and_restarted_planner_resumes(harnesses
     assert not reached(h)
 
     h.restart(names.PLANNER_NODE)
-    h.wait_for(lambda: 'setpoints resumed' in h.log(names.CONTROLLER_NODE), 30.0,
+    h.wait_for(lambda: len(RESUMED.findall(h.log(names.CONTROLLER_NODE))) == 2, 30.0,
                'the controller to resume')
-    t0 = h.probe.t_s  # the budget runs from the resumed setpoints, not from the restart
+    # The budget runs from the resumed setpoints (the controller's time of it: the probe's own
+    # clock may lag behind), not from the restart.
+    t0 = float(RESUMED.findall(h.log(names.CONTROLLER_NODE))[-1])
     h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > DEMO_BUDGET_S, WALL_LIMIT_S,
                'the goal after the restart')
     assert reached(h)
@@ -172,6 +181,10 @@ def test_graph_agrees_with_in_process_runner(harnesses, scenario, test_id, metho
         assert h.probe.state is FlightState.STUCK
     error = np.linalg.norm(h.probe.position - ref.final_position)
     assert error < FINAL_POSITION_TOL_M, f'graph ends {error:.3f} m from the in-process run'
+    # Lockstep with the planner: the graph flies the runner's path, not merely its outcome.
+    # (Measured: 0.1 mm and 1e-7 m; the first setpoint acts one control period late.)
+    assert abs(h.probe.path_length_m - ref.path_length_m) < LOCKSTEP_PATH_TOL_M
+    assert abs(h.probe.min_clearance_m - ref.min_clearance_m) < LOCKSTEP_CLEARANCE_TOL_M
 
 
 def set_parameter(h: GraphHarness, name: str, value: str) -> tuple[bool, str]:

@@ -32,8 +32,12 @@ def stamp_to_s(stamp: Time) -> float:
 
 def s_to_stamp(t_s: float) -> Time:
     """Seconds to a message stamp (non-negative times)."""
-    ns = int(round(t_s * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return ns_to_stamp(int(round(t_s * 1e9)))
+
+
+def ns_to_stamp(t_ns: int) -> Time:
+    """Nanoseconds to a message stamp (non-negative times)."""
+    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
 def check_world_frame(frame_id: str, what: str) -> None:
@@ -56,7 +60,11 @@ def finite_vector(values: list[float] | tuple[float, ...], what: str) -> np.ndar
 
 def quaternion_xyzw(q: Quaternion, what: str = 'orientation') -> np.ndarray:
     """A unit quaternion ``(x, y, z, w)``, or ``ValueError`` if it is not finite or not unit."""
-    arr = finite_vector((q.x, q.y, q.z, q.w), what)
+    return _unit_quaternion((q.x, q.y, q.z, q.w), what)
+
+
+def _unit_quaternion(xyzw: tuple[float, ...], what: str) -> np.ndarray:
+    arr = finite_vector(xyzw, what)
     norm = float(np.linalg.norm(arr))
     if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
         raise ValueError(f'{what} must be a unit quaternion, got |q| = {norm:.6g}')
@@ -111,15 +119,24 @@ def odometry_from_state(state: np.ndarray, stamp: Time, msg: Odometry | None = N
     out.header.stamp = stamp
     out.header.frame_id = names.WORLD_FRAME
     out.child_frame_id = names.BODY_FRAME
-    x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r = (float(v) for v in state[:ODOM_STATE_SIZE])
+    (x, y, z), (qx, qy, qz, qw), (vx, vy, vz), (p, q, r) = odometry_fields(state)
     out.pose.pose.position.x, out.pose.pose.position.y, out.pose.pose.position.z = x, y, z
-    out.pose.pose.orientation = quaternion_from_euler(roll, pitch, yaw)
-    v_body = rotation_body_to_world(roll, pitch, yaw).T @ np.array([vx, vy, vz])
+    out.pose.pose.orientation = Quaternion(x=qx, y=qy, z=qz, w=qw)
     lin = out.twist.twist.linear
-    lin.x, lin.y, lin.z = float(v_body[0]), float(v_body[1]), float(v_body[2])
+    lin.x, lin.y, lin.z = vx, vy, vz
     ang = out.twist.twist.angular
     ang.x, ang.y, ang.z = p, q, r
     return out
+
+
+def odometry_fields(state: np.ndarray) -> tuple[tuple[float, ...], ...]:
+    """What Odometry carries of the core state: ``(position (3), orientation xyzw (4), body
+    linear velocity (3), body rates (3))``, floats."""
+    x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r = (float(v) for v in state[:ODOM_STATE_SIZE])
+    quat = quaternion_from_euler(roll, pitch, yaw)
+    v_body = rotation_body_to_world(roll, pitch, yaw).T @ np.array([vx, vy, vz])
+    return ((x, y, z), (quat.x, quat.y, quat.z, quat.w),
+            (float(v_body[0]), float(v_body[1]), float(v_body[2])), (p, q, r))
 
 
 def state_from_odometry(msg: Odometry) -> np.ndarray:
@@ -128,23 +145,32 @@ def state_from_odometry(msg: Odometry) -> np.ndarray:
     Raises:
         ValueError: wrong frames, a non-finite field or a non-unit orientation.
     """
-    check_world_frame(msg.header.frame_id, 'odom header.frame_id')
-    if msg.child_frame_id != names.BODY_FRAME:
+    pose, twist = msg.pose.pose, msg.twist.twist
+    p, q, lin, ang = pose.position, pose.orientation, twist.linear, twist.angular
+    return state_from_fields(msg.header.frame_id, msg.child_frame_id, (p.x, p.y, p.z),
+                              (q.x, q.y, q.z, q.w), (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z))
+
+
+def state_from_fields(frame_id: str, child_frame_id: str, position: tuple[float, ...],
+                      orientation: tuple[float, ...], linear: tuple[float, ...],
+                      angular: tuple[float, ...]) -> np.ndarray:
+    """The core state (16,) of Odometry's fields (see :func:`state_from_odometry`)."""
+    check_world_frame(frame_id, 'odom header.frame_id')
+    if child_frame_id != names.BODY_FRAME:
         raise ValueError(
-            f'odom child_frame_id must be {names.BODY_FRAME!r}, got {msg.child_frame_id!r}')
-    pose = msg.pose.pose
-    position = finite_vector((pose.position.x, pose.position.y, pose.position.z),
-                             'odom pose.position')
-    roll, pitch, yaw = euler_from_quaternion(quaternion_xyzw(pose.orientation,
-                                                             'odom pose.orientation'))
-    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
-    v_body = finite_vector((lin.x, lin.y, lin.z), 'odom twist.linear')
-    rates = finite_vector((ang.x, ang.y, ang.z), 'odom twist.angular')
+            f'odom child_frame_id must be {names.BODY_FRAME!r}, got {child_frame_id!r}')
+    if not all(map(math.isfinite, (*position, *orientation, *linear, *angular))):
+        finite_vector(position, 'odom pose.position')  # each raises naming its field
+        finite_vector(orientation, 'odom pose.orientation')
+        finite_vector(linear, 'odom twist.linear')
+        finite_vector(angular, 'odom twist.angular')
+    roll, pitch, yaw = euler_from_quaternion(_unit_quaternion(orientation,
+                                                              'odom pose.orientation'))
     state = np.zeros(STATE_SIZE)
     state[0:3] = position
-    state[3:6] = rotation_body_to_world(roll, pitch, yaw) @ v_body
+    state[3:6] = rotation_body_to_world(roll, pitch, yaw) @ np.array(linear, dtype=np.float64)
     state[6:9] = (roll, pitch, yaw)
-    state[9:12] = rates
+    state[9:12] = angular
     return state
 
 
@@ -220,12 +246,17 @@ def rotor_speeds_from_joint_state(msg: JointState) -> np.ndarray:
         ValueError: a missing, unknown or repeated rotor name, a length mismatch or a non-finite
             speed.
     """
-    if len(msg.name) != len(msg.velocity):
+    return rotor_speeds_from_fields(list(msg.name), list(msg.velocity))
+
+
+def rotor_speeds_from_fields(joint_names: list[str], velocities: list[float]) -> np.ndarray:
+    """:func:`rotor_speeds_from_joint_state` of the message's ``name`` and ``velocity``."""
+    if len(joint_names) != len(velocities):
         raise ValueError(
-            f'cmd_rotor_speeds has {len(msg.name)} names but {len(msg.velocity)} velocities')
-    by_name = dict(zip(msg.name, msg.velocity, strict=True))
-    if len(by_name) != len(msg.name):
-        duplicated = sorted({n for n in msg.name if list(msg.name).count(n) > 1})
+            f'cmd_rotor_speeds has {len(joint_names)} names but {len(velocities)} velocities')
+    by_name = dict(zip(joint_names, velocities, strict=True))
+    if len(by_name) != len(joint_names):
+        duplicated = sorted({n for n in joint_names if joint_names.count(n) > 1})
         raise ValueError(f'cmd_rotor_speeds names a joint more than once: {duplicated}')
     unknown = sorted(set(by_name) - set(names.ROTOR_NAMES))
     missing = [n for n in names.ROTOR_NAMES if n not in by_name]

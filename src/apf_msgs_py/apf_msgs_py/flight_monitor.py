@@ -10,20 +10,25 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
-from apf_msgs_py import names, qos
+from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.hot_path import HotPath
 from apf_msgs_py.obstacle_markers import ObstacleRegistry
 from apf_planner.core.obstacles import min_clearance
 from apf_planner.core.progress import FlightState, ProgressRule, ReachMonitor
 
+# How often spin_once also serves the node's parameter services, wall s.
+SERVICE_PERIOD_S = 0.1
 # Trajectory samples kept: one per odometry message, at most this many (about 4 minutes of
 # simulated flight at 250 Hz); older samples are thinned by half when it fills up.
 MAX_SAMPLES = 60_000
@@ -40,7 +45,12 @@ class PlannerStatus:
 
 
 class FlightMonitor(Node):
-    """Subscribes odometry, obstacles and the planner's status; publishes latched goals."""
+    """Subscribes odometry, obstacles and the planner's status; publishes latched goals.
+
+    Spin it with :meth:`spin_once`, not with an executor: its subscriptions are served by a
+    :class:`~apf_msgs_py.hot_path.HotPath` (it reads every odometry message, as fast as the
+    simulator sends them, and reads them straight from their serialized bytes).
+    """
 
     def __init__(self, node_name: str = 'flight_monitor', rule: ProgressRule | None = None,
                  **node_kwargs: object) -> None:
@@ -57,15 +67,35 @@ class FlightMonitor(Node):
         self.min_clearance_m = math.inf
         self.state = FlightState.IDLE
         self._goal_pub = self.create_publisher(PoseStamped, names.GOAL_POSE, qos.LATCHED)
-        self.create_subscription(Odometry, names.ODOM, self._on_odom, qos.STATE)
-        self.create_subscription(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
-        self.create_subscription(DiagnosticArray, names.PLANNER_STATUS, self._on_status,
-                                 qos.STATUS)
+        self.hot_path = HotPath(self)
+        self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
+        self.hot_path.subscribe(DiagnosticArray, names.PLANNER_STATUS, self._on_status,
+                                qos.STATUS)
         # Goals that others send (ros2 topic pub, send_goal.py) are judged too.
         self._goal_key: tuple | None = None
         self._goal_t_s = 0.0
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
-            self.create_subscription(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
+            self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
+        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
+        self._service_executor = SingleThreadedExecutor(context=self.context)
+        self._service_executor.add_node(self)
+        self._next_service_s = 0.0
+
+    def spin_once(self, timeout_s: float) -> None:
+        """Serve the subscriptions: wait up to ``timeout_s`` wall seconds for messages, handle
+        every one that is there; every :data:`SERVICE_PERIOD_S` also the node's parameter
+        services."""
+        self.hot_path.spin_once(timeout_s)
+        now = time.monotonic()
+        if now >= self._next_service_s:
+            self._next_service_s = now + SERVICE_PERIOD_S
+            self._service_executor.spin_once(timeout_sec=0.0)
+
+    def destroy_node(self) -> None:
+        """Release the loop's handles, then the node."""
+        self._service_executor.shutdown()
+        self.hot_path.destroy()
+        super().destroy_node()
 
     # --- goals -------------------------------------------------------------------------------
 
@@ -111,13 +141,13 @@ class FlightMonitor(Node):
         self.status = PlannerStatus(values.get('state', ''), values.get('method', ''),
                                     number('distance_to_goal_m'), number('clearance_m'))
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
         try:
-            state = conv.state_from_odometry(msg)
+            t_ns, state = serialized.state_from_serialized_odometry(data)
         except ValueError as exc:
             self.get_logger().error(f'odometry refused: {exc}')
             return
-        t = conv.stamp_to_s(msg.header.stamp)
+        t = t_ns * 1e-9
         p, v = state[0:3], state[3:6]
         if self.samples:
             last = self.samples[-1]

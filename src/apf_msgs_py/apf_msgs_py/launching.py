@@ -193,11 +193,25 @@ class Graph:
         recorder = {} if self.record_dir is None else {
             names.RECORDER_NODE: {'use_sim_time': True,
                                  'bag_path': str(Path(self.record_dir).resolve())}}
+        controller: dict[str, object] = {'use_sim_time': True}
+        sim: dict[str, object] = {}
+        if self.sim_params.get('lockstep'):
+            # The controller waits at each planning instant for the planner's setpoint, so a
+            # lockstep flight is the in-process runner's (see quad_controller.node).
+            from apf_planner.node import DEFAULT_PLAN_RATE_HZ
+
+            rate = float(self.planner_params.get('plan_rate_hz', DEFAULT_PLAN_RATE_HZ))
+            controller['lockstep_setpoint_period_s'] = 1.0 / rate
+            # Simulated time starts once every node that follows odometry listens: the
+            # planner, the controller, the recorder and the launcher's (or the test's) flight
+            # monitor. Otherwise the simulator runs seconds ahead with the controller alone
+            # while the others still discover it.
+            sim['lockstep_min_subscribers'] = len(recorder) + 3
         per_node = {
             **recorder,
-            names.SIM_NODE: dict(self.sim_params),
+            names.SIM_NODE: {**sim, **self.sim_params},
             names.PLANNER_NODE: {'use_sim_time': True, **self.planner_params},
-            names.CONTROLLER_NODE: {'use_sim_time': True, **self.controller_params},
+            names.CONTROLLER_NODE: {**controller, **self.controller_params},
         }
         for name, params in per_node.items():
             log = None if self.log_dir is None else self.log_dir / f'{name}.log'

@@ -208,6 +208,7 @@ class ObstacleRegistry:
         self._specs: dict[Key, geo.ObstacleSpec] = {}
         self._stamps: dict[Key, float] = {}
         self._packed: geo.ObstacleSet | None = geo.ObstacleSet.empty()
+        self._packed_moving = False  # whether _packed has a moving obstacle (checked once)
         self.version = 0
 
     def __len__(self) -> int:
@@ -269,13 +270,14 @@ class ObstacleRegistry:
         """The packed obstacles as last updated (cached until the next change)."""
         if self._packed is None:
             self._packed = geo.ObstacleSet.of(self._specs.values())
+            self._packed_moving = self._packed.moving
         return self._packed
 
     def obstacle_set_at(self, t_s: float) -> geo.ObstacleSet:
         """The obstacles at time ``t_s``: moving ones advanced from their last update by their
         estimated velocity, by at most ``MAX_EXTRAPOLATION_S``."""
         packed = self.obstacle_set()
-        if not packed.moving:
+        if not self._packed_moving:
             return packed
         stamps = np.array([self._stamps[k] for k in self._specs], dtype=np.float64)
         return packed.moved(np.clip(t_s - stamps, 0.0, MAX_EXTRAPOLATION_S))

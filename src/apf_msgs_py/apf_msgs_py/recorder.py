@@ -3,10 +3,12 @@
 The ``graph_recorder`` node writes ``BAG/metadata.yaml`` and ``BAG/BAG.mcap`` with the maintained
 ``rosbags`` library (rosbag2 format version 9, the one Jazzy writes), so ``ros2 bag info``,
 ``ros2 bag play`` and Foxglove read it. Every message goes to the bag as the CDR bytes it came in
-(raw subscriptions: nothing is deserialised), stamped with the recorder's ROS clock at receipt;
-the graph's nodes run on the simulator's ``/clock`` and so does the recorder (``use_sim_time``),
-so a bag's time axis is simulated time (to the clock's period) and a topic's count over it
-follows its rate.
+(raw subscriptions: nothing is deserialised). The bag's time axis is simulated time: what the
+graph stamps with the simulated time it describes (odometry, rotor commands, setpoints, status,
+path, ``/clock`` itself) is written at that stamp, read from its bytes; anything else at the
+recorder's ROS clock at receipt, which follows the simulator's ``/clock`` (``use_sim_time``) to
+its period. (Receipt time alone would put the control loop's messages up to a clock period, or
+the recorder's own lag, off the time they describe.)
 
 What is recorded:
 
@@ -42,9 +44,6 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (
@@ -62,7 +61,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
-from apf_msgs_py import names, qos
+from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import run_node
 
 # rosbag2 metadata version written (Jazzy's).
@@ -73,8 +73,6 @@ DEFAULT_QUEUE_DEPTH = 100
 DEFAULT_DISCOVERY_PERIOD_S = 0.5
 # Payloads remembered per doubly subscribed topic to write a sample only once.
 DUPLICATE_WINDOW = 8
-# Longest wait of one executor turn, wall s (how soon a shutdown is seen).
-SPIN_TIMEOUT_S = 0.1
 # What a rosbag2 folder may hold for prepare_bag_path to replace it.
 BAG_FILE_SUFFIXES = ('.mcap', '.db3', '.yaml', '.zstd')
 
@@ -92,15 +90,18 @@ class GraphTopic:
     """The publishers' QoS, written to the bag if they cannot be asked."""
     durabilities: tuple[DurabilityPolicy, ...] = VOLATILE
     """One subscription per durability."""
+    sim_stamped: bool = False
+    """Whether the graph stamps it with the simulated time it describes (a header stamp, or
+    the clock itself): the bag then stamps it so too."""
 
 
 GRAPH_TOPICS = (
-    GraphTopic(names.CLOCK, ClockMsg, qos.STATE),
-    GraphTopic(names.ODOM, Odometry, qos.STATE),
-    GraphTopic(names.CMD_VEL, TwistStamped, qos.COMMAND),
-    GraphTopic(names.CMD_ROTOR_SPEEDS, JointState, qos.COMMAND),
-    GraphTopic(names.PLANNER_STATUS, DiagnosticArray, qos.STATUS),
-    GraphTopic(names.PATH, PathMsg, qos.STATUS),
+    GraphTopic(names.CLOCK, ClockMsg, qos.STATE, sim_stamped=True),
+    GraphTopic(names.ODOM, Odometry, qos.STATE, sim_stamped=True),
+    GraphTopic(names.CMD_VEL, TwistStamped, qos.COMMAND, sim_stamped=True),
+    GraphTopic(names.CMD_ROTOR_SPEEDS, JointState, qos.COMMAND, sim_stamped=True),
+    GraphTopic(names.PLANNER_STATUS, DiagnosticArray, qos.STATUS, sim_stamped=True),
+    GraphTopic(names.PATH, PathMsg, qos.STATUS, sim_stamped=True),
     GraphTopic(names.PLANNER_MARKERS, MarkerArray, qos.STATUS),
     GraphTopic(names.OBSTACLES, MarkerArray, qos.LATCHED, BOTH),
     GraphTopic(names.GOAL_POSE, PoseStamped, qos.LATCHED, BOTH),
@@ -210,21 +211,22 @@ class GraphRecorder(Node):
         self._subscribed: set[str] = set()
         self._skipped: set[str] = set()
         self._offered_fallback: dict[str, QoSProfile] = {}
+        # Raw subscriptions on a loop of their own (apf_msgs_py.hot_path): in lockstep the graph
+        # sends a few thousand messages a wall second, more than rclpy's executors let one node
+        # take; discovery runs on the same loop, every discovery_s of the steady clock.
+        self.hot_path = HotPath(self, period_s=discovery_s or None,
+                                on_period=self._discover if discovery_s > 0.0 else None)
         for topic in GRAPH_TOPICS:
             self._subscribe(self.resolve_topic_name(topic.name), topic.msg_type,
                             [recording_profile(d, self._depth) for d in topic.durabilities],
-                            topic.offered)
-        if discovery_s > 0.0:
-            # Wall clock: sim time stands still while the graph waits.
-            self.create_timer(discovery_s, self._discover,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+                            topic.offered, topic.sim_stamped)
         self.get_logger().info(f'recording to {bag_path} ({len(self._subscribed)} topics, '
                                f'more as they appear)')
 
     # --- subscriptions -----------------------------------------------------------------------
 
     def _subscribe(self, topic: str, msg_type: type, profiles: list[QoSProfile],
-                   offered: QoSProfile | None) -> None:
+                   offered: QoSProfile | None, sim_stamped: bool = False) -> None:
         tname = type_name(msg_type)
         if tname not in self._typestore.fielddefs:
             self._skip(topic, f'type {tname} is not in the {TYPESTORE.name} typestore')
@@ -233,14 +235,14 @@ class GraphRecorder(Node):
             self._offered_fallback[topic] = offered
         if len(profiles) > 1:
             self._recent[topic] = deque(maxlen=DUPLICATE_WINDOW)
-        callback = self._callback(topic, tname)
+        callback = self._callback(topic, tname, sim_stamped)
         for profile in profiles:
-            self.create_subscription(msg_type, topic, callback, profile, raw=True)
+            self.hot_path.subscribe(msg_type, topic, callback, profile, raw=True)
         self._subscribed.add(topic)
 
-    def _callback(self, topic: str, tname: str) -> Callable[[bytes], None]:
+    def _callback(self, topic: str, tname: str, sim_stamped: bool) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
-            self._write(topic, tname, data)
+            self._write(topic, tname, data, serialized.stamp_ns(data) if sim_stamped else None)
         return on_message
 
     def _skip(self, topic: str, reason: str) -> None:
@@ -289,7 +291,8 @@ class GraphRecorder(Node):
         self._connections[topic] = conn
         return conn
 
-    def _write(self, topic: str, tname: str, data: bytes) -> None:
+    def _write(self, topic: str, tname: str, data: bytes, t_ns: int | None) -> None:
+        """Write one message at ``t_ns`` (None: the recorder's clock now)."""
         if self._writer is None:
             return
         recent = self._recent.get(topic)
@@ -297,7 +300,8 @@ class GraphRecorder(Node):
             if data in recent:
                 return  # the same sample through the other durability's subscription
             recent.append(data)
-        t_ns = self.get_clock().now().nanoseconds
+        if t_ns is None:
+            t_ns = self.get_clock().now().nanoseconds
         try:
             conn = self._connections.get(topic) or self._connection(topic, tname)
             self._writer.write(conn, t_ns, data)
@@ -324,35 +328,10 @@ class GraphRecorder(Node):
             super().destroy_node()
 
 
-def make_executor() -> Executor:
-    """rclpy's events executor where this rclpy has it, else the single-threaded one.
-
-    Measured on a 2-core machine with 3 kHz of small messages: about 80 us of CPU per recorded
-    message with the events executor, about 280 us with the single-threaded one, which could not
-    keep up and lost a third of them. The recorder spends most of its time in the executor, so
-    this is what keeps it from taking the CPU the control loop needs.
-    """
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return SingleThreadedExecutor()
-    return EventsExecutor()
-
-
-def _spin(node: Node) -> None:
-    """Spin in :func:`make_executor` until shutdown: ``spin_once`` in a loop, not ``spin()``,
-    because this rclpy's events executor does not return from ``spin()`` when a signal shuts the
-    context down."""
-    executor = make_executor()
-    executor.add_node(node)
-    while rclpy.ok():
-        executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-
-
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``graph_recorder``: :func:`apf_msgs_py.runtime.run_node` with the
-    recorder's executor; the bag is closed on a normal end, Ctrl-C (SIGINT) and SIGTERM alike."""
-    run_node(GraphRecorder, args, spin=_spin)
+    recorder's loop; the bag is closed on a normal end, Ctrl-C (SIGINT) and SIGTERM alike."""
+    run_node(GraphRecorder, args, spin=spin_hot_path)
 
 
 if __name__ == '__main__':

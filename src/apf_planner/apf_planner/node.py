@@ -24,8 +24,10 @@ at run time, and a value the core refuses is refused with its reason.
 
 from __future__ import annotations
 
+import threading
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry, Path
@@ -33,10 +35,12 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
-from apf_msgs_py import names, qos, viz
+from apf_msgs_py import names, qos, serialized, viz
+from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import ObstacleRegistry
 from apf_msgs_py.runtime import (
     FloatRange,
@@ -92,6 +96,11 @@ DEFAULT_PLAN_RATE_HZ = 50.0
 STAMP_EPSILON_S = 1e-6
 
 
+def t_ns_of(stamp: Time) -> int:
+    """A stamp in integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 class ApfPlannerNode(Node):
     """Thin ROS wrapper of :mod:`apf_planner.core.fields` and :mod:`apf_planner.core.robust`."""
 
@@ -117,16 +126,24 @@ class ApfPlannerNode(Node):
         self._goal_key: tuple | None = None
         self._next_plan_s = -np.inf
         self._last_odom_error = ''
+        # Odometry, goals and obstacles are served on the main thread (HotPath); parameter sets
+        # come from the executor's thread and change what planning reads: both hold this lock.
+        self._lock = threading.Lock()
 
         self._warm_up()
+        self._cmd_writer = serialized.TwistWriter()  # cmd_vel goes out serialized
         self._cmd_pub = self.create_publisher(TwistStamped, names.CMD_VEL, qos.COMMAND)
         self._status_pub = self.create_publisher(DiagnosticArray, names.PLANNER_STATUS,
                                                  qos.STATUS)
-        self.create_subscription(Odometry, names.ODOM, self._on_odom, qos.STATE)
+        # Inputs on one thread apart from rclpy's executor (apf_msgs_py.hot_path). Odometry comes
+        # serialized: only the messages at planning instants (1 in 5 at the defaults) are
+        # deserialized.
+        self.hot_path = HotPath(self)
         # One subscription of each durability feed one callback (DESIGN.md §2, QoS rule).
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
-            self.create_subscription(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
-            self.create_subscription(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)
+            self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
+            self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)
+        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
         self._setup_viz()
         self.get_logger().info(
             f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '
@@ -152,6 +169,10 @@ class ApfPlannerNode(Node):
     # --- inputs ------------------------------------------------------------------------------
 
     def _on_goal(self, msg: PoseStamped) -> None:
+        with self._lock:
+            self._take_goal(msg)
+
+    def _take_goal(self, msg: PoseStamped) -> None:
         key = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id,
                msg.pose.position.x, msg.pose.position.y, msg.pose.position.z)
         if key == self._goal_key:
@@ -170,6 +191,10 @@ class ApfPlannerNode(Node):
         self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
+        with self._lock:
+            self._take_obstacles(msg)
+
+    def _take_obstacles(self, msg: MarkerArray) -> None:
         count = len(self._obstacles)
         before = self._obstacles.version
         for rejection in self._obstacles.apply(msg):
@@ -178,29 +203,36 @@ class ApfPlannerNode(Node):
         if self._obstacles.version != before and (len(self._obstacles) != count or before == 0):
             self.get_logger().info(f'{len(self._obstacles)} obstacles')
 
-    def _on_odom(self, msg: Odometry) -> None:
-        t_s = conv.stamp_to_s(msg.header.stamp)
-        if t_s < self._next_plan_s - STAMP_EPSILON_S:
-            return
+    def _on_odom(self, data: bytes) -> None:
+        stamp_ns = serialized.stamp_ns(data)
+        if stamp_ns is not None and stamp_ns * 1e-9 < self._next_plan_s - STAMP_EPSILON_S:
+            return  # not a planning instant: not even read
         try:
-            state = conv.state_from_odometry(msg)
+            t_ns, state = serialized.state_from_serialized_odometry(data)
         except ValueError as exc:
             if str(exc) != self._last_odom_error:
                 self.get_logger().error(f'odometry refused, not planning: {exc}')
                 self._last_odom_error = str(exc)
             return
-        self._next_plan_s = t_s + self._plan_period_s
-        self._plan(msg, t_s, state)
-        self._publish_viz(msg, t_s, state)
+        stamp = conv.ns_to_stamp(t_ns)
+        t_s = conv.stamp_to_s(stamp)
+        if t_s < self._next_plan_s - STAMP_EPSILON_S:
+            return
+        with self._lock:
+            self._next_plan_s = t_s + self._plan_period_s
+            self._plan(stamp, t_s, state)
+            self._publish_viz(stamp, t_s, state)
 
     # --- planning ----------------------------------------------------------------------------
 
-    def _plan(self, odom: Odometry, t_s: float, state: np.ndarray) -> None:
+    def _plan(self, stamp: Time, t_s: float, state: np.ndarray) -> None:
+        """One planning step on the odometry state at ``stamp``: the setpoint goes out first
+        (in lockstep the controller waits for it), the status after."""
         position, velocity = state[0:3], state[3:6]
         obs = self._obstacles.obstacle_set_at(t_s)
-        clearance = float(min_clearance(obs.rows, obs.vertices, position))
         if self._goal is None:
-            self._publish_status(odom, FlightState.IDLE, float('nan'), clearance)
+            clearance = float(min_clearance(obs.rows, obs.vertices, position))
+            self._publish_status(stamp, FlightState.IDLE, float('nan'), clearance)
             return
         if self._method is fields.Method.ROBUST:
             plans = self._robust.escape_plans
@@ -213,14 +245,15 @@ class ApfPlannerNode(Node):
         if not np.all(np.isfinite(command)):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return
-        self._cmd_pub.publish(conv.twist_from_velocity(command, 0.0, odom.header.stamp))
+        self._cmd_pub.publish(self._cmd_writer.write(command, 0.0, t_ns_of(stamp)))
         self._last_command = command  # shown by _publish_viz
+        clearance = float(min_clearance(obs.rows, obs.vertices, position))
         distance = float(np.linalg.norm(position - self._goal))
         previous = self._monitor.state
         flight = self._monitor.update(t_s, distance, float(np.linalg.norm(velocity)))
         if flight is not previous:
             self.get_logger().info(f'{flight.name} at t={t_s:.2f} s, {distance:.3f} m to goal')
-        self._publish_status(odom, flight, distance, clearance)
+        self._publish_status(stamp, flight, distance, clearance)
 
     def _log_escape(self, t_s: float) -> None:
         path = self._robust.escape_path
@@ -234,7 +267,7 @@ class ApfPlannerNode(Node):
                 f'robust: stuck at t={t_s:.2f} s and the escape grid holds no path; flying the '
                 'field and trying again after the stuck window')
 
-    def _publish_status(self, odom: Odometry, flight: FlightState, distance_m: float,
+    def _publish_status(self, stamp: Time, flight: FlightState, distance_m: float,
                         clearance_m: float) -> None:
         status = DiagnosticStatus(
             level=DiagnosticStatus.WARN if flight is FlightState.STUCK else DiagnosticStatus.OK,
@@ -255,11 +288,16 @@ class ApfPlannerNode(Node):
         if self._method is fields.Method.ROBUST:
             status.values += [KeyValue(key='robust_mode', value=self._robust.mode),
                               KeyValue(key='escape_plans', value=str(self._robust.escape_plans))]
-        self._status_pub.publish(DiagnosticArray(header=odom.header, status=[status]))
+        self._status_pub.publish(DiagnosticArray(
+            header=Header(stamp=stamp, frame_id=names.WORLD_FRAME), status=[status]))
 
     # --- parameters --------------------------------------------------------------------------
 
     def _on_set_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy result type)
+        with self._lock:
+            return self._set_parameters(params)
+
+    def _set_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy result type)
         method = self._method
         for p in params:
             if p.name == 'method':
@@ -300,16 +338,16 @@ class ApfPlannerNode(Node):
         self.add_on_set_parameters_callback(self._check_viz_parameters)
         self.add_post_set_parameters_callback(self._apply_viz_parameters)
 
-    def _publish_viz(self, odom: Odometry, t_s: float, state: np.ndarray) -> None:
+    def _publish_viz(self, stamp: Time, t_s: float, state: np.ndarray) -> None:
         """After planning (the setpoint is already out): extend the path, publish it at
         ``viz.path_rate_hz`` and the markers at ``viz.rate_hz`` of odometry time."""
         if not self._viz.enabled:
             return
         position = state[0:3]
-        self._viz_path.add(odom.header.stamp, position, odom.pose.pose.orientation)
+        self._viz_path.add(stamp, position, conv.quaternion_from_euler(*state[6:9]))
         if t_s >= self._next_path_s - STAMP_EPSILON_S:
             self._next_path_s = t_s + 1.0 / self._viz.path_rate_hz
-            self._path_pub.publish(self._viz_path.message(odom.header.stamp))
+            self._path_pub.publish(self._viz_path.message(stamp))
         if t_s < self._next_viz_s - STAMP_EPSILON_S:
             return
         self._next_viz_s = t_s + 1.0 / self._viz.rate_hz
@@ -326,7 +364,6 @@ class ApfPlannerNode(Node):
         robust = self._method is fields.Method.ROBUST
         text = viz.state_text(flight.name, self._method.name.lower() + (
             f' {self._robust.mode}' if robust else ''), distance, clearance)
-        stamp = odom.header.stamp
         self._markers_pub.publish(viz.planner_markers(
             stamp, position, self._goal, obs, self._apf.influence_radius_m,
             self._monitor.rule.goal_tolerance_m, terms, text,
@@ -336,6 +373,10 @@ class ApfPlannerNode(Node):
         return set_result(viz.update_viz_params(self._viz, params)[1])
 
     def _apply_viz_parameters(self, params: list[Parameter]) -> None:
+        with self._lock:
+            self._apply_viz(params)
+
+    def _apply_viz(self, params: list[Parameter]) -> None:
         new, _ = viz.update_viz_params(self._viz, params)
         if new is None or new is self._viz:
             return
@@ -347,7 +388,7 @@ class ApfPlannerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``apf_planner_node``."""
-    run_node(ApfPlannerNode, args)
+    run_node(ApfPlannerNode, args, spin=spin_hot_path)
 
 
 if __name__ == '__main__':

@@ -5,6 +5,15 @@ every odometry message with one ``cmd_rotor_speeds`` (sensor_msgs/JointState) st
 odometry's stamp, so the controller runs at the odometry rate and the simulator can run in
 lockstep with it.
 
+Lockstep with the planner (``lockstep_setpoint_period_s`` > 0, set by the launcher in fast mode
+to the planner's period): after a setpoint stamped ``t``, the odometry stamped ``t + period`` is
+answered only once the setpoint stamped with it has come, so the controller acts at each
+planning instant on the planner's answer to that very state, as the in-process runner does,
+whatever the processes' speeds. Without it (real time), the controller uses the latest setpoint
+and a slow planner acts a step or more late, as on a vehicle. If the awaited setpoint does not
+come within ``LOCKSTEP_WAIT_S`` wall seconds (the planner died or skipped a step), the odometry is
+answered without it and the wait is off until the next setpoint.
+
 Setpoint watchdog: time is odometry time (the simulator's clock, whatever its real-time factor).
 If no valid setpoint has arrived for ``setpoint_timeout_s``, the controller holds position and
 says so once; it resumes when setpoints come back. The point it holds is where the vehicle comes
@@ -15,15 +24,19 @@ where it starts.
 
 from __future__ import annotations
 
+import time
+
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from apf_msgs_py import conversions as conv
-from apf_msgs_py import names, qos
+from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import (
     FloatRange,
     dataclass_update,
@@ -61,6 +74,8 @@ VEHICLE_RANGES = {
     'gravity_m_s2': FloatRange(0.0, 100.0, 'gravity, m/s^2'),
 }
 DEFAULT_SETPOINT_TIMEOUT_S = 0.5
+# Lockstep: how long an odometry message waits for the setpoint of its planning instant, wall s.
+LOCKSTEP_WAIT_S = 0.1
 
 
 class QuadControllerNode(Node):
@@ -76,10 +91,20 @@ class QuadControllerNode(Node):
             'setpoint_timeout_s', DEFAULT_SETPOINT_TIMEOUT_S).value)
         if not 0.0 < self._timeout_s <= 60.0:
             raise ValueError(f'setpoint_timeout_s must lie in (0, 60], got {self._timeout_s}')
+        self._sync_ns = round(1e9 * float(self.declare_parameter(
+            'lockstep_setpoint_period_s', 0.0, ParameterDescriptor(
+                description='lockstep: planner period whose setpoints each odometry at a '
+                'planning instant waits for, s (0: off)', read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]),
+        ).value))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._expect_ns: int | None = None   # lockstep: stamp of the setpoint awaited next
+        # lockstep: the odometry held back for its setpoint (stamp, wall ns it came, bytes)
+        self._waiting: tuple[int, int, bytes] | None = None
+        self._skipped = 0                     # lockstep waits given up
 
-        self._setpoint = np.zeros(3)
-        self._yaw_rate_sp = 0.0
+        # (velocity (3,) m/s, yaw rate rad/s)
+        self._command: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
         self._setpoint_t_s: float | None = None   # odometry time of the last valid setpoint
         self._setpoint_fresh = False              # a setpoint arrived since the last odometry
         self._hold: np.ndarray | None = None      # position being held, None while tracking
@@ -88,9 +113,15 @@ class QuadControllerNode(Node):
         self._last_error = ''
 
         self._warm_up()
+        self._rotor_writer = serialized.JointStateWriter()
         self._rotor_pub = self.create_publisher(JointState, names.CMD_ROTOR_SPEEDS, qos.COMMAND)
-        self.create_subscription(TwistStamped, names.CMD_VEL, self._on_cmd_vel, qos.COMMAND)
-        self.create_subscription(Odometry, names.ODOM, self._on_odom, qos.STATE)
+        # The control loop (odometry in, rotor speeds out) and the setpoints it follows are
+        # served on one thread, apart from rclpy's executor (see apf_msgs_py.hot_path).
+        self.hot_path = HotPath(self)
+        self.hot_path.subscribe(TwistStamped, names.CMD_VEL, self._on_cmd_vel, qos.COMMAND)
+        # Odometry and rotor commands travel as serialized bytes (apf_msgs_py.serialized): the
+        # message objects cost most of a lockstep period.
+        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
         self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s')
 
     def _warm_up(self) -> None:
@@ -104,19 +135,50 @@ class QuadControllerNode(Node):
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         try:
-            self._setpoint, self._yaw_rate_sp = conv.velocity_from_twist(msg)
+            self._command = conv.velocity_from_twist(msg)
         except ValueError as exc:
             self._log_error_once(f'setpoint refused: {exc}')
             return
         self._setpoint_fresh = True
+        if self._sync_ns:
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            self._expect_ns = stamp_ns + self._sync_ns
+            waiting, self._waiting = self._waiting, None
+            if waiting is not None and waiting[0] <= stamp_ns:
+                self._answer(waiting[2])  # the setpoint it waited for
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, data: bytes) -> None:
+        if self._expect_ns is not None and self._held_back(data):
+            return
+        self._answer(data)
+
+    def _held_back(self, data: bytes) -> bool:
+        """Lockstep: whether this odometry waits for the setpoint of its planning instant (the
+        simulator sends it again while nobody answers, which brings it back here)."""
+        assert self._expect_ns is not None
+        t_ns = serialized.stamp_ns(data)
+        if t_ns is None or t_ns < self._expect_ns:
+            return False
+        now = time.monotonic_ns()
+        if self._waiting is None or self._waiting[0] != t_ns:
+            self._waiting = (t_ns, now, data)
+            return True
+        if now - self._waiting[1] < LOCKSTEP_WAIT_S * 1e9:
+            return True
+        self._skipped += 1
+        self.get_logger().warning(
+            f'lockstep: the setpoint for t={t_ns * 1e-9:.3f} s did not come within '
+            f'{LOCKSTEP_WAIT_S:g} s; answering with the last one (wait {self._skipped} given up)')
+        self._expect_ns = self._waiting = None
+        return False
+
+    def _answer(self, data: bytes) -> None:
         try:
-            state = conv.state_from_odometry(msg)
+            t_ns, state = serialized.state_from_serialized_odometry(data)
         except ValueError as exc:
             self._log_error_once(f'odometry refused, no rotor command sent: {exc}')
             return
-        t_s = conv.stamp_to_s(msg.header.stamp)
+        t_s = t_ns * 1e-9
         dt_s = 0.0 if self._last_t_s is None else max(0.0, t_s - self._last_t_s)
         self._last_t_s = t_s
         if self._yaw_ref is None:
@@ -138,13 +200,13 @@ class QuadControllerNode(Node):
             v_sp = hold_position_setpoint(self._gains_array, state, self._hold)
             yaw_rate_sp = 0.0
         else:
-            v_sp, yaw_rate_sp = self._setpoint, self._yaw_rate_sp
+            v_sp, yaw_rate_sp = self._command
         speeds, self._yaw_ref = control(self._gains_array, self._vehicle_array, state, v_sp,
                                         yaw_rate_sp, self._yaw_ref, dt_s)
         if not np.all(np.isfinite(speeds)):
             self._log_error_once(f'non-finite rotor speeds {speeds.tolist()} not sent')
             return
-        self._rotor_pub.publish(conv.joint_state_from_rotor_speeds(speeds, msg.header.stamp))
+        self._rotor_pub.publish(self._rotor_writer.write(speeds, t_ns))
 
     def _log_error_once(self, text: str) -> None:
         if text != self._last_error:
@@ -167,7 +229,7 @@ class QuadControllerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``quad_controller_node``."""
-    run_node(QuadControllerNode, args)
+    run_node(QuadControllerNode, args, spin=spin_hot_path)
 
 
 if __name__ == '__main__':

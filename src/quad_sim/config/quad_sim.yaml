@@ -10,6 +10,7 @@ quad_sim:
     real_time_factor: 1.0              # real-time mode: simulated s per wall s
     lockstep: false                    # fast mode: step when the controller has answered
     lockstep_resend_s: 0.05
+    lockstep_min_subscribers: 1        # lockstep: time starts when this many listen to odom
     obstacle_rate_hz: 10.0             # republish rate while obstacles move
-    clock_rate_hz: 125.0               # /clock with every 2nd odometry; nodes time by odometry
+    clock_rate_hz: 50.0                # /clock with every 5th odometry; nodes time by odometry
     motor_time_constant_s: 0.0

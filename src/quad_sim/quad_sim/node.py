@@ -13,11 +13,16 @@ Two ways to run (``lockstep`` parameter):
 - lockstep (fast mode): the simulator publishes odometry and waits for the rotor command stamped
   with that odometry's time, then advances one period. The loop runs as fast as the three
   processes can exchange messages, and the controller always acts on the state it was sent, as
-  in the in-process runner. If no answer comes for ``lockstep_resend_s`` wall seconds (at start,
-  or while a controller restarts), the same odometry is sent again; simulated time does not move
-  without the controller.
+  in the in-process runner (and, with ``lockstep_setpoint_period_s`` set, on the planner's
+  setpoint for that state). Time starts only once ``lockstep_min_subscribers`` subscribers listen
+  to odometry (the launcher counts the planner, the controller, its flight monitor and a
+  recorder), so that no node misses the beginning. If no answer comes for
+  ``lockstep_resend_s`` wall seconds (at start, or while a controller restarts), the same
+  odometry is sent again; simulated time does not move without the controller.
 
-The simulator owns simulated time, so its own timers run on the steady wall clock.
+The simulator owns simulated time, so its own stepping runs on the steady wall clock. The rotor
+commands and the stepping period are served by one loop on the main thread
+(:mod:`apf_msgs_py.hot_path`), apart from rclpy's executor, which costs a lockstep period less.
 """
 
 from __future__ import annotations
@@ -25,17 +30,18 @@ from __future__ import annotations
 from collections import deque
 import math
 import sys
+import time
 
 from nav_msgs.msg import Odometry
 import numpy as np
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
-from apf_msgs_py import names, qos
+from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.runtime import run_node
 from apf_planner.core.obstacles import (
@@ -83,8 +89,13 @@ class QuadSimNode(Node):
         rtf = float(self.declare_parameter('real_time_factor', 1.0).value)
         self._lockstep = bool(self.declare_parameter('lockstep', False).value)
         self._resend_s = float(self.declare_parameter('lockstep_resend_s', 0.05).value)
+        self._min_listeners = int(self.declare_parameter('lockstep_min_subscribers', 1).value)
+        if not 1 <= self._min_listeners <= 100:
+            raise ValueError(f'lockstep_min_subscribers must lie in [1, 100], got '
+                             f'{self._min_listeners}')
+        self._all_listening = False
         obstacle_rate_hz = float(self.declare_parameter('obstacle_rate_hz', 10.0).value)
-        clock_rate_hz = float(self.declare_parameter('clock_rate_hz', 125.0).value)
+        clock_rate_hz = float(self.declare_parameter('clock_rate_hz', 50.0).value)
         motor_tau = float(self.declare_parameter('motor_time_constant_s', 0.0).value)
         self._check_ranges(odom_rate_hz, rtf, obstacle_rate_hz)
         if not (math.isfinite(clock_rate_hz) and 1.0 <= clock_rate_hz <= odom_rate_hz):
@@ -110,27 +121,33 @@ class QuadSimNode(Node):
         self._moving = bool(len(self._obstacles0)) and bool(
             np.any(self._obstacles0.rows[:, COL_VX:COL_VZ + 1] != 0.0))
         self._obstacle_every = max(1, round(1.0 / (obstacle_rate_hz * self._period_s)))
-        # /clock at a lower rate than odometry: every subscriber wakes for each message, and
-        # the nodes time everything they do by odometry stamps, not by their clock. It goes with
-        # every round(odom_rate_hz / clock_rate_hz)-th odometry (125 Hz: every second one).
+        # /clock at a lower rate than odometry: every node with use_sim_time wakes for each
+        # message in rclpy's executor (about 0.5 ms of CPU each, measured in lockstep), and the
+        # nodes time everything they do by odometry stamps, not by their clock. It goes with
+        # every round(odom_rate_hz / clock_rate_hz)-th odometry (50 Hz: every fifth one, the
+        # planning instants).
         self._clock_every = max(1, round(odom_rate_hz / clock_rate_hz))
         self._collided = False
         self._last_error = ''
-        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_publish_wall_ns = 0
         self._latencies_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
 
         self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
         self._obstacle_pub = self.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
-        self.create_subscription(JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds,
-                                 qos.COMMAND)
-        self._odom_msg = Odometry()
+        # Odometry out and rotor commands in travel as serialized bytes (apf_msgs_py.serialized):
+        # the message objects cost most of a lockstep period.
+        self._odom_writer = serialized.OdometryWriter()
+        # The stepping loop: rotor commands and the stepping period (lockstep: the resend check;
+        # real time: one odometry period per tick) on the main thread, apart from the executor
+        # (which serves only the parameter services here), so all of the simulation runs on one
+        # thread.
+        self.hot_path = HotPath(
+            self, period_s=self._resend_s if self._lockstep else self._period_s / rtf,
+            on_period=self._resend if self._lockstep else self._tick)
+        self.hot_path.subscribe(JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds,
+                                qos.COMMAND, raw=True)
         self._publish_obstacles()
-        if self._lockstep:
-            self._timer = self.create_timer(self._resend_s, self._resend, clock=self._wall)
-        else:
-            self._timer = self.create_timer(self._period_s / rtf, self._tick, clock=self._wall)
         self._publish_state()
         mode = 'lockstep' if self._lockstep else f'real time x{rtf:g}'
         self.get_logger().info(
@@ -171,28 +188,37 @@ class QuadSimNode(Node):
         """Real-time mode: one odometry period with the latest rotor command."""
         self._advance()
 
-    def _on_rotor_speeds(self, msg: JointState) -> None:
+    def _on_rotor_speeds(self, data: bytes) -> None:
         try:
-            speeds = conv.rotor_speeds_from_joint_state(msg)
+            answered_ns, speeds = serialized.rotor_speeds_from_serialized(data)
         except ValueError as exc:
             self._log_error_once(f'rotor command refused, keeping the previous one: {exc}')
             return
         lo, hi = self._vehicle.min_rotor_speed_rad_s, self._vehicle.max_rotor_speed_rad_s
-        if np.any(speeds < lo) or np.any(speeds > hi):
+        if speeds.min() < lo or speeds.max() > hi:
             self._log_error_once(f'rotor command {np.round(speeds, 1).tolist()} clipped to '
                                  f'[{lo:g}, {hi:g}] rad/s')
             speeds = np.clip(speeds, lo, hi)
         self._rotor_cmd = speeds
-        answered_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if answered_ns == self._t_ns:
-            now = self._wall.now().nanoseconds
+            now = time.monotonic_ns()
             self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)
-            if self._lockstep:
+            if self._lockstep and self._listening():
                 self._advance()
+
+    def _listening(self) -> bool:
+        """Lockstep: whether ``lockstep_min_subscribers`` listen to odometry (checked until
+        they first do; the resend brings the first odometry back meanwhile)."""
+        if not self._all_listening:
+            self._all_listening = self._odom_pub.get_subscription_count() >= self._min_listeners
+            if self._all_listening:
+                self.get_logger().info(
+                    f'{self._min_listeners} subscriber(s) on odometry: simulated time starts')
+        return self._all_listening
 
     def _resend(self) -> None:
         """Lockstep mode: send the current odometry again if nobody has answered it."""
-        if self._wall.now().nanoseconds - self._last_publish_wall_ns >= self._resend_s * 1e9:
+        if time.monotonic_ns() - self._last_publish_wall_ns >= self._resend_s * 1e9:
             self._publish_state()
 
     def _advance(self) -> None:
@@ -243,12 +269,14 @@ class QuadSimNode(Node):
             self._collided = False
 
     def _publish_state(self) -> None:
-        stamp = conv.s_to_stamp(self.t_s)
-        if (self._t_ns // self._step_ns) % self._clock_every == 0:
-            self._clock_pub.publish(ClockMsg(clock=stamp))
-        conv.odometry_from_state(self._state, stamp, self._odom_msg)
-        self._last_publish_wall_ns = self._wall.now().nanoseconds
-        self._odom_pub.publish(self._odom_msg)
+        # Half a /clock period off the planning instants (the multiples of clock_every steps at
+        # the defaults): every node handles /clock in its executor thread, and at a planning
+        # instant the planner and the controller have better things to do with the GIL.
+        if (self._t_ns // self._step_ns + self._clock_every // 2) % self._clock_every == 0:
+            self._clock_pub.publish(ClockMsg(clock=conv.ns_to_stamp(self._t_ns)))
+        data = self._odom_writer.write(self._state, self._t_ns)
+        self._last_publish_wall_ns = time.monotonic_ns()
+        self._odom_pub.publish(data)
 
     def _log_error_once(self, text: str) -> None:
         if text != self._last_error:
@@ -272,7 +300,7 @@ class QuadSimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``quad_sim_node``."""
-    run_node(QuadSimNode, args)
+    run_node(QuadSimNode, args, spin=spin_hot_path)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,224 @@
+"""A node's high-rate subscriptions, served by a loop of their own instead of the executor.
+
+Why: rclpy's ``SingleThreadedExecutor`` rebuilds its wait set in Python at every wake-up, over
+every entity of the node (each subscription and publisher brings QoS event handlers, each node
+its parameter services), and hands each message to a coroutine task. In lockstep at 250 Hz that
+machinery was half of every node's CPU time, on a two-core machine where four processes wake for
+every odometry message; one wake-up of a node's executor costs about 0.5 ms of CPU here. A wait
+set over a few subscriptions, built once and waited on in a plain loop, costs a fraction of it.
+
+How: the subscriptions are created in a callback group that never lets the executor run them
+(:class:`_Detached`), so the executor does not even wait on them. :func:`spin_hot_path` spins the
+executor on a background thread for everything else (timers, parameter services, ``/clock`` for
+``use_sim_time``) and runs :meth:`HotPath.run` on the main thread: wait on the subscriptions
+(and an optional period, on the steady clock), take every message that is there, call each
+callback, subscription by subscription in the order they were added, each in arrival order.
+:meth:`HotPath.spin_once` does one round, for a caller with a loop of its own (the launcher's
+flight monitor).
+
+Threads: the hot callbacks all run on one thread, the executor's on another. A node whose
+parameter callbacks change what the hot callbacks read holds a lock in both (the planner); the
+GIL makes each attribute assignment atomic, nothing more.
+
+Failure and shutdown: an exception in a hot callback ends :meth:`HotPath.run` and reaches
+``run_node`` as before; one in the executor thread is re-raised on the main thread. A signal
+(rclpy's handlers shut the context down) wakes the loop through a signal guard condition, and a
+bounded wait re-checks the context in any case.
+
+The wait set is rclpy's own binding (``rclpy.impl.implementation_singleton``), the one its
+executors use; it is not a public API, so it is used here and nowhere else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from contextlib import ExitStack
+import threading
+import time
+from typing import Any
+
+import rclpy
+from rclpy.callback_groups import CallbackGroup
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
+
+# Longest single wait, s: the loop re-checks the context at least this often.
+MAX_WAIT_S = 0.2
+# Messages taken from one subscription in one round of the loop.
+MAX_TAKES_PER_ROUND = 50
+
+
+class _Detached(CallbackGroup):
+    """A callback group the executor never runs (nor waits on): :class:`HotPath` serves it."""
+
+    def can_execute(self, entity: object) -> bool:
+        return False
+
+    def beginning_execution(self, entity: object) -> bool:
+        return False
+
+    def ending_execution(self, entity: object) -> None:
+        pass
+
+
+class HotPath:
+    """Subscriptions of ``node`` served by :meth:`run` (see the module docstring).
+
+    Args:
+        node: the node that owns the subscriptions (:meth:`subscribe` adds them).
+        period_s: if set, ``on_period`` is called every ``period_s`` steady-clock seconds, on
+            the same thread as the subscription callbacks (missed periods are skipped, as rcl
+            timers do).
+        on_period: the periodic callback.
+    """
+
+    def __init__(self, node: Node, *, period_s: float | None = None,
+                 on_period: Callable[[], None] | None = None) -> None:
+        if (period_s is None) != (on_period is None):
+            raise ValueError('HotPath: period_s and on_period go together')
+        if period_s is not None and not period_s > 0.0:
+            raise ValueError(f'HotPath: period_s must be > 0, got {period_s!r}')
+        self._node = node
+        self._period_ns = None if period_s is None else round(period_s * 1e9)
+        self._on_period = on_period
+        self._group = _Detached()
+        self._subscriptions: list[tuple[Subscription, Callable[[Any], None]]] = []
+        self._wake = GuardCondition(None, None, context=node.context)
+        self._sigint: SignalHandlerGuardCondition | None = None
+        self._handles = ExitStack()
+        self._wait_set: Any = None
+        self._served: list[tuple[Any, Any, bool, Callable[[Any], None]]] = []
+        self._guards: list[Any] = []
+        self._next_ns = 0
+        self._destroyed = False
+
+    def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                  qos_profile: QoSProfile, *, raw: bool = False) -> Subscription:
+        """Create a subscription served by this loop, as ``Node.create_subscription`` would.
+
+        With ``raw`` the callback gets the serialized message (``bytes``): a callback that needs
+        only some messages, or only their stamp, deserializes those itself
+        (``rclpy.serialization.deserialize_message``). Messages are handled in the order of
+        the subscriptions, each subscription's in arrival order.
+        """
+        if self._destroyed:
+            raise RuntimeError('HotPath: used after destroy()')
+        sub = self._node.create_subscription(msg_type, topic, callback, qos_profile,
+                                             callback_group=self._group, raw=raw)
+        self._subscriptions.append((sub, callback))
+        self._wait_set = None  # rebuilt with the new subscription before the next wait
+        return sub
+
+    def wake(self) -> None:
+        """Make :meth:`run` look at its stop condition now (from any thread)."""
+        self._wake.trigger()
+
+    def run(self, stop: Callable[[], bool] = lambda: False) -> None:
+        """Serve the subscriptions until the context shuts down or ``stop()`` is true."""
+        context = self._node.context
+        max_wait_ns = round(MAX_WAIT_S * 1e9)
+        while context.ok() and not stop():
+            self._spin_once(max_wait_ns)
+
+    def spin_once(self, timeout_s: float) -> None:
+        """Wait up to ``timeout_s`` (and no later than the next period) for messages, then
+        serve every message there is and the period if it is due."""
+        self._spin_once(round(timeout_s * 1e9))
+
+    def _spin_once(self, timeout_ns: int) -> None:
+        if self._wait_set is None:
+            if self._destroyed:
+                raise RuntimeError('HotPath: used after destroy()')
+            self._prepare()
+        wait_set = self._wait_set
+        period = self._period_ns
+        if period is not None:
+            timeout_ns = max(0, min(timeout_ns, self._next_ns - time.monotonic_ns()))
+        wait_set.clear_entities()
+        for handle, _, _, _ in self._served:
+            wait_set.add_subscription(handle)
+        for guard in self._guards:
+            wait_set.add_guard_condition(guard)
+        wait_set.wait(timeout_ns)
+        for handle, msg_type, raw, callback in self._served:
+            # At most a burst per round, so that a subscription whose messages come faster than
+            # they are handled cannot keep the loop from its stop condition and the others.
+            for _ in range(MAX_TAKES_PER_ROUND):
+                taken = handle.take_message(msg_type, raw)
+                if taken is None:
+                    break
+                callback(taken[0])
+        if period is not None:
+            now = time.monotonic_ns()
+            if now >= self._next_ns:
+                self._next_ns += period * ((now - self._next_ns) // period + 1)
+                assert self._on_period is not None
+                self._on_period()
+
+    def _prepare(self) -> None:
+        """Build the wait set (again after :meth:`subscribe`); hold every handle in it until
+        :meth:`destroy`."""
+        context = self._node.context
+        if self._sigint is None:
+            self._sigint = SignalHandlerGuardCondition(context)
+            for handle in (self._wake.handle, self._sigint.handle, context.handle):
+                self._handles.enter_context(handle)
+            self._guards = [self._wake.handle, self._sigint.handle]
+            if self._period_ns is not None:
+                self._next_ns = time.monotonic_ns() + self._period_ns
+        for sub, _ in self._subscriptions[len(self._served):]:
+            self._handles.enter_context(sub.handle)
+        self._served = [(sub.handle, sub.msg_type, sub.raw, callback)
+                        for sub, callback in self._subscriptions]
+        self._wait_set = _rclpy.WaitSet(len(self._subscriptions), len(self._guards), 0, 0, 0, 0,
+                                        context.handle)
+
+    def destroy(self) -> None:
+        """Release the handles and the guard conditions (the subscriptions go with the node).
+        Call it before ``Node.destroy_node``; the loop cannot be used afterwards."""
+        if self._destroyed:
+            return
+        self._destroyed = True
+        self._wait_set = None
+        self._handles.close()
+        if self._sigint is not None:
+            self._sigint.destroy()
+            self._sigint = None
+        self._wake.destroy()
+
+
+def spin_hot_path(node: Node) -> None:
+    """Spin ``node``: its :class:`HotPath` (attribute ``hot_path``) on this thread, the rest
+    with a ``SingleThreadedExecutor`` on a background thread. Returns or raises as
+    ``rclpy.spin`` would (``ExternalShutdownException`` when the context shuts down)."""
+    hot: HotPath = node.hot_path  # type: ignore[attr-defined]
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    failures: list[BaseException] = []
+
+    def serve() -> None:
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        except BaseException as exc:  # noqa: BLE001 (re-raised on the main thread)
+            failures.append(exc)
+            hot.wake()
+
+    thread = threading.Thread(target=serve, name=f'{node.get_name()}_executor', daemon=True)
+    thread.start()
+    try:
+        hot.run(stop=lambda: bool(failures))
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        thread.join(timeout=2.0)
+        hot.destroy()
+    if failures:
+        raise failures[0]
+    if not rclpy.ok(context=node.context):
+        raise ExternalShutdownException()

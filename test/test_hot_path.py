@@ -1,0 +1,190 @@
+"""apf_msgs_py.hot_path: subscriptions served by a loop of their own, apart from the executor.
+
+In one process on a leased domain: a publisher node and a node whose subscriptions are on a
+HotPath. Waits end when their condition holds (or fail after a wall-clock budget); nothing here
+asserts a duration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+import threading
+import time
+
+from graph_harness import lease_domain
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from apf_msgs_py import qos
+from apf_msgs_py.hot_path import HotPath, spin_hot_path
+
+WAIT_S = 10.0
+PERIOD_S = 0.01
+
+
+@pytest.fixture
+def context() -> Iterator[Context]:
+    lease = lease_domain()
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=lease.domain_id)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        lease.release()
+
+
+def until(predicate: Callable[[], bool], step: Callable[[], None], what: str) -> None:
+    deadline = time.monotonic() + WAIT_S
+    while not predicate():
+        assert time.monotonic() < deadline, f'timed out waiting for {what}'
+        step()
+
+
+class Pair:
+    """A publisher node on topics ``a`` and ``b`` and a listener with a HotPath on both."""
+
+    def __init__(self, ctx: Context, *, raw_b: bool = False,
+                 on_a: Callable[[String], None] | None = None, **hot_kwargs: object) -> None:
+        self.talker = Node('talker', context=ctx)
+        self.listener = Node('listener', context=ctx)
+        self.pub_a = self.talker.create_publisher(String, 'a', qos.STATE)
+        self.pub_b = self.talker.create_publisher(String, 'b', qos.STATE)
+        self.heard: list[object] = []
+        self.hot = HotPath(self.listener, **hot_kwargs)  # type: ignore[arg-type]
+        self.hot.subscribe(String, 'a', on_a or (lambda m: self.heard.append(('a', m.data))),
+                           qos.STATE)
+        self.hot.subscribe(String, 'b', lambda m: self.heard.append(('b', m)), qos.STATE,
+                           raw=raw_b)
+        until(lambda: self.pub_a.get_subscription_count() and self.pub_b.get_subscription_count(),
+              lambda: time.sleep(0.01), 'the listener to match')
+
+    def close(self) -> None:
+        self.hot.destroy()
+        self.listener.destroy_node()
+        self.talker.destroy_node()
+
+
+def test_messages_reach_the_loop_in_order_and_raw_ones_as_bytes(context):
+    pair = Pair(context, raw_b=True)
+    try:
+        for text in ('one', 'two', 'three'):
+            pair.pub_a.publish(String(data=text))
+        pair.pub_b.publish(String(data='serialized'))
+        until(lambda: len(pair.heard) == 4, lambda: pair.hot.spin_once(0.05), 'four messages')
+        assert pair.heard[:3] == [('a', 'one'), ('a', 'two'), ('a', 'three')]
+        topic, data = pair.heard[3]
+        assert topic == 'b' and isinstance(data, bytes) and b'serialized' in data
+    finally:
+        pair.close()
+
+
+def test_the_executor_does_not_serve_hot_subscriptions(context):
+    pair = Pair(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(pair.listener)
+    try:
+        pair.pub_a.publish(String(data='for the loop'))
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+        assert pair.heard == []
+        until(lambda: pair.heard == [('a', 'for the loop')], lambda: pair.hot.spin_once(0.05),
+              'the loop to take the message the executor left')
+    finally:
+        executor.shutdown()
+        pair.close()
+
+
+def test_period_callback_runs_on_the_loop(context):
+    ticks: list[int] = []
+    pair = Pair(context, period_s=PERIOD_S, on_period=lambda: ticks.append(
+        threading.get_ident()))
+    try:
+        until(lambda: len(ticks) >= 3, lambda: pair.hot.spin_once(1.0), 'three periods')
+        assert set(ticks) == {threading.get_ident()}
+    finally:
+        pair.close()
+
+
+@pytest.mark.parametrize('kwargs', [{'period_s': 0.1}, {'on_period': print},
+                                    {'period_s': 0.0, 'on_period': print}])
+def test_period_arguments_are_checked(context, kwargs):
+    node = Node('lonely', context=context)
+    try:
+        with pytest.raises(ValueError, match='period'):
+            HotPath(node, **kwargs)
+    finally:
+        node.destroy_node()
+
+
+def test_spin_hot_path_raises_what_a_hot_callback_raises(context):
+    def fail(_msg: String) -> None:
+        raise RuntimeError('hot callback failed')
+
+    pair = Pair(context, on_a=fail)
+    pair.listener.hot_path = pair.hot  # type: ignore[attr-defined]
+    pair.pub_a.publish(String(data='boom'))
+    try:
+        with pytest.raises(RuntimeError, match='hot callback failed'):
+            spin_hot_path(pair.listener)
+    finally:
+        pair.listener.destroy_node()
+        pair.talker.destroy_node()
+
+
+def test_spin_hot_path_raises_what_the_executor_thread_raises(context):
+    pair = Pair(context)
+    pair.listener.hot_path = pair.hot  # type: ignore[attr-defined]
+
+    def fail() -> None:
+        raise ValueError('timer callback failed')
+
+    pair.listener.create_timer(0.01, fail)
+    try:
+        with pytest.raises(ValueError, match='timer callback failed'):
+            spin_hot_path(pair.listener)
+    finally:
+        pair.listener.destroy_node()
+        pair.talker.destroy_node()
+
+
+def test_spin_hot_path_ends_when_the_context_shuts_down(context):
+    pair = Pair(context)
+    pair.listener.hot_path = pair.hot  # type: ignore[attr-defined]
+    pair.listener.create_timer(0.05, context.shutdown)
+    try:
+        with pytest.raises(ExternalShutdownException):
+            spin_hot_path(pair.listener)
+    finally:
+        pair.listener.destroy_node()
+        pair.talker.destroy_node()
+
+
+def test_a_destroyed_loop_refuses_to_run(context):
+    pair = Pair(context)
+    pair.hot.destroy()
+    try:
+        with pytest.raises(RuntimeError, match='after destroy'):
+            pair.hot.spin_once(0.0)
+    finally:
+        pair.listener.destroy_node()
+        pair.talker.destroy_node()
+
+
+def test_a_subscription_added_while_running_is_served(context):
+    pair = Pair(context)
+    try:
+        pair.hot.spin_once(0.0)  # the loop runs
+        pub_c = pair.talker.create_publisher(String, 'c', qos.STATE)
+        pair.hot.subscribe(String, 'c', lambda m: pair.heard.append(('c', m.data)), qos.STATE)
+        until(lambda: pub_c.get_subscription_count() > 0, lambda: time.sleep(0.01),
+              'the new subscription to match')
+        pub_c.publish(String(data='late'))
+        until(lambda: pair.heard == [('c', 'late')], lambda: pair.hot.spin_once(0.05),
+              'the message on the new subscription')
+    finally:
+        pair.close()
