@@ -255,3 +255,13 @@ def test_robust_avoids_a_moving_obstacle_through_the_graph(harnesses, tmp_path):
     # It had to go around: the straight line would have met the box.
     assert np.max(np.abs(h.probe.trajectory()[:, 2])) > 1.0
     assert 'COLLISION' not in h.log('quad_sim')
+
+
+def test_lockstep_time_waits_for_every_listener(harnesses):
+    # The planner, the controller and the probe listen; the simulator is told to wait for one
+    # more: it keeps sending the first odometry (t = 0) and time does not start.
+    h = harnesses(sim={'lockstep_min_subscribers': 4})
+    count = h.probe.odom_count
+    h.wait_for(lambda: h.probe.odom_count >= count + 3, 10.0, 'the first odometry resent')
+    assert h.probe.t_s == 0.0
+    assert 'simulated time starts' not in h.log(names.SIM_NODE)
