@@ -143,8 +143,9 @@ class QuadControllerNode(Node):
         if self._sync_ns:
             stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             self._expect_ns = stamp_ns + self._sync_ns
-            waiting, self._waiting = self._waiting, None
+            waiting = self._waiting
             if waiting is not None and waiting[0] <= stamp_ns:
+                self._waiting = None
                 self._answer(waiting[2])  # the setpoint it waited for
 
     def _on_odom(self, data: bytes) -> None:
