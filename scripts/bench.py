@@ -85,6 +85,8 @@ TARGETS = {
     'graph_rtf_fast': (None, 4.0),
 }
 """Target per benchmark: (entry of a keyed result or None, minimum value)."""
+MAX_TARGETS = {'graph_latency_p99_ms': 3.0}
+"""Targets that are upper bounds (strictly under)."""
 
 
 @dataclass(frozen=True)
@@ -98,10 +100,12 @@ class BenchConfig:
     single_flights: int = 20
     """Flights per repeat of ``sim_rtf_single``."""
     batch_size: int = BATCH_SIZE
+    graph_runs: int = 3
+    """Launches per graph benchmark (RTF: the best is reported; latency: the median p99)."""
 
     @classmethod
     def quick(cls) -> BenchConfig:
-        return cls(repeats=2, apf_calls=50_000, single_flights=5)
+        return cls(repeats=2, apf_calls=50_000, single_flights=5, graph_runs=1)
 
 
 @dataclass
@@ -370,49 +374,65 @@ def _launch(out: Path, *flags: str) -> dict[str, Any]:
 
 def bench_graph_rtf_fast(cfg: BenchConfig) -> BenchResult:
     """Simulated s per wall s of the three-process graph in lockstep on the demo flight
-    (1 kHz physics, 250 Hz control, 50 Hz planning), and its outcome against in-process."""
-    with tempfile.TemporaryDirectory() as tmp:
-        s = _launch(Path(tmp), '--fast', '--exit-on-reached')
+    (1 kHz physics, 250 Hz control, 50 Hz planning), and its outcome against in-process: the
+    best of ``cfg.graph_runs`` launches (a shared machine only ever slows a run down)."""
     sc = builtin_scenario(DEMO_SCENARIO)
     ref = fly(sc.tests[0].start, sc.tests[0].goal, sc.obstacles,
               FlightSetup(method=Method.parse(sc.method)))
-    return BenchResult(s['flight_sim_s'] / s['flight_wall_s'], 'simulated s / wall s', {
-        'outcome': s['outcome'], 'in_process_outcome': ref.outcome.value,
-        'outcomes_equal': s['outcome'] == ref.outcome.value,
-        'time_to_goal_s': s['time_to_goal_s'], 'in_process_time_to_goal_s': ref.time_to_goal_s,
-        'flight_sim_s': s['flight_sim_s'], 'flight_wall_s': s['flight_wall_s']})
+    runs = []
+    for _ in range(cfg.graph_runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            s = _launch(Path(tmp), '--fast', '--exit-on-reached')
+        runs.append({'rtf': s['flight_sim_s'] / s['flight_wall_s'], 'outcome': s['outcome'],
+                     'time_to_goal_s': s['time_to_goal_s'], 'path_length_m': s['path_length_m'],
+                     'flight_sim_s': s['flight_sim_s'], 'flight_wall_s': s['flight_wall_s']})
+    rates = [r['rtf'] for r in runs]
+    best, median = _best_and_median(rates)
+    return BenchResult(best, 'simulated s / wall s', {
+        'best': best, 'median': median, 'runs': runs,
+        'in_process_outcome': ref.outcome.value,
+        'outcomes_equal': all(r['outcome'] == ref.outcome.value for r in runs),
+        'in_process_time_to_goal_s': ref.time_to_goal_s,
+        'in_process_path_length_m': ref.path_length_m})
 
 
-def _latency(*flags: str) -> BenchResult:
-    """p99 of the simulator's odometry-to-rotor-command latency over one real-time flight."""
-    with tempfile.TemporaryDirectory() as tmp:
-        s = _launch(Path(tmp), '--rtf', '1', '--time-limit', str(GRAPH_LATENCY_SIM_S), *flags)
-    match = LATENCY_LINE.search(s['sim_log'])
-    if match is None:
-        raise RuntimeError('the simulator reported no latency line')
-    n, median, p99, worst = match.groups()
-    return BenchResult(float(p99), 'ms', {'samples': int(n), 'median_ms': float(median),
-                                          'max_ms': float(worst), 'flags': list(flags)})
+def _latency(cfg: BenchConfig, *flags: str) -> BenchResult:
+    """p99 of the simulator's odometry-to-rotor-command latency over a real-time flight: the
+    median over ``cfg.graph_runs`` launches (a tail is what is measured; a best-of would hide
+    it)."""
+    runs = []
+    for _ in range(cfg.graph_runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            s = _launch(Path(tmp), '--rtf', '1', '--time-limit', str(GRAPH_LATENCY_SIM_S),
+                        *flags)
+        match = LATENCY_LINE.search(s['sim_log'])
+        if match is None:
+            raise RuntimeError('the simulator reported no latency line')
+        n, median, p99, worst = match.groups()
+        runs.append({'samples': int(n), 'median_ms': float(median), 'p99_ms': float(p99),
+                     'max_ms': float(worst)})
+    p99s = sorted(r['p99_ms'] for r in runs)
+    return BenchResult(p99s[len(p99s) // 2], 'ms', {'runs': runs, 'flags': list(flags)})
 
 
 def bench_graph_latency(cfg: BenchConfig) -> BenchResult:
     """Odometry stamp (publish) to rotor command receipt at the simulator, wall ms, p99, in
     real-time mode: the simulator measures each answered odometry. The planner publishes its
     RViz topics (``path``, ``planner_markers``), as by default."""
-    return _latency()
+    return _latency(cfg)
 
 
 def bench_graph_latency_viz_off(cfg: BenchConfig) -> BenchResult:
     """``graph_latency_p99_ms`` with the planner's RViz topics switched off (``viz.enabled``
     false): the difference is what publishing them costs the control loop."""
-    return _latency('-p', 'apf_planner:viz.enabled=false')
+    return _latency(cfg, '-p', 'apf_planner:viz.enabled=false')
 
 
 def bench_graph_latency_recording(cfg: BenchConfig) -> BenchResult:
     """``graph_latency_p99_ms`` with the flight recorded (``--record``): what the recorder
     costs the control loop."""
     with tempfile.TemporaryDirectory() as tmp:
-        return _latency('--record', str(Path(tmp) / 'bag'))
+        return _latency(cfg, '--record', str(Path(tmp) / 'bag'))
 
 
 GRAPH_BENCHMARKS: dict[str, Callable[[BenchConfig], BenchResult]] = {
@@ -448,6 +468,9 @@ def _format(value: float) -> str:
 
 
 def _verdict(name: str, value: float | dict[str, float]) -> str:
+    if name in MAX_TARGETS and not isinstance(value, dict):
+        bound = MAX_TARGETS[name]
+        return f'target < {_format(bound)}: {"ok" if value < bound else "ABOVE"}'
     if name not in TARGETS:
         return ''
     entry, target = TARGETS[name]
