@@ -133,6 +133,29 @@ def test_control_matches_a_numpy_oracle_where_nothing_saturates():
     assert compared > 100
 
 
+def test_control_trig_into_is_control_into_with_the_trig_given():
+    """The batch runner passes the sines and cosines it has; the result is bit for bit the
+    same."""
+    rng = np.random.default_rng(6)
+    for _ in range(100):
+        s = dyn.initial_state(rng.normal(size=3), yaw_rad=rng.uniform(-3.0, 3.0))
+        s[dyn.VELOCITY] = rng.normal(size=3)
+        s[dyn.EULER][:2] = rng.normal(scale=0.3, size=2)
+        s[dyn.BODY_RATES] = rng.normal(size=3)
+        v_sp = rng.normal(scale=2.0, size=3)
+        want = np.empty(4)
+        got = np.empty(4)
+        ref_want = ctl.control_into(CP, VP, s, *v_sp, 0.1, 0.2, CONTROL_DT_S, want)
+        phi, theta, psi = s[dyn.EULER]
+        tilt = CP[cparams.C_MAX_TILT]
+        ref_got = ctl.control_trig_into(CP, VP, s, *v_sp, 0.1, 0.2, CONTROL_DT_S, got,
+                                        math.sin(phi), math.cos(phi), math.cos(theta),
+                                        math.sin(psi), math.cos(psi), math.tan(tilt),
+                                        math.cos(tilt))
+        assert ref_got == ref_want
+        np.testing.assert_array_equal(got, want)
+
+
 def test_hover_command_at_rest():
     s = dyn.initial_state([0.0, 0.0, 5.0], yaw_rad=2.0)
     w, ref = ctl.control(CP, VP, s, np.zeros(3), 0.0, 2.0, CONTROL_DT_S)

@@ -225,6 +225,75 @@ def test_quaternion_matches_the_rotation_matrix():
         np.testing.assert_allclose(Rq, dyn.rotation_matrix(*euler), atol=1e-12)
 
 
+def _lane_block(states, commands, prm):
+    """A block for ``rk4_lanes`` holding ``states`` (n, 16) and clipped ``commands`` (n, 4)."""
+    blk = np.zeros(dyn.BLOCK_SIZE)
+    rows = blk.reshape(dyn.BK_ROWS, dyn.LANES)
+    n = len(states)
+    rows[:dyn.STATE_SIZE, :n] = states.T
+    rows[dyn.BK_CMD:dyn.BK_CMD + 4, :n] = np.clip(commands.T, prm[dyn.P_MIN_ROTOR_SPEED],
+                                                   prm[dyn.P_MAX_ROTOR_SPEED])
+    for k, angle in enumerate((dyn.IPHI, dyn.ITHETA, dyn.IPSI)):
+        rows[dyn.BK_TRIG + 2 * k, :n] = np.sin(states[:, angle])
+        rows[dyn.BK_TRIG + 2 * k + 1, :n] = np.cos(states[:, angle])
+    return blk, rows
+
+
+LANE_RTOL = 1e-13
+"""``rk4_lanes`` against ``rk4_steps``: the same arithmetic but for the sines and cosines of the
+stage angles, which differ by rounding (a few 1e-16 relative)."""
+
+
+@pytest.mark.parametrize('prm', [PRM, QuadrotorParams(motor_time_constant_s=0.02,
+                                                      linear_drag_n_s_m=0.3)],
+                         ids=['default', 'motor_lag_and_drag'])
+def test_rk4_lanes_agrees_with_rk4_steps_lane_by_lane(prm):
+    rng = np.random.default_rng(3)
+    vp = prm.as_array()
+    n = dyn.LANES - 5  # a partly filled block
+    states = np.array([dyn.initial_state(rng.uniform(-5.0, 5.0, 3), rng.uniform(-3.0, 3.0), prm)
+                       for _ in range(n)])
+    states[:, dyn.VELOCITY] = rng.normal(scale=2.0, size=(n, 3))
+    states[:, dyn.IPHI:dyn.ITHETA + 1] = rng.uniform(-1.0, 1.0, (n, 2))
+    states[:, dyn.BODY_RATES] = rng.normal(scale=2.0, size=(n, 3))
+    states[:, dyn.ROTOR_SPEEDS] += rng.normal(scale=20.0, size=(n, 4))
+    commands = prm.hover_rotor_speed_rad_s + rng.normal(scale=100.0, size=(n, 4))
+    commands[0] = [2000.0, -5.0, 0.0, 1000.0]  # beyond the limits: clipped
+    blk, rows = _lane_block(states, commands, vp)
+    dyn.rk4_lanes(blk, n, vp, DT_S, 4)
+    assert np.all(rows[dyn.BK_DELTA, :n] <= dyn.DELTA_MAX_RAD)  # no fallback in this test
+    for j in range(n):
+        want = dyn.rk4_steps(states[j], commands[j], vp, DT_S, 4)
+        np.testing.assert_allclose(rows[:dyn.STATE_SIZE, j], want, rtol=LANE_RTOL, atol=1e-300)
+    assert np.all(rows[:, n:] == 0.0)  # lanes beyond n untouched
+
+
+def test_rk4_lanes_falls_back_to_rk4_steps_for_a_fast_turn():
+    """A lane that turns by more than DELTA_MAX_RAD in one call is integrated with
+    ``rk4_steps``'s own arithmetic: exactly its result; the other lanes are unaffected."""
+    states = np.array([_state(IP=0.5), _state(IP=40.0), _state(IQ=-0.3)])
+    commands = np.full((3, 4), HOVER)
+    blk, rows = _lane_block(states, commands, VP)
+    dyn.rk4_lanes(blk, 3, VP, DT_S, 4)
+    assert rows[dyn.BK_DELTA, 1] > dyn.DELTA_MAX_RAD >= max(rows[dyn.BK_DELTA, 0],
+                                                            rows[dyn.BK_DELTA, 2])
+    np.testing.assert_array_equal(rows[:dyn.STATE_SIZE, 1],
+                                  dyn.rk4_steps(states[1], commands[1], VP, DT_S, 4))
+    for j in (0, 2):
+        np.testing.assert_allclose(rows[:dyn.STATE_SIZE, j],
+                                   dyn.rk4_steps(states[j], commands[j], VP, DT_S, 4),
+                                   rtol=LANE_RTOL)
+
+
+def test_sincos_shifted_is_sin_and_cos_to_rounding():
+    rng = np.random.default_rng(4)
+    for a0 in rng.uniform(-math.pi, math.pi, 200):
+        for d in (0.0, 1e-9, -3e-4, 0.01, -dyn.DELTA_MAX_RAD, dyn.DELTA_MAX_RAD):
+            s, c = dyn._sincos_shifted(math.sin(a0), math.cos(a0), d)
+            assert s == pytest.approx(math.sin(a0 + d), rel=0.0, abs=4e-16)
+            assert c == pytest.approx(math.cos(a0 + d), rel=0.0, abs=4e-16)
+
+
 def test_core_modules_do_not_import_rclpy():
     code = (
         'import sys\n'

@@ -14,6 +14,7 @@ import pytest
 from apf_planner.core.fields import Method
 from apf_planner.core.obstacles import ObstacleSet, box, cylinder, prism, sphere
 from apf_planner.core.params import ApfParams
+from quad_sim.core.dynamics import LANES
 from quad_sim.core.params import QuadrotorParams
 from quad_sim.core.runner import (
     FlightSetup,
@@ -22,12 +23,15 @@ from quad_sim.core.runner import (
     Outcome,
     fly,
     fly_batch,
+    fly_reference,
 )
 from quad_sim.core.scenario import builtin_scenario
 
 SEED = 7
-EXACT = 1e-9
-"""Batch and sequential flights run the same kernel: they agree to rounding."""
+REFERENCE_TOLERANCE_M = 1e-9
+"""``fly`` against the plain loop ``fly_reference`` (6-DOF), m or s: the two integrate the same
+equations and differ only by rounding in the sines and cosines of the RK4 stage angles, which
+stays far below this over a whole flight (about 1e-13 m seen on the paper's rows)."""
 VEHICLE_RADIUS_M = QuadrotorParams().vehicle_radius_m
 INFLUENCE_RADIUS_M = ApfParams().influence_radius_m
 GOAL_TOLERANCE_M = 0.1
@@ -88,9 +92,34 @@ def _mixed_flights():
     return flights
 
 
+def _moving_flight():
+    """A robust flight past a pole that crosses its path and a box that drifts (the clearance
+    skip must allow for the obstacles' motion)."""
+    obstacles = ObstacleSet.of([
+        cylinder([0.0, 3.0], 0.3, velocity=[0.0, -0.5, 0.0]),
+        box([3.0, -1.0, 2.0], [1.0, 1.0, 4.0], yaw_rad=0.3, velocity=[-0.2, 0.1, 0.0]),
+    ])
+    return np.array([-5.0, 0.2, 2.0]), np.array([5.0, 0.0, 2.0]), obstacles, Method.ROBUST, 30.0
+
+
+def _same_result(got, want):
+    """Every field equal, bit for bit."""
+    assert got.outcome is want.outcome
+    assert got.reached == want.reached
+    assert got.collided == want.collided
+    assert got.time_to_goal_s == want.time_to_goal_s
+    assert got.final_distance_m == want.final_distance_m
+    assert got.path_length_m == want.path_length_m
+    assert got.min_clearance_m == want.min_clearance_m
+    assert got.sim_time_s == want.sim_time_s
+    assert got.escape_plans == want.escape_plans
+    np.testing.assert_array_equal(got.final_position, want.final_position)
+
+
 @pytest.mark.parametrize('model', [Model.SIX_DOF, Model.POINT])
 def test_batch_agrees_with_sequential(model):
-    flights = _mixed_flights()
+    """A flight's result does not depend on the flights flown beside it: exactly ``fly``'s."""
+    flights = [*_mixed_flights(), _moving_flight()]
     starts = np.array([f[0] for f in flights])
     goals = np.array([f[1] for f in flights])
     sets = [f[2] for f in flights]
@@ -102,15 +131,57 @@ def test_batch_agrees_with_sequential(model):
     for (start, goal, obstacles, method, limit), got in zip(flights, batch, strict=True):
         want = fly(start, goal, obstacles,
                    FlightSetup(method=method, model=model, time_limit_s=limit))
-        assert got.outcome is want.outcome
-        assert got.reached == want.reached
-        assert got.collided == want.collided
-        assert got.final_distance_m == pytest.approx(want.final_distance_m, abs=EXACT)
-        assert got.path_length_m == pytest.approx(want.path_length_m, abs=EXACT)
-        assert got.min_clearance_m == pytest.approx(want.min_clearance_m, abs=EXACT)
-        assert got.sim_time_s == pytest.approx(want.sim_time_s, abs=EXACT)
-        np.testing.assert_allclose(got.final_position, want.final_position, atol=EXACT)
+        _same_result(got, want)
         assert len(got.trajectory) == 0 and len(want.trajectory) > 0
+
+
+def test_batch_larger_than_a_block_agrees_with_sequential():
+    """More flights than one lockstep block holds, of unequal lengths, so that blocks end at
+    different times and lanes leave mid-block: still each flight's own result."""
+    scenario = builtin_scenario('table_vi')
+    rng = np.random.default_rng(SEED)
+    count = LANES + 7
+    tests = [scenario.tests[i % len(scenario.tests)] for i in range(count)]
+    starts = np.array([t.start for t in tests])
+    starts[:, :2] += rng.normal(0.0, 0.3, (count, 2))
+    goals = np.array([t.goal for t in tests])
+    limits = rng.uniform(5.0, 40.0, count)
+    setup = FlightSetup(method=Method.parse(scenario.method))
+    batch = fly_batch(starts, goals, [scenario.obstacles] * count, setup, time_limits_s=limits)
+    for i in (0, 1, LANES - 1, LANES, count - 1):
+        want = fly(starts[i], goals[i], scenario.obstacles,
+                   FlightSetup(method=setup.method, time_limit_s=float(limits[i])))
+        _same_result(batch[i], want)
+
+
+@pytest.mark.parametrize('model', [Model.SIX_DOF, Model.POINT])
+def test_fly_agrees_with_the_reference_loop(model):
+    """``fly`` (the lockstep kernel) against the plain one-flight loop over whole flights: the
+    point model exactly (the same arithmetic, so the clearance skip changes nothing), the 6-DOF
+    model to REFERENCE_TOLERANCE_M (the integrator's sines and cosines differ by rounding)."""
+    flights = [*_mixed_flights(), _moving_flight()]
+    flights.append((np.array([-8.0, 8.0, 2.0]), np.array([2.0, -2.0, 2.0]),
+                    builtin_scenario('table_viii').obstacles, Method.NEW, 60.0))
+    tol = 0.0 if model is Model.POINT else REFERENCE_TOLERANCE_M
+    for start, goal, obstacles, method, limit in flights:
+        setup = FlightSetup(method=method, model=model, time_limit_s=limit)
+        got = fly(start, goal, obstacles, setup)
+        want = fly_reference(start, goal, obstacles, setup)
+        if model is Model.POINT:
+            _same_result(got, want)
+            np.testing.assert_array_equal(got.trajectory, want.trajectory)
+            continue
+        assert got.outcome is want.outcome
+        assert got.collided == want.collided
+        assert got.escape_plans == want.escape_plans
+        assert got.sim_time_s == want.sim_time_s
+        assert (got.time_to_goal_s is None) == (want.time_to_goal_s is None)
+        if want.time_to_goal_s is not None:
+            assert got.time_to_goal_s == pytest.approx(want.time_to_goal_s, abs=tol)
+        assert got.min_clearance_m == pytest.approx(want.min_clearance_m, abs=tol)
+        assert got.path_length_m == pytest.approx(want.path_length_m, abs=tol)
+        np.testing.assert_allclose(got.final_position, want.final_position, rtol=0.0, atol=tol)
+        np.testing.assert_allclose(got.trajectory, want.trajectory, rtol=0.0, atol=tol)
 
 
 def test_batch_outcomes_are_mixed():

@@ -82,6 +82,22 @@ def wrap_angle(a: float) -> float:
 def control_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out):
     """Allocation-free kernel of :func:`control`: writes rotor speeds (4,) rad/s into ``out``
     and returns the new yaw reference, rad."""
+    phi = state[S_PHI]
+    theta = state[S_THETA]
+    psi = state[S_PSI]
+    max_tilt = cp[C_MAX_TILT]
+    return control_trig_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out,
+                             math.sin(phi), math.cos(phi), math.cos(theta), math.sin(psi),
+                             math.cos(psi), math.tan(max_tilt), math.cos(max_tilt))
+
+
+@numba.njit(cache=True)
+def control_trig_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out, sph,
+                      cph, cth, sps, cps, tan_tilt, cos_tilt):  # type: ignore[no-untyped-def]
+    """:func:`control_into` given the sines and cosines it needs: of the state's roll ``phi``,
+    pitch ``theta`` and yaw ``psi`` and of ``max_tilt``. A caller that has them already (the
+    batch runner: the integrator needs the same ones) saves the calls; the result is the same.
+    """
     m = vp[P_MASS]
     g = vp[P_GRAVITY]
     Jxx = vp[P_JXX]
@@ -106,14 +122,11 @@ def control_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s,
     phi = state[S_PHI]
     theta = state[S_THETA]
     psi = state[S_PSI]
-    cps = math.cos(psi)
-    sps = math.sin(psi)
     fx = cps * ax + sps * ay
     fy = -sps * ax + cps * ay
     fz = max(g + az, cp[C_MIN_THRUST_ACCEL])
-    max_tilt = cp[C_MAX_TILT]
     fh = math.hypot(fx, fy)
-    fh_max = math.tan(max_tilt) * fz
+    fh_max = tan_tilt * fz
     if fh > fh_max:
         scale = fh_max / fh
         fx *= scale
@@ -140,15 +153,12 @@ def control_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s,
     new_ref = wrap_angle(yaw_ref + yaw_rate_sp * dt_s)
     wy = cp[C_YAW_WN]
     e_psi = wrap_angle(new_ref - psi)
-    cph = math.cos(phi)
-    sph = math.sin(phi)
-    cth = math.cos(theta)
     psi_dot = (sph * q + cph * r) / cth  # ZYX kinematics
     tau_z = (Jzz * (wy * wy * e_psi + 2.0 * cp[C_YAW_ZETA] * wy * (yaw_rate_sp - psi_dot))
              + (Jyy - Jxx) * p * q)
 
     # thrust with gravity feed-forward over the tilt
-    cc = max(cph * cth, math.cos(max_tilt))
+    cc = max(cph * cth, cos_tilt)
     thrust = m * fz / cc
 
     wrench_to_rotor_speeds_into(vp, thrust, tau_x, tau_y, tau_z, out)

@@ -232,6 +232,240 @@ def rk4_steps(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray, dt_s: f
     return a
 
 
+# --------------------------------------------------------------------------------------------
+# Many vehicles at once: RK4 over a block of lanes (structure of arrays)
+# --------------------------------------------------------------------------------------------
+
+LANES = 64
+"""Vehicles (lanes) per block of :func:`rk4_lanes`."""
+
+# A block is a flat float64 array of BK_ROWS rows of LANES values: lane j of row r is at
+# ``r * LANES + j``. Rows 0-15 are the state (``IX`` .. ``IW4``). Because the row stride is a
+# compile-time constant, LLVM can prove that the rows do not overlap and vectorises the loops over
+# the lanes (with runtime-sized rows it gives up: "too many memory checks").
+BK_CMD = STATE_SIZE
+"""4 rows: rotor commands, rad/s, already clipped to the rotor limits."""
+BK_TRIG = BK_CMD + 4
+"""6 rows: sin, cos of roll, sin, cos of pitch, sin, cos of yaw at the start of the call (the
+caller fills them, with ``math.sin``/``math.cos``: it needs them for the controller anyway)."""
+BK_START = BK_TRIG + 6
+"""16 rows: the state at the start of the call (scratch)."""
+BK_DELTA = BK_START + STATE_SIZE
+"""1 row: the largest angle change over the call, rad (scratch)."""
+BK_ROWS = BK_DELTA + 1
+BLOCK_SIZE = BK_ROWS * LANES
+"""Length of a block array."""
+
+DELTA_MAX_RAD = 0.1
+"""Largest angle change over one :func:`rk4_lanes` call for which the series of
+:func:`_sincos_shifted` is exact to rounding; a lane that turns further is integrated again by
+:func:`rk4_steps`'s own code (``math.sin``/``math.cos`` at every stage)."""
+
+# Taylor coefficients of sin and cos about 0.
+_S3 = -1.0 / 6.0
+_S5 = 1.0 / 120.0
+_S7 = -1.0 / 5040.0
+_S9 = 1.0 / 362880.0
+_C2 = -0.5
+_C4 = 1.0 / 24.0
+_C6 = -1.0 / 720.0
+_C8 = 1.0 / 40320.0
+_C10 = -1.0 / 3628800.0
+
+
+@numba.njit(cache=True, inline='always')
+def _sincos_shifted(s0, c0, d):  # type: ignore[no-untyped-def]
+    """``(sin(a0 + d), cos(a0 + d))`` from ``s0 = sin a0``, ``c0 = cos a0`` and a small ``d``.
+
+    Angle addition with the Taylor series of sin d (to d^9) and cos d (to d^10). For
+    ``|d| <= DELTA_MAX_RAD`` the first omitted terms, d^11/11! and d^12/12!, are below 3e-18
+    of the value, far under the rounding of float64 (1.1e-16): the result differs from
+    ``math.sin``/``math.cos`` only by rounding. Plain multiplications and additions, so LLVM
+    vectorises it over lanes (there is no vector ``sin`` without SVML).
+    """
+    d2 = d * d
+    sd = d + d * d2 * (_S3 + d2 * (_S5 + d2 * (_S7 + d2 * _S9)))
+    cd = 1.0 + d2 * (_C2 + d2 * (_C4 + d2 * (_C6 + d2 * (_C8 + d2 * _C10))))
+    return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+
+
+@numba.njit(cache=True, inline='always')
+def _lane_derivative(vx, vy, vz, p, q, r, w1, w2, w3, w4, c1, c2, c3, c4, sph, cph, sth, cth,
+                     sps, cps, m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin):  # type: ignore[no-untyped-def]
+    """:func:`_derivative_into` for one lane, the sines and cosines given, as a 16-tuple.
+
+    The same expressions in the same order as :func:`_derivative_into` (so the same rounding),
+    except that the position rows, ``ds/dt = v``, are left to the caller."""
+    if tau_m > 0.0:
+        dw1 = (c1 - w1) / tau_m
+        dw2 = (c2 - w2) / tau_m
+        dw3 = (c3 - w3) / tau_m
+        dw4 = (c4 - w4) / tau_m
+    else:
+        w1, w2, w3, w4 = c1, c2, c3, c4
+        dw1 = 0.0
+        dw2 = 0.0
+        dw3 = 0.0
+        dw4 = 0.0
+    s1 = w1 * w1
+    s2 = w2 * w2
+    s3 = w3 * w3
+    s4 = w4 * w4
+    thrust = b * (s1 + s2 + s3 + s4)
+    tx = d * b * (s2 - s4)
+    ty = d * b * (s3 - s1)
+    tz = k * (s1 - s2 + s3 - s4)
+    a_t = thrust / m
+    dvx = a_t * (cps * sth * cph + sps * sph) - c_lin * vx / m
+    dvy = a_t * (sps * sth * cph - cps * sph) - c_lin * vy / m
+    dvz = a_t * (cth * cph) - g - c_lin * vz / m
+    tth = sth / cth
+    dphi = p + (sph * q + cph * r) * tth
+    dtheta = cph * q - sph * r
+    dpsi = (sph * q + cph * r) / cth
+    dp = (tx - (Jzz - Jyy) * q * r) / Jxx
+    dq = (ty - (Jxx - Jzz) * r * p) / Jyy
+    dr = (tz - (Jyy - Jxx) * p * q) / Jzz
+    return (vx, vy, vz, dvx, dvy, dvz, dphi, dtheta, dpsi, dp, dq, dr, dw1, dw2, dw3, dw4)
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _rk4_lanes_step(blk, n, prm, dt):  # type: ignore[no-untyped-def]
+    """One RK4 step of every lane ``j < n`` of the block, in place (see :func:`rk4_lanes`)."""
+    m = prm[P_MASS]
+    Jxx = prm[P_JXX]
+    Jyy = prm[P_JYY]
+    Jzz = prm[P_JZZ]
+    d = prm[P_ARM]
+    b = prm[P_THRUST_COEFF]
+    k = prm[P_DRAG_TORQUE_COEFF]
+    tau_m = prm[P_MOTOR_TIME_CONSTANT]
+    g = prm[P_GRAVITY]
+    c_lin = prm[P_LINEAR_DRAG]
+    h = 0.5 * dt
+    h6 = dt / 6.0
+    L = LANES
+    for j in range(n):
+        c1 = blk[(BK_CMD + 0) * L + j]
+        c2 = blk[(BK_CMD + 1) * L + j]
+        c3 = blk[(BK_CMD + 2) * L + j]
+        c4 = blk[(BK_CMD + 3) * L + j]
+        sph0 = blk[(BK_TRIG + 0) * L + j]
+        cph0 = blk[(BK_TRIG + 1) * L + j]
+        sth0 = blk[(BK_TRIG + 2) * L + j]
+        cth0 = blk[(BK_TRIG + 3) * L + j]
+        sps0 = blk[(BK_TRIG + 4) * L + j]
+        cps0 = blk[(BK_TRIG + 5) * L + j]
+        ph0 = blk[(BK_START + IPHI) * L + j]
+        th0 = blk[(BK_START + ITHETA) * L + j]
+        ps0 = blk[(BK_START + IPSI) * L + j]
+        s = (blk[IX * L + j], blk[IY * L + j], blk[IZ * L + j],
+             blk[IVX * L + j], blk[IVY * L + j], blk[IVZ * L + j],
+             blk[IPHI * L + j], blk[ITHETA * L + j], blk[IPSI * L + j],
+             blk[IP * L + j], blk[IQ * L + j], blk[IR * L + j],
+             blk[IW1 * L + j], blk[IW2 * L + j], blk[IW3 * L + j], blk[IW4 * L + j])
+
+        # k1 at s, k2 at s + dt/2 k1, k3 at s + dt/2 k2, k4 at s + dt k3 (as _rk4_into)
+        sph, cph = _sincos_shifted(sph0, cph0, s[6] - ph0)
+        sth, cth = _sincos_shifted(sth0, cth0, s[7] - th0)
+        sps, cps = _sincos_shifted(sps0, cps0, s[8] - ps0)
+        k1 = _lane_derivative(s[3], s[4], s[5], s[9], s[10], s[11], s[12], s[13], s[14], s[15],
+                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
+                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        a = (s[0] + h * k1[0], s[1] + h * k1[1], s[2] + h * k1[2], s[3] + h * k1[3],
+             s[4] + h * k1[4], s[5] + h * k1[5], s[6] + h * k1[6], s[7] + h * k1[7],
+             s[8] + h * k1[8], s[9] + h * k1[9], s[10] + h * k1[10], s[11] + h * k1[11],
+             s[12] + h * k1[12], s[13] + h * k1[13], s[14] + h * k1[14], s[15] + h * k1[15])
+        sph, cph = _sincos_shifted(sph0, cph0, a[6] - ph0)
+        sth, cth = _sincos_shifted(sth0, cth0, a[7] - th0)
+        sps, cps = _sincos_shifted(sps0, cps0, a[8] - ps0)
+        k2 = _lane_derivative(a[3], a[4], a[5], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
+                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
+                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        a = (s[0] + h * k2[0], s[1] + h * k2[1], s[2] + h * k2[2], s[3] + h * k2[3],
+             s[4] + h * k2[4], s[5] + h * k2[5], s[6] + h * k2[6], s[7] + h * k2[7],
+             s[8] + h * k2[8], s[9] + h * k2[9], s[10] + h * k2[10], s[11] + h * k2[11],
+             s[12] + h * k2[12], s[13] + h * k2[13], s[14] + h * k2[14], s[15] + h * k2[15])
+        sph, cph = _sincos_shifted(sph0, cph0, a[6] - ph0)
+        sth, cth = _sincos_shifted(sth0, cth0, a[7] - th0)
+        sps, cps = _sincos_shifted(sps0, cps0, a[8] - ps0)
+        k3 = _lane_derivative(a[3], a[4], a[5], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
+                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
+                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        a = (s[0] + dt * k3[0], s[1] + dt * k3[1], s[2] + dt * k3[2], s[3] + dt * k3[3],
+             s[4] + dt * k3[4], s[5] + dt * k3[5], s[6] + dt * k3[6], s[7] + dt * k3[7],
+             s[8] + dt * k3[8], s[9] + dt * k3[9], s[10] + dt * k3[10], s[11] + dt * k3[11],
+             s[12] + dt * k3[12], s[13] + dt * k3[13], s[14] + dt * k3[14], s[15] + dt * k3[15])
+        sph, cph = _sincos_shifted(sph0, cph0, a[6] - ph0)
+        sth, cth = _sincos_shifted(sth0, cth0, a[7] - th0)
+        sps, cps = _sincos_shifted(sps0, cps0, a[8] - ps0)
+        k4 = _lane_derivative(a[3], a[4], a[5], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
+                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
+                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        blk[0 * L + j] = s[0] + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+        blk[1 * L + j] = s[1] + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+        blk[2 * L + j] = s[2] + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+        blk[3 * L + j] = s[3] + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+        blk[4 * L + j] = s[4] + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
+        blk[5 * L + j] = s[5] + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
+        blk[6 * L + j] = s[6] + h6 * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6])
+        blk[7 * L + j] = s[7] + h6 * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7])
+        blk[8 * L + j] = s[8] + h6 * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8])
+        blk[9 * L + j] = s[9] + h6 * (k1[9] + 2.0 * k2[9] + 2.0 * k3[9] + k4[9])
+        blk[10 * L + j] = s[10] + h6 * (k1[10] + 2.0 * k2[10] + 2.0 * k3[10] + k4[10])
+        blk[11 * L + j] = s[11] + h6 * (k1[11] + 2.0 * k2[11] + 2.0 * k3[11] + k4[11])
+        blk[12 * L + j] = s[12] + h6 * (k1[12] + 2.0 * k2[12] + 2.0 * k3[12] + k4[12])
+        blk[13 * L + j] = s[13] + h6 * (k1[13] + 2.0 * k2[13] + 2.0 * k3[13] + k4[13])
+        blk[14 * L + j] = s[14] + h6 * (k1[14] + 2.0 * k2[14] + 2.0 * k3[14] + k4[14])
+        blk[15 * L + j] = s[15] + h6 * (k1[15] + 2.0 * k2[15] + 2.0 * k3[15] + k4[15])
+        if tau_m <= 0.0:
+            blk[IW1 * L + j] = c1
+            blk[IW2 * L + j] = c2
+            blk[IW3 * L + j] = c3
+            blk[IW4 * L + j] = c4
+        turned = max(abs(blk[IPHI * L + j] - ph0),
+                     max(abs(blk[ITHETA * L + j] - th0), abs(blk[IPSI * L + j] - ps0)))
+        blk[BK_DELTA * L + j] = max(blk[BK_DELTA * L + j], turned)
+
+
+@numba.njit(cache=True, error_model='numpy')
+def rk4_lanes(blk, n, prm, dt_s, steps):  # type: ignore[no-untyped-def]
+    """Advance lanes ``0 .. n-1`` of a block (``BLOCK_SIZE``, layout ``BK_*``) by ``steps`` RK4
+    steps of ``dt_s``, each lane with its own constant rotor command (rows ``BK_CMD``).
+
+    The same integration as :func:`rk4_steps` lane by lane, vectorised over the lanes. The
+    only difference is how the sines and cosines of the stage angles are found: from those of
+    the angles at the start of the call (rows ``BK_TRIG``) by :func:`_sincos_shifted`, since
+    ``math.sin`` would stop the vectorisation. Results agree with :func:`rk4_steps` to rounding;
+    a lane whose angles move by more than ``DELTA_MAX_RAD`` over the call is integrated again
+    from its start state with :func:`rk4_steps`'s own code (exactly its result).
+    """
+    L = LANES
+    for i in range(STATE_SIZE):
+        for j in range(n):
+            blk[(BK_START + i) * L + j] = blk[i * L + j]
+    for j in range(n):
+        blk[BK_DELTA * L + j] = 0.0
+    for _ in range(steps):
+        _rk4_lanes_step(blk, n, prm, dt_s)
+    work = np.empty((5, STATE_SIZE))
+    a = np.empty(STATE_SIZE)
+    bb = np.empty(STATE_SIZE)
+    for j in range(n):
+        if not blk[BK_DELTA * L + j] <= DELTA_MAX_RAD:  # also NaN
+            for i in range(STATE_SIZE):
+                a[i] = blk[(BK_START + i) * L + j]
+            c1 = blk[BK_CMD * L + j]
+            c2 = blk[(BK_CMD + 1) * L + j]
+            c3 = blk[(BK_CMD + 2) * L + j]
+            c4 = blk[(BK_CMD + 3) * L + j]
+            for _ in range(steps):
+                _rk4_into(a, c1, c2, c3, c4, prm, dt_s, work, bb)
+                a[:] = bb
+            for i in range(STATE_SIZE):
+                blk[i * L + j] = a[i]
+
+
 @numba.njit(cache=True)
 def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
     """Body (FLU) -> world (ENU) rotation ``Rz(psi) Ry(theta) Rx(phi)``, shape (3, 3)."""

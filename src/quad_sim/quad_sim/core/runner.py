@@ -23,8 +23,13 @@ state (stuck detection, escape path) across the planner ticks of a flight; it ge
 obstacle's true velocity, which is what the planner node's estimate from marker updates converges
 to for constant-velocity obstacles.
 
-The loop is one numba kernel (:func:`fly_kernel`); :func:`fly_batch` runs many scenarios with it
-on all cores.
+:func:`fly` and :func:`fly_batch` run the loop in :func:`fly_block`, which flies up to
+``LANES`` flights in lockstep with their physics vectorised over the flights; ``fly_batch`` spreads
+such blocks over all cores, and a flight's result does not depend on the flights beside it (``fly``
+is a block of one). :func:`fly_kernel` is the same loop written plainly for one flight, kept as
+the reference: the two differ only in how the integrator finds the sines and cosines of its stage
+angles (:func:`quad_sim.core.dynamics.rk4_lanes`), so they agree to rounding (test_runner checks
+whole flights).
 """
 
 from __future__ import annotations
@@ -39,8 +44,8 @@ import numpy as np
 
 from apf_planner.core.fields import Method, command
 from apf_planner.core.obstacles import (
-    COL_VSTART,
     COL_VX,
+    COL_VY,
     COL_VZ,
     ObstacleSet,
     min_clearance,
@@ -55,10 +60,19 @@ from apf_planner.core.progress import (
     progress_update,
 )
 from apf_planner.core.robust import MAX_PATH, R_PLANS, R_SIZE, robust_command, robust_reset
-from quad_controller.core.controller import control
-from quad_controller.core.params import ControllerParams
-from quad_sim.core.dynamics import initial_state, rk4_steps
-from quad_sim.core.params import QuadrotorParams
+from quad_controller.core.controller import control, control_trig_into
+from quad_controller.core.params import C_MAX_TILT, ControllerParams
+from quad_sim.core.dynamics import (
+    BK_CMD,
+    BK_TRIG,
+    BLOCK_SIZE,
+    LANES,
+    STATE_SIZE,
+    initial_state,
+    rk4_lanes,
+    rk4_steps,
+)
+from quad_sim.core.params import P_MAX_ROTOR_SPEED, P_MIN_ROTOR_SPEED, QuadrotorParams
 
 
 class Model(Enum):
@@ -162,7 +176,8 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     """One closed-loop flight; returns the result vector (RESULT_SIZE,), fills ``traj``.
 
     ``record_every`` is in controller ticks (0: no recording); ``traj`` has shape (K, 7) and
-    receives at most K samples.
+    receives at most K samples. The reference loop (:func:`fly_reference`); :func:`fly_block`
+    is the fast one.
     """
     state = state0.copy()
     robust = method == _ROBUST
@@ -250,6 +265,224 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     return out
 
 
+CLEARANCE_SLACK_M = 1e-9
+"""Margin of the clearance skip of :func:`fly_block`, m: far above the rounding error of a
+computed clearance (about 1e-15 of the coordinates), far below anything the figures show."""
+
+
+@numba.njit(cache=True)
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+@numba.njit(cache=True)
+def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, rows,
+              row_offsets, vertices, vertex_offsets, rule, dt_s, physics_per_control,
+              control_per_plan, time_limits, radius_m, record_every, traj,
+              out):  # type: ignore[no-untyped-def]
+    """Flights ``0 .. B-1`` (``B <= LANES``) flown together in lockstep; writes their result
+    vectors into ``out`` (B, RESULT_SIZE) and the trajectory of flight 0 into ``traj``.
+
+    The same closed loop as :func:`fly_kernel`, tick for tick, with the vehicles' states in one
+    block of :func:`quad_sim.core.dynamics.rk4_lanes` so that the physics, the bulk of the work,
+    runs vectorised over the flights. Each controller tick has a scalar pass over the flights
+    still in the air (clearance, recording, the planner at its rate, the controller) and then
+    one call of ``rk4_lanes`` for all of them. A flight that ends leaves the block: the last
+    active lane moves into its place, so the vector loops only run over flights in the air.
+    Flight ``b`` has its own goal, method and time limit, obstacles
+    ``rows[row_offsets[b]:row_offsets[b + 1]]`` and vertices
+    ``vertices[vertex_offsets[b]:vertex_offsets[b + 1]]`` (prism vertex slices relative to
+    it, see :func:`pack_obstacle_sets`).
+
+    Clearance skip (exact): the distance from a point to a fixed set is 1-Lipschitz in the
+    point, and the nearest of several obstacles moved by at most ``u`` is at most ``u`` nearer.
+    So, ``c`` computed at some tick, the clearance now is at least ``c - s - v dt`` with ``s``
+    the path flown since (at least the straight distance), ``v`` the fastest obstacle's speed
+    and ``dt`` the time since. While that bound (less ``CLEARANCE_SLACK_M`` for rounding)
+    stays at or above both the smallest clearance so far and the vehicle radius, the clearance
+    now can neither lower the minimum nor be a collision, and is not computed: the minimum and
+    the collision flag are exactly those of computing it every tick.
+    """
+    nb = states0.shape[0]
+    L = LANES
+    blk = np.zeros(BLOCK_SIZE)
+    ids = np.arange(nb)  # lane -> flight; lanes 0 .. n-1 are in the air
+    any_robust = False
+    for b in range(nb):
+        if methods[b] == _ROBUST:
+            any_robust = True
+    rstate = np.empty((nb, R_SIZE))
+    rpath = np.empty((nb, MAX_PATH if any_robust else 1, 4))
+    mstate = np.empty((nb, M_SIZE))
+    # per flight: moving obstacles, where they are now, and the fastest one's speed
+    r_lo = row_offsets[0]
+    v_lo = vertex_offsets[0]
+    rows_now = rows[r_lo:row_offsets[nb]].copy()
+    vertices_now = vertices[v_lo:vertex_offsets[nb]].copy()
+    moving = np.zeros(nb, dtype=np.bool_)
+    obstacle_speed = np.zeros(nb)
+    n_ticks = np.empty(nb, dtype=np.int64)
+    control_dt = dt_s * physics_per_control
+    plan_dt = control_dt * control_per_plan
+    for b in range(nb):
+        for i in range(row_offsets[b], row_offsets[b + 1]):
+            for c in range(COL_VX, COL_VZ + 1):
+                if rows[i, c] != 0.0:
+                    moving[b] = True
+            speed = math.sqrt(rows[i, COL_VX] ** 2 + rows[i, COL_VY] ** 2 + rows[i, COL_VZ] ** 2)
+            obstacle_speed[b] = max(obstacle_speed[b], speed)
+        for i in range(STATE_SIZE):
+            blk[i * L + b] = states0[b, i]
+        robust_reset(rstate[b], 0.0, goals[b], states0[b, 0:3])
+        progress_reset(mstate[b], 0.0)
+        n_ticks[b] = int(math.floor(time_limits[b] / control_dt + 0.5))
+    v_sp = np.zeros((nb, 3))
+    yaw_ref = states0[:, 8].copy()
+    path = np.zeros(nb)
+    prev = states0[:, 0:3].copy()
+    min_clear = np.full(nb, np.inf)
+    collided = np.zeros(nb, dtype=np.bool_)
+    flight = np.ones(nb, dtype=np.int64)
+    clear_then = np.full(nb, -np.inf)  # clearance last computed, and the path and time then
+    path_then = np.zeros(nb)
+    t_then = np.zeros(nb)
+    records = 0
+    lo_w = veh_prm[P_MIN_ROTOR_SPEED]
+    hi_w = veh_prm[P_MAX_ROTOR_SPEED]
+    tan_tilt = math.tan(ctrl_prm[C_MAX_TILT])
+    cos_tilt = math.cos(ctrl_prm[C_MAX_TILT])
+    st = np.empty(STATE_SIZE)  # the state of the lane at hand
+    p = np.empty(3)
+    rotor = np.empty(4)
+    n = nb
+    tick = 0
+    while n > 0:
+        t = tick * control_dt
+        j = 0
+        while j < n:
+            b = ids[j]
+            for i in range(STATE_SIZE):
+                st[i] = blk[i * L + j]
+            p[0] = st[0]
+            p[1] = st[1]
+            p[2] = st[2]
+            if tick > 0:  # the path of the last tick's motion
+                path[b] += math.sqrt((st[0] - prev[b, 0]) ** 2 + (st[1] - prev[b, 1]) ** 2
+                                     + (st[2] - prev[b, 2]) ** 2)
+                prev[b, 0] = st[0]
+                prev[b, 1] = st[1]
+                prev[b, 2] = st[2]
+            r0 = row_offsets[b]
+            r1 = row_offsets[b + 1]
+            v0 = vertex_offsets[b]
+            v1 = vertex_offsets[b + 1]
+            if moving[b]:
+                obs = rows_now[r0 - r_lo:r1 - r_lo]
+                obs_v = vertices_now[v0 - v_lo:v1 - v_lo]
+                moved_into(rows[r0:r1], vertices[v0:v1], t, obs, obs_v)
+            else:
+                obs = rows[r0:r1]
+                obs_v = vertices[v0:v1]
+            done = tick > n_ticks[b]  # flown through its last tick
+            t_end = n_ticks[b] * control_dt
+            if not done:
+                bound = (clear_then[b] - (path[b] - path_then[b])
+                         - obstacle_speed[b] * (t - t_then[b]) - CLEARANCE_SLACK_M)
+                if not (bound >= min_clear[b] and bound >= radius_m):
+                    clear = min_clearance(obs, obs_v, p)
+                    clear_then[b] = clear
+                    path_then[b] = path[b]
+                    t_then[b] = t
+                    if clear < min_clear[b]:
+                        min_clear[b] = clear
+                    if clear < radius_m:
+                        collided[b] = True
+                if b == 0 and record_every > 0 and tick % record_every == 0 \
+                        and records < traj.shape[0]:
+                    traj[records, 0] = t
+                    traj[records, 1:4] = p
+                    traj[records, 4:7] = st[3:6]
+                    records += 1
+                if tick % control_per_plan == 0:
+                    dist = math.sqrt((p[0] - goals[b, 0]) ** 2 + (p[1] - goals[b, 1]) ** 2
+                                     + (p[2] - goals[b, 2]) ** 2)
+                    speed = math.sqrt(st[3] ** 2 + st[4] ** 2 + st[5] ** 2)
+                    flight[b] = progress_update(mstate[b], rule, t, dist, speed)
+                    if flight[b] == 2 or tick == n_ticks[b]:
+                        done = True
+                        t_end = t
+                    else:
+                        if methods[b] == _ROBUST:
+                            v = robust_command(apf_prm, rstate[b], rpath[b], t, p, goals[b], obs,
+                                               obs_v)
+                        else:
+                            v = command(methods[b], apf_prm, p, goals[b], obs, obs_v)
+                        v_sp[b, 0] = v[0]
+                        v_sp[b, 1] = v[1]
+                        v_sp[b, 2] = v[2]
+                        if point_model:
+                            # Kinematic model: p' = v_cmd, held over one planning period.
+                            for i in range(3):
+                                blk[i * L + j] = p[i] + v[i] * plan_dt
+                                blk[(3 + i) * L + j] = v[i]
+            if done:
+                _block_result(out[b], st, goals[b], flight[b], collided[b], mstate[b], path[b],
+                              min_clear[b], records if b == 0 else 0, t_end, rstate[b],
+                              methods[b] == _ROBUST)
+                n -= 1
+                if j < n:  # the last lane in the air takes this one's place
+                    for i in range(STATE_SIZE):
+                        blk[i * L + j] = blk[i * L + n]
+                    ids[j] = ids[n]
+                continue
+            if not point_model:
+                sph = math.sin(st[6])
+                cph = math.cos(st[6])
+                sth = math.sin(st[7])
+                cth = math.cos(st[7])
+                sps = math.sin(st[8])
+                cps = math.cos(st[8])
+                yaw_ref[b] = control_trig_into(ctrl_prm, veh_prm, st, v_sp[b, 0], v_sp[b, 1],
+                                               v_sp[b, 2], 0.0, yaw_ref[b], control_dt, rotor,
+                                               sph, cph, cth, sps, cps, tan_tilt, cos_tilt)
+                for i in range(4):
+                    blk[(BK_CMD + i) * L + j] = _clip(rotor[i], lo_w, hi_w)
+                blk[BK_TRIG * L + j] = sph
+                blk[(BK_TRIG + 1) * L + j] = cph
+                blk[(BK_TRIG + 2) * L + j] = sth
+                blk[(BK_TRIG + 3) * L + j] = cth
+                blk[(BK_TRIG + 4) * L + j] = sps
+                blk[(BK_TRIG + 5) * L + j] = cps
+            j += 1
+        if not point_model and n > 0:
+            rk4_lanes(blk, n, veh_prm, dt_s, physics_per_control)
+        tick += 1
+
+
+@numba.njit(cache=True)
+def _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t_end,
+                  rstate, robust):  # type: ignore[no-untyped-def]
+    """The result vector of a finished flight (as at the end of :func:`fly_kernel`)."""
+    if flight == 2:
+        out[R_OUTCOME] = 2.0 if collided else 0.0
+    elif collided:
+        out[R_OUTCOME] = 2.0
+    else:
+        out[R_OUTCOME] = 1.0 if flight == 3 else 3.0
+    out[R_TIME_TO_GOAL] = mstate[M_REACHED]
+    out[R_FINAL_DIST] = math.sqrt((state[0] - goal[0]) ** 2 + (state[1] - goal[1]) ** 2
+                                  + (state[2] - goal[2]) ** 2)
+    out[R_PATH] = path
+    out[R_MIN_CLEAR] = min_clear
+    out[R_COLLIDED] = 1.0 if collided else 0.0
+    out[R_RECORDS] = records
+    out[R_T_END] = t_end
+    out[R_X] = state[0]
+    out[R_Y] = state[1]
+    out[R_Z] = state[2]
+    out[R_ESCAPES] = rstate[R_PLANS] if robust else 0.0
+
+
 def _result(vec: np.ndarray, traj: np.ndarray) -> FlightResult:
     t_goal = float(vec[R_TIME_TO_GOAL])
     return FlightResult(
@@ -296,6 +529,30 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
     every = _record_every(setup)
     n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
     traj = np.zeros((n, 7))
+    out = np.empty((1, RESULT_SIZE))
+    fly_block(state0[None, :], goal3[None, :], np.array([method]), point, apf, ctrl, veh,
+              np.ascontiguousarray(obstacles.rows), np.array([0, len(obstacles)]),
+              np.ascontiguousarray(obstacles.vertices),
+              np.array([0, len(obstacles.vertices)]), setup.rule.as_array(),
+              setup.rates.physics_dt_s, setup.rates.physics_per_control,
+              setup.rates.control_per_plan, np.array([setup.time_limit_s]),
+              setup.vehicle.vehicle_radius_m, every, traj, out)
+    return _result(out[0], traj)
+
+
+def fly_reference(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
+                  obstacles: ObstacleSet, setup: FlightSetup | None = None) -> FlightResult:
+    """:func:`fly` with the plain one-flight loop :func:`fly_kernel` (``math.sin`` and
+    ``math.cos`` at every RK4 stage): slower, the reference that ``fly`` is tested against."""
+    from apf_planner.core.fields import validate_goal
+
+    setup = setup or FlightSetup()
+    state0 = initial_state(start, 0.0, setup.vehicle)
+    goal3 = validate_goal(goal, obstacles)
+    method, point, apf, ctrl, veh = _inputs(setup)
+    every = _record_every(setup)
+    n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
+    traj = np.zeros((n, 7))
     vec = fly_kernel(state0, goal3, method, point, apf, ctrl, veh, obstacles.rows,
                      obstacles.vertices, setup.rule.as_array(), setup.rates.physics_dt_s,
                      setup.rates.physics_per_control, setup.rates.control_per_plan,
@@ -305,34 +562,36 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
 
 @numba.njit(cache=True, parallel=True)
 def _fly_many(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, rows,
-              row_offsets, vertices, rule, dt_s, physics_per_control, control_per_plan,
-              time_limits, radius_m):  # type: ignore[no-untyped-def]
+              row_offsets, vertices, vertex_offsets, rule, dt_s, physics_per_control,
+              control_per_plan, time_limits, radius_m):  # type: ignore[no-untyped-def]
+    """:func:`fly_block` over blocks of ``LANES`` flights, the blocks spread over the cores."""
     n = states0.shape[0]
     out = np.empty((n, RESULT_SIZE))
-    for b in numba.prange(n):
-        traj = np.empty((0, 7))
-        out[b] = fly_kernel(states0[b], goals[b], methods[b], point_model, apf_prm, ctrl_prm,
-                            veh_prm, rows[row_offsets[b]:row_offsets[b + 1]], vertices, rule,
-                            dt_s, physics_per_control, control_per_plan, time_limits[b],
-                            radius_m, 0, traj)
+    traj = np.empty((0, 7))
+    for k in numba.prange((n + LANES - 1) // LANES):
+        lo = k * LANES
+        hi = min(n, lo + LANES)
+        fly_block(states0[lo:hi], goals[lo:hi], methods[lo:hi], point_model, apf_prm, ctrl_prm,
+                  veh_prm, rows, row_offsets[lo:hi + 1], vertices, vertex_offsets[lo:hi + 1],
+                  rule, dt_s, physics_per_control, control_per_plan, time_limits[lo:hi],
+                  radius_m, 0, traj, out[lo:hi])
     return out
 
 
-def pack_obstacle_sets(sets: Sequence[ObstacleSet]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Concatenate obstacle sets: ``(rows, row_offsets (len+1,), vertices)`` with each prism's
-    vertex slice rebased into the shared vertex array."""
-    rows, verts, offsets = [], [], [0]
-    base = 0
-    for s in sets:
-        r = s.rows.copy()
-        r[:, COL_VSTART] += base
-        rows.append(r)
-        verts.append(s.vertices)
-        base += len(s.vertices)
-        offsets.append(offsets[-1] + len(r))
+def pack_obstacle_sets(sets: Sequence[ObstacleSet]) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                              np.ndarray]:
+    """Concatenate obstacle sets: ``(rows, row_offsets, vertices, vertex_offsets)``; set k is
+    ``rows[row_offsets[k]:row_offsets[k + 1]]`` with its prisms' vertex slices relative to
+    ``vertices[vertex_offsets[k]:vertex_offsets[k + 1]]`` (the offsets have ``len(sets) + 1``
+    entries)."""
+    rows = [s.rows for s in sets]
+    verts = [s.vertices for s in sets]
+    row_offsets = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+    vertex_offsets = np.concatenate([[0], np.cumsum([len(v) for v in verts])]).astype(np.int64)
     return (np.ascontiguousarray(np.concatenate(rows)) if rows else np.zeros((0, 16)),
-            np.asarray(offsets, dtype=np.int64),
-            np.ascontiguousarray(np.concatenate(verts)) if verts else np.zeros((0, 2)))
+            row_offsets,
+            np.ascontiguousarray(np.concatenate(verts)) if verts else np.zeros((0, 2)),
+            vertex_offsets)
 
 
 def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[ObstacleSet],
@@ -366,10 +625,13 @@ def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[Obs
         np.array([int(m) for m in methods], dtype=np.int64)
     limits = np.full(b, setup.time_limit_s) if time_limits_s is None else \
         np.asarray(time_limits_s, dtype=np.float64)
-    rows, offsets, vertices = pack_obstacle_sets(obstacle_sets)
-    out = _fly_many(states0, goals, meth, point, apf, ctrl, veh, rows, offsets, vertices,
-                    setup.rule.as_array(), setup.rates.physics_dt_s,
-                    setup.rates.physics_per_control, setup.rates.control_per_plan, limits,
-                    setup.vehicle.vehicle_radius_m)
+    rows, row_offsets, vertices, vertex_offsets = pack_obstacle_sets(obstacle_sets)
+    # Blocks take unequal times (a block lasts as long as its longest flight): the cores take
+    # them one at a time rather than in two fixed halves.
+    with numba.parallel_chunksize(1):
+        out = _fly_many(states0, goals, meth, point, apf, ctrl, veh, rows, row_offsets,
+                        vertices, vertex_offsets, setup.rule.as_array(),
+                        setup.rates.physics_dt_s, setup.rates.physics_per_control,
+                        setup.rates.control_per_plan, limits, setup.vehicle.vehicle_radius_m)
     empty = np.zeros((0, 7))
     return [_result(v, empty) for v in out]
