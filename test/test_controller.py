@@ -133,27 +133,29 @@ def test_control_matches_a_numpy_oracle_where_nothing_saturates():
     assert compared > 100
 
 
-def test_control_trig_into_is_control_into_with_the_trig_given():
-    """The batch runner passes the sines and cosines it has; the result is bit for bit the
-    same."""
+def test_atan_of_ratio_is_atan2_to_a_few_ulp():
+    """The controller's vectorisable atan2 (x > 0) against the library's."""
     rng = np.random.default_rng(6)
-    for _ in range(100):
-        s = dyn.initial_state(rng.normal(size=3), yaw_rad=rng.uniform(-3.0, 3.0))
-        s[dyn.VELOCITY] = rng.normal(size=3)
-        s[dyn.EULER][:2] = rng.normal(scale=0.3, size=2)
-        s[dyn.BODY_RATES] = rng.normal(size=3)
-        v_sp = rng.normal(scale=2.0, size=3)
-        want = np.empty(4)
-        got = np.empty(4)
-        ref_want = ctl.control_into(CP, VP, s, *v_sp, 0.1, 0.2, CONTROL_DT_S, want)
-        phi, theta, psi = s[dyn.EULER]
-        tilt = CP[cparams.C_MAX_TILT]
-        ref_got = ctl.control_trig_into(CP, VP, s, *v_sp, 0.1, 0.2, CONTROL_DT_S, got,
-                                        math.sin(phi), math.cos(phi), math.cos(theta),
-                                        math.sin(psi), math.cos(psi), math.tan(tilt),
-                                        math.cos(tilt))
-        assert ref_got == ref_want
-        np.testing.assert_array_equal(got, want)
+    ys = np.concatenate([rng.normal(scale=s, size=2000) for s in (1e-6, 0.1, 1.0, 10.0, 1e4)])
+    xs = np.abs(rng.normal(scale=3.0, size=len(ys))) + 1e-3
+    for y, x in zip(ys, xs, strict=True):
+        want = math.atan2(y, x)
+        assert ctl.atan_of_ratio(y, x) == pytest.approx(want, rel=4e-16, abs=1e-300)
+    assert ctl.atan_of_ratio(0.0, 1.0) == 0.0
+    assert ctl.atan_of_ratio(1.0, 1.0) == pytest.approx(math.pi / 4, rel=2e-16)
+    assert ctl.atan_of_ratio(-math.inf, 1.0) == -math.pi / 2
+    assert math.isnan(ctl.atan_of_ratio(math.nan, 1.0))
+
+
+def test_wrap_angle_is_the_modulo():
+    """Exactly ``(a + pi) % 2 pi - pi`` inside [-pi, pi), to rounding outside."""
+    rng = np.random.default_rng(8)
+    for a in rng.uniform(-math.pi, math.pi, 1000):
+        assert ctl.wrap_angle(a) == (a + math.pi) % (2.0 * math.pi) - math.pi
+    for a in rng.uniform(-50.0, 50.0, 1000):
+        want = (a + math.pi) % (2.0 * math.pi) - math.pi
+        assert ctl.wrap_angle(a) == pytest.approx(want, abs=1e-13)
+        assert -math.pi <= ctl.wrap_angle(a) < math.pi
 
 
 def test_hover_command_at_rest():

@@ -42,7 +42,7 @@ import math
 import numba
 import numpy as np
 
-from quad_controller.core.mixer import wrench_to_rotor_speeds_into
+from quad_controller.core.mixer import speeds_for_wrench
 from quad_controller.core.params import (
     C_ATT_WN,
     C_ATT_ZETA,
@@ -72,31 +72,95 @@ S_W1 = 12
 STATE_SIZE = 16
 
 
-@numba.njit(cache=True)
+_TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True, inline='always')
 def wrap_angle(a: float) -> float:
-    """Wrap an angle to [-pi, pi), rad."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """Wrap an angle to [-pi, pi), rad.
+
+    ``x - 2 pi floor(x / 2 pi)`` with ``x = a + pi`` rather than ``x % (2 pi)``: the same value
+    (exactly so for ``a`` in [-pi, pi), where the floor is 0), but plain arithmetic, which
+    vectorises (``%`` on floats is a call to ``fmod``)."""
+    x = a + math.pi
+    return x - _TWO_PI * np.floor(x / _TWO_PI) - math.pi
 
 
-@numba.njit(cache=True)
-def control_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out):
-    """Allocation-free kernel of :func:`control`: writes rotor speeds (4,) rad/s into ``out``
-    and returns the new yaw reference, rad."""
-    phi = state[S_PHI]
-    theta = state[S_THETA]
-    psi = state[S_PSI]
-    max_tilt = cp[C_MAX_TILT]
-    return control_trig_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out,
-                             math.sin(phi), math.cos(phi), math.cos(theta), math.sin(psi),
-                             math.cos(psi), math.tan(max_tilt), math.cos(max_tilt))
+@numba.njit(cache=True, inline='always')
+def _max(a: float, b: float) -> float:
+    """``max(a, b)`` (the same value, NaN included) as a plain select: numba's builtin, chained,
+    kept LLVM from vectorising the law."""
+    return b if b > a else a
 
 
-@numba.njit(cache=True)
-def control_trig_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out, sph,
-                      cph, cth, sps, cps, tan_tilt, cos_tilt):  # type: ignore[no-untyped-def]
-    """:func:`control_into` given the sines and cosines it needs: of the state's roll ``phi``,
-    pitch ``theta`` and yaw ``psi`` and of ``max_tilt``. A caller that has them already (the
-    batch runner: the integrator needs the same ones) saves the calls; the result is the same.
+@numba.njit(cache=True, inline='always')
+def _min(a: float, b: float) -> float:
+    """``min(a, b)`` as a plain select (see :func:`_max`)."""
+    return b if b < a else a
+
+
+# Cephes' atan (S. L. Moshier, Cephes Math Library, atan.c): a rational approximation on
+# |t| <= 0.66 after range reduction, relative error about 2e-16.
+_ATAN_P0 = -8.750608600031904122785e-1
+_ATAN_P1 = -1.615753718733365076637e1
+_ATAN_P2 = -7.500855792314704667340e1
+_ATAN_P3 = -1.228866684490136173410e2
+_ATAN_P4 = -6.485021904942025371773e1
+_ATAN_Q0 = 2.485846490142306297962e1
+_ATAN_Q1 = 1.650270098316988542046e2
+_ATAN_Q2 = 4.328810604912902668951e2
+_ATAN_Q3 = 4.853903996359136964868e2
+_ATAN_Q4 = 1.945506571482613964425e2
+_TAN_3PI_8 = 2.41421356237309504880
+_PI_2_LOW = 6.123233995736765886130e-17
+"""pi/2 minus its float64 value."""
+
+
+@numba.njit(cache=True, inline='always')
+def atan_of_ratio(y: float, x: float) -> float:
+    """``atan2(y, x)`` for ``x > 0`` (the only case the controller has), rad, to within a few
+    units in the last place of ``math.atan2``.
+
+    ``atan(y / x)`` by Cephes' method: plain arithmetic and selects, no library call, so the
+    batch runner's loop over vehicles vectorises (numba has no vector ``atan2`` without SVML).
+    """
+    t = y / x
+    a = abs(t)
+    # The three reductions are all computed and one is selected (no branches, so that the
+    # loop over vehicles vectorises). Neither division can be by 0: a + 1 >= 1, and the
+    # max() changes nothing where 1/a is selected (a > 2.4).
+    big = a > _TAN_3PI_8  # atan a = pi/2 - atan(1/a)
+    mid = a > 0.66  # atan a = pi/4 + atan((a - 1)/(a + 1))
+    u_big = -1.0 / _max(a, 1.0)
+    u_mid = (a - 1.0) / (a + 1.0)
+    u = u_big if big else (u_mid if mid else a)
+    base = 0.5 * math.pi if big else (0.25 * math.pi if mid else 0.0)
+    low = _PI_2_LOW if big else (0.5 * _PI_2_LOW if mid else 0.0)
+    z = u * u
+    pz = (((_ATAN_P0 * z + _ATAN_P1) * z + _ATAN_P2) * z + _ATAN_P3) * z + _ATAN_P4
+    qz = ((((z + _ATAN_Q0) * z + _ATAN_Q1) * z + _ATAN_Q2) * z + _ATAN_Q3) * z + _ATAN_Q4
+    r = base + ((u * (z * pz / qz) + u) + low)
+    return math.copysign(r, t)
+
+
+@numba.njit(cache=True, inline='always')
+def _hypot(x: float, y: float) -> float:
+    """``sqrt(x^2 + y^2)``: plain arithmetic, unlike ``math.hypot`` (a C call); fine for the
+    controller's accelerations, far from overflow. The ``abs`` changes no value (the sum is
+    >= 0) but shows LLVM that the root cannot fail, so that it needs no C ``sqrt`` either."""
+    return math.sqrt(abs(x * x + y * y))
+
+
+@numba.njit(cache=True, inline='always')
+def control_law(cp, vp, vx, vy, vz, phi, theta, psi, p, q, r, vx_sp, vy_sp, vz_sp, yaw_rate_sp,
+                yaw_ref, dt_s, sph, cph, cth, sps, cps, tan_tilt,
+                cos_tilt):  # type: ignore[no-untyped-def]
+    """The control law (module docstring) on scalars: ``(w1, w2, w3, w4, new yaw_ref)``.
+
+    Takes the state's velocity, attitude and body rates, the sines and cosines of roll, pitch
+    and yaw (``sph`` .. ``cps``) and ``tan``, ``cos`` of ``max_tilt``. Plain arithmetic only
+    (:func:`_hypot`, :func:`atan_of_ratio`, :func:`wrap_angle`), so that a loop of it over many
+    vehicles vectorises; :func:`control_into` is it for one.
     """
     m = vp[P_MASS]
     g = vp[P_GRAVITY]
@@ -106,46 +170,40 @@ def control_trig_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, 
 
     # velocity loop -> desired acceleration (world ENU), saturated
     kv = cp[C_VELOCITY_GAIN]
-    ax = kv * (vx_sp - state[S_VX])
-    ay = kv * (vy_sp - state[S_VY])
-    az = kv * (vz_sp - state[S_VZ])
+    ax = kv * (vx_sp - vx)
+    ay = kv * (vy_sp - vy)
+    az = kv * (vz_sp - vz)
     amax = cp[C_MAX_ACCEL]
-    ah = math.hypot(ax, ay)
+    ah = _hypot(ax, ay)
     if ah > amax:
         scale = amax / ah
         ax *= scale
         ay *= scale
     azmax = cp[C_MAX_VERTICAL_ACCEL]
-    az = min(max(az, -azmax), azmax)
+    az = _min(_max(az, -azmax), azmax)
 
     # specific thrust in the heading frame, tilt-limited
-    phi = state[S_PHI]
-    theta = state[S_THETA]
-    psi = state[S_PSI]
     fx = cps * ax + sps * ay
     fy = -sps * ax + cps * ay
-    fz = max(g + az, cp[C_MIN_THRUST_ACCEL])
-    fh = math.hypot(fx, fy)
+    fz = _max(g + az, cp[C_MIN_THRUST_ACCEL])  # > 0: min_thrust_accel_m_s2 is
+    fh = _hypot(fx, fy)
     fh_max = tan_tilt * fz
     if fh > fh_max:
         scale = fh_max / fh
         fx *= scale
         fy *= scale
-    theta_d = math.atan2(fx, fz)
-    phi_d = math.atan2(-fy, math.hypot(fx, fz))
+    theta_d = atan_of_ratio(fx, fz)
+    phi_d = atan_of_ratio(-fy, _hypot(fx, fz))
 
     # attitude PD (+ gyroscopic cancellation)
-    p = state[S_P]
-    q = state[S_Q]
-    r = state[S_R]
     wn = cp[C_ATT_WN]
     kp_att = wn * wn
     kd_att = 2.0 * cp[C_ATT_ZETA] * wn
     alpha_max = cp[C_MAX_ANGULAR_ACCEL]
     alpha_x = kp_att * (phi_d - phi) - kd_att * p
     alpha_y = kp_att * (theta_d - theta) - kd_att * q
-    alpha_x = min(max(alpha_x, -alpha_max), alpha_max)
-    alpha_y = min(max(alpha_y, -alpha_max), alpha_max)
+    alpha_x = _min(_max(alpha_x, -alpha_max), alpha_max)
+    alpha_y = _min(_max(alpha_y, -alpha_max), alpha_max)
     tau_x = Jxx * alpha_x + (Jzz - Jyy) * q * r
     tau_y = Jyy * alpha_y + (Jxx - Jzz) * r * p
 
@@ -158,10 +216,30 @@ def control_trig_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, 
              + (Jyy - Jxx) * p * q)
 
     # thrust with gravity feed-forward over the tilt
-    cc = max(cph * cth, cos_tilt)
+    cc = _max(cph * cth, cos_tilt)
     thrust = m * fz / cc
 
-    wrench_to_rotor_speeds_into(vp, thrust, tau_x, tau_y, tau_z, out)
+    w1, w2, w3, w4 = speeds_for_wrench(vp, thrust, tau_x, tau_y, tau_z)
+    return w1, w2, w3, w4, new_ref
+
+
+@numba.njit(cache=True)
+def control_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out):
+    """Allocation-free kernel of :func:`control`: writes rotor speeds (4,) rad/s into ``out``
+    and returns the new yaw reference, rad."""
+    phi = state[S_PHI]
+    theta = state[S_THETA]
+    psi = state[S_PSI]
+    max_tilt = cp[C_MAX_TILT]
+    w1, w2, w3, w4, new_ref = control_law(
+        cp, vp, state[S_VX], state[S_VY], state[S_VZ], phi, theta, psi, state[S_P], state[S_Q],
+        state[S_R], vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, math.sin(phi),
+        math.cos(phi), math.cos(theta), math.sin(psi), math.cos(psi), math.tan(max_tilt),
+        math.cos(max_tilt))
+    out[0] = w1
+    out[1] = w2
+    out[2] = w3
+    out[3] = w4
     return new_ref
 
 

@@ -90,10 +90,11 @@ def allocation_matrix_inverse(vp: np.ndarray) -> np.ndarray:
     return G
 
 
-@numba.njit(cache=True)
-def wrench_to_rotor_speeds_into(vp, thrust, tau_x, tau_y, tau_z, out):
-    """Write the rotor speeds (4,) rad/s for the wrench into ``out``, with the saturation
-    priorities of the module docstring. Allocation-free scalar kernel for other kernels."""
+@numba.njit(cache=True, inline='always')
+def speeds_for_wrench(vp, thrust, tau_x, tau_y, tau_z):  # type: ignore[no-untyped-def]
+    """The rotor speeds ``(w1, w2, w3, w4)`` rad/s for the wrench, with the saturation
+    priorities of the module docstring. Scalar kernel for other kernels (plain arithmetic: it
+    vectorises in a loop over vehicles)."""
     b = vp[P_THRUST_COEFF]
     db = vp[P_ARM] * b
     k = vp[P_DRAG_TORQUE_COEFF]
@@ -131,10 +132,16 @@ def wrench_to_rotor_speeds_into(vp, thrust, tau_x, tau_y, tau_z, out):
     s2 -= y
     s3 += y
     s4 -= y
-    out[0] = math.sqrt(min(max(s1, smin), smax))
-    out[1] = math.sqrt(min(max(s2, smin), smax))
-    out[2] = math.sqrt(min(max(s3, smin), smax))
-    out[3] = math.sqrt(min(max(s4, smin), smax))
+    # abs() of a value already >= smin >= 0: it only shows LLVM that the square root cannot
+    # fail, so that it uses the vector instruction rather than a call to the C library's.
+    return (math.sqrt(abs(min(max(s1, smin), smax))), math.sqrt(abs(min(max(s2, smin), smax))),
+            math.sqrt(abs(min(max(s3, smin), smax))), math.sqrt(abs(min(max(s4, smin), smax))))
+
+
+@numba.njit(cache=True)
+def wrench_to_rotor_speeds_into(vp, thrust, tau_x, tau_y, tau_z, out):
+    """Write :func:`speeds_for_wrench` (4,) rad/s for the wrench into ``out``."""
+    out[0], out[1], out[2], out[3] = speeds_for_wrench(vp, thrust, tau_x, tau_y, tau_z)
 
 
 @numba.njit(cache=True)

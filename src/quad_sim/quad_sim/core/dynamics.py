@@ -448,22 +448,30 @@ def rk4_lanes(blk, n, prm, dt_s, steps):  # type: ignore[no-untyped-def]
         blk[BK_DELTA * L + j] = 0.0
     for _ in range(steps):
         _rk4_lanes_step(blk, n, prm, dt_s)
+    for j in range(n):
+        if not blk[BK_DELTA * L + j] <= DELTA_MAX_RAD:  # also NaN
+            _rk4_lane_again(blk, j, prm, dt_s, steps)
+
+
+@numba.njit(cache=True)
+def _rk4_lane_again(blk, j, prm, dt_s, steps):  # type: ignore[no-untyped-def]
+    """Lane ``j`` of a block integrated again from its start state (rows ``BK_START``) with
+    :func:`rk4_steps`'s arithmetic."""
+    L = LANES
     work = np.empty((5, STATE_SIZE))
     a = np.empty(STATE_SIZE)
     bb = np.empty(STATE_SIZE)
-    for j in range(n):
-        if not blk[BK_DELTA * L + j] <= DELTA_MAX_RAD:  # also NaN
-            for i in range(STATE_SIZE):
-                a[i] = blk[(BK_START + i) * L + j]
-            c1 = blk[BK_CMD * L + j]
-            c2 = blk[(BK_CMD + 1) * L + j]
-            c3 = blk[(BK_CMD + 2) * L + j]
-            c4 = blk[(BK_CMD + 3) * L + j]
-            for _ in range(steps):
-                _rk4_into(a, c1, c2, c3, c4, prm, dt_s, work, bb)
-                a[:] = bb
-            for i in range(STATE_SIZE):
-                blk[i * L + j] = a[i]
+    for i in range(STATE_SIZE):
+        a[i] = blk[(BK_START + i) * L + j]
+    c1 = blk[BK_CMD * L + j]
+    c2 = blk[(BK_CMD + 1) * L + j]
+    c3 = blk[(BK_CMD + 2) * L + j]
+    c4 = blk[(BK_CMD + 3) * L + j]
+    for _ in range(steps):
+        _rk4_into(a, c1, c2, c3, c4, prm, dt_s, work, bb)
+        a[:] = bb
+    for i in range(STATE_SIZE):
+        blk[i * L + j] = a[i]
 
 
 @numba.njit(cache=True)

@@ -50,6 +50,7 @@ from apf_planner.core.obstacles import (
     ObstacleSet,
     min_clearance,
     moved_into,
+    obstacle_distance,
 )
 from apf_planner.core.params import ApfParams
 from apf_planner.core.progress import (
@@ -60,12 +61,24 @@ from apf_planner.core.progress import (
     progress_update,
 )
 from apf_planner.core.robust import MAX_PATH, R_PLANS, R_SIZE, robust_command, robust_reset
-from quad_controller.core.controller import control, control_trig_into
+from quad_controller.core.controller import control, control_law
 from quad_controller.core.params import C_MAX_TILT, ControllerParams
 from quad_sim.core.dynamics import (
     BK_CMD,
+    BK_ROWS,
     BK_TRIG,
-    BLOCK_SIZE,
+    IP,
+    IPHI,
+    IPSI,
+    IQ,
+    IR,
+    ITHETA,
+    IVX,
+    IVY,
+    IVZ,
+    IX,
+    IY,
+    IZ,
     LANES,
     STATE_SIZE,
     initial_state,
@@ -270,9 +283,37 @@ CLEARANCE_SLACK_M = 1e-9
 computed clearance (about 1e-15 of the coordinates), far below anything the figures show."""
 
 
-@numba.njit(cache=True)
-def _clip(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else (hi if x > hi else x)
+# Rows of the lockstep block after those of rk4_lanes: what else a lane carries from tick to tick.
+_B_VSP = BK_ROWS
+"""3 rows: the velocity setpoint, m/s (from the planner, held between its ticks)."""
+_B_YAW_REF = BK_ROWS + 3
+"""1 row: the controller's yaw reference, rad."""
+_B_ROWS = BK_ROWS + 4
+_CARRIED = (*range(STATE_SIZE), _B_VSP, _B_VSP + 1, _B_VSP + 2, _B_YAW_REF)
+"""Rows that move with a lane when the block is compacted (the others are refilled each tick)."""
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt, cos_tilt):  # type: ignore[no-untyped-def]
+    """The controller for lanes ``0 .. n-1`` of a lockstep block: rotor commands, clipped to
+    the rotor limits as ``rk4_steps`` clips them, into rows ``BK_CMD``; new yaw references.
+    Vectorised over the lanes (``control_law`` is plain arithmetic)."""
+    L = LANES
+    lo = veh_prm[P_MIN_ROTOR_SPEED]
+    hi = veh_prm[P_MAX_ROTOR_SPEED]
+    for j in range(n):
+        w1, w2, w3, w4, ref = control_law(
+            ctrl_prm, veh_prm, blk[IVX * L + j], blk[IVY * L + j], blk[IVZ * L + j],
+            blk[IPHI * L + j], blk[ITHETA * L + j], blk[IPSI * L + j], blk[IP * L + j],
+            blk[IQ * L + j], blk[IR * L + j], blk[_B_VSP * L + j], blk[(_B_VSP + 1) * L + j],
+            blk[(_B_VSP + 2) * L + j], 0.0, blk[_B_YAW_REF * L + j], dt_s,
+            blk[BK_TRIG * L + j], blk[(BK_TRIG + 1) * L + j], blk[(BK_TRIG + 3) * L + j],
+            blk[(BK_TRIG + 4) * L + j], blk[(BK_TRIG + 5) * L + j], tan_tilt, cos_tilt)
+        blk[BK_CMD * L + j] = lo if w1 < lo else (hi if w1 > hi else w1)
+        blk[(BK_CMD + 1) * L + j] = lo if w2 < lo else (hi if w2 > hi else w2)
+        blk[(BK_CMD + 2) * L + j] = lo if w3 < lo else (hi if w3 > hi else w3)
+        blk[(BK_CMD + 3) * L + j] = lo if w4 < lo else (hi if w4 > hi else w4)
+        blk[_B_YAW_REF * L + j] = ref
 
 
 @numba.njit(cache=True)
@@ -283,13 +324,14 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     """Flights ``0 .. B-1`` (``B <= LANES``) flown together in lockstep; writes their result
     vectors into ``out`` (B, RESULT_SIZE) and the trajectory of flight 0 into ``traj``.
 
-    The same closed loop as :func:`fly_kernel`, tick for tick, with the vehicles' states in one
-    block of :func:`quad_sim.core.dynamics.rk4_lanes` so that the physics, the bulk of the work,
-    runs vectorised over the flights. Each controller tick has a scalar pass over the flights
-    still in the air (clearance, recording, the planner at its rate, the controller) and then
-    one call of ``rk4_lanes`` for all of them. A flight that ends leaves the block: the last
-    active lane moves into its place, so the vector loops only run over flights in the air.
-    Flight ``b`` has its own goal, method and time limit, obstacles
+    The same closed loop as :func:`fly_kernel`, tick for tick, with the vehicles in one block
+    of lanes (structure of arrays, :mod:`quad_sim.core.dynamics`) so that the controller and the
+    physics, the bulk of the work, run vectorised over the flights. Each controller tick is a
+    scalar pass over the flights still in the air (path, clearance, recording, the planner at
+    its rate, the sines and cosines of the attitude), then :func:`_control_lanes` and
+    :func:`quad_sim.core.dynamics.rk4_lanes` for all of them. A flight that ends leaves the
+    block: the last lane in the air moves into its place, so the vector loops only run over
+    flights in the air. Flight ``b`` has its own goal, method and time limit, obstacles
     ``rows[row_offsets[b]:row_offsets[b + 1]]`` and vertices
     ``vertices[vertex_offsets[b]:vertex_offsets[b + 1]]`` (prism vertex slices relative to
     it, see :func:`pack_obstacle_sets`).
@@ -305,7 +347,20 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     """
     nb = states0.shape[0]
     L = LANES
-    blk = np.zeros(BLOCK_SIZE)
+    # Own copies of what the loop reads through array views: a view counts references on its
+    # parent, and blocks on other cores sharing that counter would slow each other down.
+    goals = goals.copy()
+    apf_prm = apf_prm.copy()
+    ctrl_prm = ctrl_prm.copy()
+    veh_prm = veh_prm.copy()
+    rule = rule.copy()
+    r_lo = row_offsets[0]
+    v_lo = vertex_offsets[0]
+    rows = rows[r_lo:row_offsets[nb]].copy()  # indexed from r_lo, vertices from v_lo
+    vertices = vertices[v_lo:vertex_offsets[nb]].copy()
+    rows_now = rows.copy()  # moving obstacles where they are now
+    vertices_now = vertices.copy()
+    blk = np.zeros(_B_ROWS * L)
     ids = np.arange(nb)  # lane -> flight; lanes 0 .. n-1 are in the air
     any_robust = False
     for b in range(nb):
@@ -314,18 +369,14 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     rstate = np.empty((nb, R_SIZE))
     rpath = np.empty((nb, MAX_PATH if any_robust else 1, 4))
     mstate = np.empty((nb, M_SIZE))
-    # per flight: moving obstacles, where they are now, and the fastest one's speed
-    r_lo = row_offsets[0]
-    v_lo = vertex_offsets[0]
-    rows_now = rows[r_lo:row_offsets[nb]].copy()
-    vertices_now = vertices[v_lo:vertex_offsets[nb]].copy()
+    # per flight: whether its obstacles move, and the fastest one's speed
     moving = np.zeros(nb, dtype=np.bool_)
     obstacle_speed = np.zeros(nb)
     n_ticks = np.empty(nb, dtype=np.int64)
     control_dt = dt_s * physics_per_control
     plan_dt = control_dt * control_per_plan
     for b in range(nb):
-        for i in range(row_offsets[b], row_offsets[b + 1]):
+        for i in range(row_offsets[b] - r_lo, row_offsets[b + 1] - r_lo):
             for c in range(COL_VX, COL_VZ + 1):
                 if rows[i, c] != 0.0:
                     moving[b] = True
@@ -333,11 +384,10 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
             obstacle_speed[b] = max(obstacle_speed[b], speed)
         for i in range(STATE_SIZE):
             blk[i * L + b] = states0[b, i]
+        blk[_B_YAW_REF * L + b] = states0[b, IPSI]
         robust_reset(rstate[b], 0.0, goals[b], states0[b, 0:3])
         progress_reset(mstate[b], 0.0)
         n_ticks[b] = int(math.floor(time_limits[b] / control_dt + 0.5))
-    v_sp = np.zeros((nb, 3))
-    yaw_ref = states0[:, 8].copy()
     path = np.zeros(nb)
     prev = states0[:, 0:3].copy()
     min_clear = np.full(nb, np.inf)
@@ -347,49 +397,39 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     path_then = np.zeros(nb)
     t_then = np.zeros(nb)
     records = 0
-    lo_w = veh_prm[P_MIN_ROTOR_SPEED]
-    hi_w = veh_prm[P_MAX_ROTOR_SPEED]
     tan_tilt = math.tan(ctrl_prm[C_MAX_TILT])
     cos_tilt = math.cos(ctrl_prm[C_MAX_TILT])
-    st = np.empty(STATE_SIZE)  # the state of the lane at hand
     p = np.empty(3)
-    rotor = np.empty(4)
+    st = np.empty(STATE_SIZE)
     n = nb
     tick = 0
     while n > 0:
         t = tick * control_dt
+        plan_tick = tick % control_per_plan == 0
         j = 0
         while j < n:
             b = ids[j]
-            for i in range(STATE_SIZE):
-                st[i] = blk[i * L + j]
-            p[0] = st[0]
-            p[1] = st[1]
-            p[2] = st[2]
+            p[0] = blk[IX * L + j]
+            p[1] = blk[IY * L + j]
+            p[2] = blk[IZ * L + j]
             if tick > 0:  # the path of the last tick's motion
-                path[b] += math.sqrt((st[0] - prev[b, 0]) ** 2 + (st[1] - prev[b, 1]) ** 2
-                                     + (st[2] - prev[b, 2]) ** 2)
-                prev[b, 0] = st[0]
-                prev[b, 1] = st[1]
-                prev[b, 2] = st[2]
-            r0 = row_offsets[b]
-            r1 = row_offsets[b + 1]
-            v0 = vertex_offsets[b]
-            v1 = vertex_offsets[b + 1]
-            if moving[b]:
-                obs = rows_now[r0 - r_lo:r1 - r_lo]
-                obs_v = vertices_now[v0 - v_lo:v1 - v_lo]
-                moved_into(rows[r0:r1], vertices[v0:v1], t, obs, obs_v)
-            else:
-                obs = rows[r0:r1]
-                obs_v = vertices[v0:v1]
+                path[b] += math.sqrt((p[0] - prev[b, 0]) ** 2 + (p[1] - prev[b, 1]) ** 2
+                                     + (p[2] - prev[b, 2]) ** 2)
+                prev[b, 0] = p[0]
+                prev[b, 1] = p[1]
+                prev[b, 2] = p[2]
             done = tick > n_ticks[b]  # flown through its last tick
             t_end = n_ticks[b] * control_dt
             if not done:
                 bound = (clear_then[b] - (path[b] - path_then[b])
                          - obstacle_speed[b] * (t - t_then[b]) - CLEARANCE_SLACK_M)
-                if not (bound >= min_clear[b] and bound >= radius_m):
-                    clear = min_clearance(obs, obs_v, p)
+                r0 = row_offsets[b] - r_lo
+                r1 = row_offsets[b + 1] - r_lo
+                v0 = vertex_offsets[b] - v_lo
+                v1 = vertex_offsets[b + 1] - v_lo
+                if not bound >= min_clear[b] or not bound >= radius_m:
+                    clear = _lane_clearance(rows, vertices, rows_now, vertices_now, moving[b], r0,
+                                            r1, v0, v1, t, p)
                     clear_then[b] = clear
                     path_then[b] = path[b]
                     t_then[b] = t
@@ -401,52 +441,39 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                         and records < traj.shape[0]:
                     traj[records, 0] = t
                     traj[records, 1:4] = p
-                    traj[records, 4:7] = st[3:6]
+                    for i in range(3):
+                        traj[records, 4 + i] = blk[(IVX + i) * L + j]
                     records += 1
-                if tick % control_per_plan == 0:
-                    dist = math.sqrt((p[0] - goals[b, 0]) ** 2 + (p[1] - goals[b, 1]) ** 2
-                                     + (p[2] - goals[b, 2]) ** 2)
-                    speed = math.sqrt(st[3] ** 2 + st[4] ** 2 + st[5] ** 2)
-                    flight[b] = progress_update(mstate[b], rule, t, dist, speed)
+                if plan_tick:
+                    flight[b] = _lane_plan(blk, j, b, tick == n_ticks[b], methods[b], point_model,
+                                           apf_prm, rule, mstate, rstate, rpath, t, p, goals,
+                                           rows, vertices, rows_now, vertices_now, moving[b], r0,
+                                           r1, v0, v1, plan_dt)
                     if flight[b] == 2 or tick == n_ticks[b]:
                         done = True
                         t_end = t
-                    else:
-                        if methods[b] == _ROBUST:
-                            v = robust_command(apf_prm, rstate[b], rpath[b], t, p, goals[b], obs,
-                                               obs_v)
-                        else:
-                            v = command(methods[b], apf_prm, p, goals[b], obs, obs_v)
-                        v_sp[b, 0] = v[0]
-                        v_sp[b, 1] = v[1]
-                        v_sp[b, 2] = v[2]
-                        if point_model:
-                            # Kinematic model: p' = v_cmd, held over one planning period.
-                            for i in range(3):
-                                blk[i * L + j] = p[i] + v[i] * plan_dt
-                                blk[(3 + i) * L + j] = v[i]
             if done:
+                for i in range(STATE_SIZE):
+                    st[i] = blk[i * L + j]
                 _block_result(out[b], st, goals[b], flight[b], collided[b], mstate[b], path[b],
                               min_clear[b], records if b == 0 else 0, t_end, rstate[b],
                               methods[b] == _ROBUST)
                 n -= 1
                 if j < n:  # the last lane in the air takes this one's place
-                    for i in range(STATE_SIZE):
+                    for i in _CARRIED:
                         blk[i * L + j] = blk[i * L + n]
                     ids[j] = ids[n]
                 continue
-            if not point_model:
-                sph = math.sin(st[6])
-                cph = math.cos(st[6])
-                sth = math.sin(st[7])
-                cth = math.cos(st[7])
-                sps = math.sin(st[8])
-                cps = math.cos(st[8])
-                yaw_ref[b] = control_trig_into(ctrl_prm, veh_prm, st, v_sp[b, 0], v_sp[b, 1],
-                                               v_sp[b, 2], 0.0, yaw_ref[b], control_dt, rotor,
-                                               sph, cph, cth, sps, cps, tan_tilt, cos_tilt)
-                for i in range(4):
-                    blk[(BK_CMD + i) * L + j] = _clip(rotor[i], lo_w, hi_w)
+            if not point_model:  # (read first: each sin, cos pair is then one sincos call)
+                phi = blk[IPHI * L + j]
+                theta = blk[ITHETA * L + j]
+                psi = blk[IPSI * L + j]
+                sph = math.sin(phi)
+                cph = math.cos(phi)
+                sth = math.sin(theta)
+                cth = math.cos(theta)
+                sps = math.sin(psi)
+                cps = math.cos(psi)
                 blk[BK_TRIG * L + j] = sph
                 blk[(BK_TRIG + 1) * L + j] = cph
                 blk[(BK_TRIG + 2) * L + j] = sth
@@ -455,8 +482,77 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                 blk[(BK_TRIG + 5) * L + j] = cps
             j += 1
         if not point_model and n > 0:
+            _control_lanes(blk, n, ctrl_prm, veh_prm, control_dt, tan_tilt, cos_tilt)
             rk4_lanes(blk, n, veh_prm, dt_s, physics_per_control)
         tick += 1
+
+
+@numba.njit(cache=True)
+def _lane_clearance(rows, vertices, rows_now, vertices_now, moving, r0, r1, v0, v1, t,
+                    p):  # type: ignore[no-untyped-def]
+    """``min_clearance`` at ``p`` of the obstacles ``r0 .. r1-1`` of a block (with vertices
+    ``v0 .. v1-1``) at time ``t``. Loops over the rows rather than slicing them: in the hot loop
+    of :func:`fly_block` every array view costs reference counting."""
+    if moving:
+        moved_into(rows[r0:r1], vertices[v0:v1], t, rows_now[r0:r1], vertices_now[v0:v1])
+        return _clearance_of_rows(rows_now, vertices_now, r0, r1, v0, v1, p)
+    return _clearance_of_rows(rows, vertices, r0, r1, v0, v1, p)
+
+
+@numba.njit(cache=True)
+def _clearance_of_rows(rows, vertices, r0, r1, v0, v1, p):  # type: ignore[no-untyped-def]
+    """``min_clearance(rows[r0:r1], vertices[v0:v1], p)`` (the same loop)."""
+    if v1 > v0:  # prisms: their vertex slices count from the lane's first vertex
+        return _clearance_of_rows_v(rows, vertices[v0:v1], r0, r1, p)
+    return _clearance_of_rows_v(rows, vertices, r0, r1, p)
+
+
+@numba.njit(cache=True)
+def _clearance_of_rows_v(rows, vertices, r0, r1, p):  # type: ignore[no-untyped-def]
+    best = math.inf
+    for i in range(r0, r1):
+        d, _, _, _ = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
+        if d < best:
+            best = d
+    return best
+
+
+@numba.njit(cache=True)
+def _lane_plan(blk, j, b, last_tick, method, point_model, apf_prm, rule, mstate, rstate, rpath, t,
+               p, goals, rows, vertices, rows_now, vertices_now, moving, r0, r1, v0, v1,
+               plan_dt):  # type: ignore[no-untyped-def]
+    """A planner tick of flight ``b`` in lane ``j`` of a block: the progress rule, then (unless
+    the flight ends here) the velocity setpoint into rows ``_B_VSP``, and for the point model
+    the kinematic step. Returns the :class:`FlightState` value."""
+    L = LANES
+    vx = blk[IVX * L + j]
+    vy = blk[IVY * L + j]
+    vz = blk[IVZ * L + j]
+    dist = math.sqrt((p[0] - goals[b, 0]) ** 2 + (p[1] - goals[b, 1]) ** 2
+                     + (p[2] - goals[b, 2]) ** 2)
+    speed = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
+    flight = progress_update(mstate[b], rule, t, dist, speed)
+    if flight == 2 or last_tick:
+        return flight
+    if moving:
+        obs = rows_now[r0:r1]
+        obs_v = vertices_now[v0:v1]
+        moved_into(rows[r0:r1], vertices[v0:v1], t, obs, obs_v)
+    else:
+        obs = rows[r0:r1]
+        obs_v = vertices[v0:v1]
+    if method == _ROBUST:
+        v = robust_command(apf_prm, rstate[b], rpath[b], t, p, goals[b], obs, obs_v)
+    else:
+        v = command(method, apf_prm, p, goals[b], obs, obs_v)
+    for i in range(3):
+        blk[(_B_VSP + i) * L + j] = v[i]
+    if point_model:
+        # Kinematic model: p' = v_cmd, held over one planning period.
+        for i in range(3):
+            blk[i * L + j] = p[i] + v[i] * plan_dt
+            blk[(3 + i) * L + j] = v[i]
+    return flight
 
 
 @numba.njit(cache=True)
