@@ -484,23 +484,23 @@ def _polygon_signed_distance(vertices, start, count, x, y):  # type: ignore[no-u
     return d, bdx / d, bdy / d
 
 
-@numba.njit(cache=True)
-def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped-def]
-    """Signed surface distance (m) from (px, py, pz) to obstacle ``i`` and the outward unit
-    normal (nx, ny, nz): ``(d, nx, ny, nz)``. Negative inside (minus the depth); degenerate
-    directions (on an axis, at a centre) resolve to +x."""
-    kind = int(rows[i, COL_KIND])
+@numba.njit(cache=True, inline='always')
+def solid_distance(kind, cx, cy, cz, radius, hx, hy, hz, yaw, z_min, z_max, px, py,
+                   pz):  # type: ignore[no-untyped-def]
+    """:func:`obstacle_distance` of a sphere, cylinder or box given its row's values (``COL_*``)
+    rather than the arrays: ``(d, nx, ny, nz)``. For hot loops: a kernel called with arrays
+    counts references to them on every call."""
     if kind == KIND_SPHERE:
-        dx = px - rows[i, COL_CX]
-        dy = py - rows[i, COL_CY]
-        dz = pz - rows[i, COL_CZ]
+        dx = px - cx
+        dy = py - cy
+        dz = pz - cz
         r = math.sqrt(dx * dx + dy * dy + dz * dz)
         if r == 0.0:
-            return -rows[i, COL_RADIUS], 1.0, 0.0, 0.0
-        return r - rows[i, COL_RADIUS], dx / r, dy / r, dz / r
+            return -radius, 1.0, 0.0, 0.0
+        return r - radius, dx / r, dy / r, dz / r
     if kind == KIND_CYLINDER:
-        dx = px - rows[i, COL_CX]
-        dy = py - rows[i, COL_CY]
+        dx = px - cx
+        dy = py - cy
         r = math.sqrt(dx * dx + dy * dy)
         if r == 0.0:
             ux = 1.0
@@ -508,21 +508,21 @@ def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped
         else:
             ux = dx / r
             uy = dy / r
-        return _extruded(r - rows[i, COL_RADIUS], ux, uy, pz, rows[i, COL_ZMIN], rows[i, COL_ZMAX])
+        return _extruded(r - radius, ux, uy, pz, z_min, z_max)
     if kind == KIND_BOX:
-        c = math.cos(rows[i, COL_YAW])
-        s = math.sin(rows[i, COL_YAW])
-        dx = px - rows[i, COL_CX]
-        dy = py - rows[i, COL_CY]
+        c = math.cos(yaw)
+        s = math.sin(yaw)
+        dx = px - cx
+        dy = py - cy
         q0 = c * dx + s * dy
         q1 = -s * dx + c * dy
-        q2 = pz - rows[i, COL_CZ]
+        q2 = pz - cz
         s0 = 1.0 if q0 >= 0.0 else -1.0
         s1 = 1.0 if q1 >= 0.0 else -1.0
         s2 = 1.0 if q2 >= 0.0 else -1.0
-        a0 = abs(q0) - rows[i, COL_HX]
-        a1 = abs(q1) - rows[i, COL_HY]
-        a2 = abs(q2) - rows[i, COL_HZ]
+        a0 = abs(q0) - hx
+        a1 = abs(q1) - hy
+        a2 = abs(q2) - hz
         if a0 > 0.0 or a1 > 0.0 or a2 > 0.0:
             o0 = s0 * max(a0, 0.0)
             o1 = s1 * max(a1, 0.0)
@@ -541,6 +541,20 @@ def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped
             d = a2
             n0, n1, n2 = 0.0, 0.0, s2
         return d, c * n0 - s * n1, s * n0 + c * n1, n2
+    return math.nan, 1.0, 0.0, 0.0  # not reached: a prism (see obstacle_distance)
+
+
+@numba.njit(cache=True)
+def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped-def]
+    """Signed surface distance (m) from (px, py, pz) to obstacle ``i`` and the outward unit
+    normal (nx, ny, nz): ``(d, nx, ny, nz)``. Negative inside (minus the depth); degenerate
+    directions (on an axis, at a centre) resolve to +x."""
+    kind = int(rows[i, COL_KIND])
+    if kind != KIND_PRISM:
+        return solid_distance(kind, rows[i, COL_CX], rows[i, COL_CY], rows[i, COL_CZ],
+                              rows[i, COL_RADIUS], rows[i, COL_HX], rows[i, COL_HY],
+                              rows[i, COL_HZ], rows[i, COL_YAW], rows[i, COL_ZMIN],
+                              rows[i, COL_ZMAX], px, py, pz)
     # KIND_PRISM
     dr, ux, uy = _polygon_signed_distance(
         vertices, int(rows[i, COL_VSTART]), int(rows[i, COL_VCOUNT]), px, py

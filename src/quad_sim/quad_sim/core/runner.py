@@ -44,13 +44,26 @@ import numpy as np
 
 from apf_planner.core.fields import Method, command
 from apf_planner.core.obstacles import (
+    COL_CX,
+    COL_CY,
+    COL_CZ,
+    COL_HX,
+    COL_HY,
+    COL_HZ,
+    COL_KIND,
+    COL_RADIUS,
     COL_VX,
     COL_VY,
     COL_VZ,
+    COL_YAW,
+    COL_ZMAX,
+    COL_ZMIN,
+    KIND_PRISM,
     ObstacleSet,
     min_clearance,
     moved_into,
     obstacle_distance,
+    solid_distance,
 )
 from apf_planner.core.params import ApfParams
 from apf_planner.core.progress import (
@@ -327,8 +340,9 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     The same closed loop as :func:`fly_kernel`, tick for tick, with the vehicles in one block
     of lanes (structure of arrays, :mod:`quad_sim.core.dynamics`) so that the controller and the
     physics, the bulk of the work, run vectorised over the flights. Each controller tick is a
-    scalar pass over the flights still in the air (path, clearance, recording, the planner at
-    its rate, the sines and cosines of the attitude), then :func:`_control_lanes` and
+    scalar pass over the flights still in the air (path, clearance, recording, the progress
+    rule at the planner's rate, the sines and cosines of the attitude), then, at planner ticks,
+    :func:`_plan_lanes`, then :func:`_control_lanes` and
     :func:`quad_sim.core.dynamics.rk4_lanes` for all of them. A flight that ends leaves the
     block: the last lane in the air moves into its place, so the vector loops only run over
     flights in the air. Flight ``b`` has its own goal, method and time limit, obstacles
@@ -428,8 +442,19 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                 v0 = vertex_offsets[b] - v_lo
                 v1 = vertex_offsets[b + 1] - v_lo
                 if not bound >= min_clear[b] or not bound >= radius_m:
-                    clear = _lane_clearance(rows, vertices, rows_now, vertices_now, moving[b], r0,
-                                            r1, v0, v1, t, p)
+                    if moving[b] or v1 > v0:  # moving obstacles or prisms
+                        clear = _lane_clearance(rows, vertices, rows_now, vertices_now, moving[b],
+                                                r0, r1, v0, v1, t, p)
+                    else:  # the same loop, written out: no array crosses a call (see below)
+                        clear = math.inf
+                        for i in range(r0, r1):
+                            d, _, _, _ = solid_distance(
+                                int(rows[i, COL_KIND]), rows[i, COL_CX], rows[i, COL_CY],
+                                rows[i, COL_CZ], rows[i, COL_RADIUS], rows[i, COL_HX],
+                                rows[i, COL_HY], rows[i, COL_HZ], rows[i, COL_YAW],
+                                rows[i, COL_ZMIN], rows[i, COL_ZMAX], p[0], p[1], p[2])
+                            if d < clear:
+                                clear = d
                     clear_then[b] = clear
                     path_then[b] = path[b]
                     t_then[b] = t
@@ -444,11 +469,14 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                     for i in range(3):
                         traj[records, 4 + i] = blk[(IVX + i) * L + j]
                     records += 1
-                if plan_tick:
-                    flight[b] = _lane_plan(blk, j, b, tick == n_ticks[b], methods[b], point_model,
-                                           apf_prm, rule, mstate, rstate, rpath, t, p, goals,
-                                           rows, vertices, rows_now, vertices_now, moving[b], r0,
-                                           r1, v0, v1, plan_dt)
+                if plan_tick:  # the progress rule (the command follows, for all lanes)
+                    vx = blk[IVX * L + j]
+                    vy = blk[IVY * L + j]
+                    vz = blk[IVZ * L + j]
+                    dist = math.sqrt((p[0] - goals[b, 0]) ** 2 + (p[1] - goals[b, 1]) ** 2
+                                     + (p[2] - goals[b, 2]) ** 2)
+                    speed = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
+                    flight[b] = progress_update(mstate[b], rule, t, dist, speed)
                     if flight[b] == 2 or tick == n_ticks[b]:
                         done = True
                         t_end = t
@@ -481,6 +509,10 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                 blk[(BK_TRIG + 4) * L + j] = sps
                 blk[(BK_TRIG + 5) * L + j] = cps
             j += 1
+        if plan_tick and n > 0:
+            _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, goals, rows,
+                        vertices, rows_now, vertices_now, moving, row_offsets, vertex_offsets,
+                        plan_dt)
         if not point_model and n > 0:
             _control_lanes(blk, n, ctrl_prm, veh_prm, control_dt, tan_tilt, cos_tilt)
             rk4_lanes(blk, n, veh_prm, dt_s, physics_per_control)
@@ -491,68 +523,65 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
 def _lane_clearance(rows, vertices, rows_now, vertices_now, moving, r0, r1, v0, v1, t,
                     p):  # type: ignore[no-untyped-def]
     """``min_clearance`` at ``p`` of the obstacles ``r0 .. r1-1`` of a block (with vertices
-    ``v0 .. v1-1``) at time ``t``. Loops over the rows rather than slicing them: in the hot loop
-    of :func:`fly_block` every array view costs reference counting."""
+    ``v0 .. v1-1``) at time ``t``: the same loop, but it neither slices the arrays nor passes
+    them to a kernel for the spheres, cylinders and boxes (``solid_distance``), since in the hot
+    loop of :func:`fly_block` either costs reference counting on every tick."""
     if moving:
         moved_into(rows[r0:r1], vertices[v0:v1], t, rows_now[r0:r1], vertices_now[v0:v1])
-        return _clearance_of_rows(rows_now, vertices_now, r0, r1, v0, v1, p)
-    return _clearance_of_rows(rows, vertices, r0, r1, v0, v1, p)
-
-
-@numba.njit(cache=True)
-def _clearance_of_rows(rows, vertices, r0, r1, v0, v1, p):  # type: ignore[no-untyped-def]
-    """``min_clearance(rows[r0:r1], vertices[v0:v1], p)`` (the same loop)."""
-    if v1 > v0:  # prisms: their vertex slices count from the lane's first vertex
-        return _clearance_of_rows_v(rows, vertices[v0:v1], r0, r1, p)
-    return _clearance_of_rows_v(rows, vertices, r0, r1, p)
-
-
-@numba.njit(cache=True)
-def _clearance_of_rows_v(rows, vertices, r0, r1, p):  # type: ignore[no-untyped-def]
+    obs = rows_now if moving else rows
     best = math.inf
     for i in range(r0, r1):
-        d, _, _, _ = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
+        kind = int(obs[i, COL_KIND])
+        if kind == KIND_PRISM:  # its vertex slice counts from the lane's first vertex
+            obs_v = vertices_now[v0:v1] if moving else vertices[v0:v1]
+            d, _, _, _ = obstacle_distance(obs[r0:r1], obs_v, i - r0, p[0], p[1], p[2])
+        else:
+            d, _, _, _ = solid_distance(kind, obs[i, COL_CX], obs[i, COL_CY], obs[i, COL_CZ],
+                                        obs[i, COL_RADIUS], obs[i, COL_HX], obs[i, COL_HY],
+                                        obs[i, COL_HZ], obs[i, COL_YAW], obs[i, COL_ZMIN],
+                                        obs[i, COL_ZMAX], p[0], p[1], p[2])
         if d < best:
             best = d
     return best
 
 
 @numba.njit(cache=True)
-def _lane_plan(blk, j, b, last_tick, method, point_model, apf_prm, rule, mstate, rstate, rpath, t,
-               p, goals, rows, vertices, rows_now, vertices_now, moving, r0, r1, v0, v1,
-               plan_dt):  # type: ignore[no-untyped-def]
-    """A planner tick of flight ``b`` in lane ``j`` of a block: the progress rule, then (unless
-    the flight ends here) the velocity setpoint into rows ``_B_VSP``, and for the point model
-    the kinematic step. Returns the :class:`FlightState` value."""
+def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, goals, rows,
+                vertices, rows_now, vertices_now, moving, row_offsets,
+                vertex_offsets, plan_dt):  # type: ignore[no-untyped-def]
+    """A planner tick of lanes ``0 .. n-1`` of a block (flights ``ids``): the velocity setpoint
+    into rows ``_B_VSP`` and, for the point model, the kinematic step. One call for the block
+    (rather than one per lane: a kernel called with arrays counts references to each)."""
     L = LANES
-    vx = blk[IVX * L + j]
-    vy = blk[IVY * L + j]
-    vz = blk[IVZ * L + j]
-    dist = math.sqrt((p[0] - goals[b, 0]) ** 2 + (p[1] - goals[b, 1]) ** 2
-                     + (p[2] - goals[b, 2]) ** 2)
-    speed = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
-    flight = progress_update(mstate[b], rule, t, dist, speed)
-    if flight == 2 or last_tick:
-        return flight
-    if moving:
-        obs = rows_now[r0:r1]
-        obs_v = vertices_now[v0:v1]
-        moved_into(rows[r0:r1], vertices[v0:v1], t, obs, obs_v)
-    else:
-        obs = rows[r0:r1]
-        obs_v = vertices[v0:v1]
-    if method == _ROBUST:
-        v = robust_command(apf_prm, rstate[b], rpath[b], t, p, goals[b], obs, obs_v)
-    else:
-        v = command(method, apf_prm, p, goals[b], obs, obs_v)
-    for i in range(3):
-        blk[(_B_VSP + i) * L + j] = v[i]
-    if point_model:
-        # Kinematic model: p' = v_cmd, held over one planning period.
+    r_lo = row_offsets[0]
+    v_lo = vertex_offsets[0]
+    p = np.empty(3)
+    for j in range(n):
+        b = ids[j]
         for i in range(3):
-            blk[i * L + j] = p[i] + v[i] * plan_dt
-            blk[(3 + i) * L + j] = v[i]
-    return flight
+            p[i] = blk[i * L + j]
+        r0 = row_offsets[b] - r_lo
+        r1 = row_offsets[b + 1] - r_lo
+        v0 = vertex_offsets[b] - v_lo
+        v1 = vertex_offsets[b + 1] - v_lo
+        if moving[b]:
+            obs = rows_now[r0:r1]
+            obs_v = vertices_now[v0:v1]
+            moved_into(rows[r0:r1], vertices[v0:v1], t, obs, obs_v)
+        else:
+            obs = rows[r0:r1]
+            obs_v = vertices[v0:v1]
+        if methods[b] == _ROBUST:
+            v = robust_command(apf_prm, rstate[b], rpath[b], t, p, goals[b], obs, obs_v)
+        else:
+            v = command(methods[b], apf_prm, p, goals[b], obs, obs_v)
+        for i in range(3):
+            blk[(_B_VSP + i) * L + j] = v[i]
+        if point_model:
+            # Kinematic model: p' = v_cmd, held over one planning period.
+            for i in range(3):
+                blk[i * L + j] = p[i] + v[i] * plan_dt
+                blk[(3 + i) * L + j] = v[i]
 
 
 @numba.njit(cache=True)
