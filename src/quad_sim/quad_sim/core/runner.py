@@ -23,8 +23,13 @@ state (stuck detection, escape path) across the planner ticks of a flight; it ge
 obstacle's true velocity, which is what the planner node's estimate from marker updates converges
 to for constant-velocity obstacles.
 
-The loop is one numba kernel (:func:`fly_kernel`); :func:`fly_batch` runs many scenarios with it
-on all cores.
+:func:`fly` and :func:`fly_batch` run the loop in :func:`fly_block`, which flies up to
+``LANES`` flights in lockstep with their physics vectorised over the flights; ``fly_batch`` spreads
+such blocks over all cores, and a flight's result does not depend on the flights beside it (``fly``
+is a block of one). :func:`fly_kernel` is the same loop written plainly for one flight, kept as
+the reference: the two differ only in how the integrator finds the sines and cosines of its stage
+angles (:func:`quad_sim.core.dynamics.rk4_lanes`), so they agree to rounding (test_runner checks
+whole flights).
 """
 
 from __future__ import annotations
@@ -39,12 +44,26 @@ import numpy as np
 
 from apf_planner.core.fields import Method, command
 from apf_planner.core.obstacles import (
-    COL_VSTART,
+    COL_CX,
+    COL_CY,
+    COL_CZ,
+    COL_HX,
+    COL_HY,
+    COL_HZ,
+    COL_KIND,
+    COL_RADIUS,
     COL_VX,
+    COL_VY,
     COL_VZ,
+    COL_YAW,
+    COL_ZMAX,
+    COL_ZMIN,
+    KIND_PRISM,
     ObstacleSet,
     min_clearance,
     moved_into,
+    obstacle_distance,
+    solid_distance,
 )
 from apf_planner.core.params import ApfParams
 from apf_planner.core.progress import (
@@ -55,10 +74,31 @@ from apf_planner.core.progress import (
     progress_update,
 )
 from apf_planner.core.robust import MAX_PATH, R_PLANS, R_SIZE, robust_command, robust_reset
-from quad_controller.core.controller import control
-from quad_controller.core.params import ControllerParams
-from quad_sim.core.dynamics import initial_state, rk4_steps
-from quad_sim.core.params import QuadrotorParams
+from quad_controller.core.controller import control, control_law
+from quad_controller.core.params import C_MAX_TILT, ControllerParams
+from quad_sim.core.dynamics import (
+    BK_CMD,
+    BK_ROWS,
+    BK_TRIG,
+    IP,
+    IPHI,
+    IPSI,
+    IQ,
+    IR,
+    ITHETA,
+    IVX,
+    IVY,
+    IVZ,
+    IX,
+    IY,
+    IZ,
+    LANES,
+    STATE_SIZE,
+    initial_state,
+    rk4_lanes,
+    rk4_steps,
+)
+from quad_sim.core.params import P_MAX_ROTOR_SPEED, P_MIN_ROTOR_SPEED, QuadrotorParams
 
 
 class Model(Enum):
@@ -162,7 +202,8 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     """One closed-loop flight; returns the result vector (RESULT_SIZE,), fills ``traj``.
 
     ``record_every`` is in controller ticks (0: no recording); ``traj`` has shape (K, 7) and
-    receives at most K samples.
+    receives at most K samples. The reference loop (:func:`fly_reference`); :func:`fly_block`
+    is the fast one.
     """
     state = state0.copy()
     robust = method == _ROBUST
@@ -250,6 +291,323 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     return out
 
 
+CLEARANCE_SLACK_M = 1e-9
+"""Margin of the clearance skip of :func:`fly_block`, m: far above the rounding error of a
+computed clearance (about 1e-15 of the coordinates), far below anything the figures show."""
+
+
+# Rows of the lockstep block after those of rk4_lanes: what else a lane carries from tick to tick.
+_B_VSP = BK_ROWS
+"""3 rows: the velocity setpoint, m/s (from the planner, held between its ticks)."""
+_B_YAW_REF = BK_ROWS + 3
+"""1 row: the controller's yaw reference, rad."""
+_B_ROWS = BK_ROWS + 4
+_CARRIED = (*range(STATE_SIZE), _B_VSP, _B_VSP + 1, _B_VSP + 2, _B_YAW_REF)
+"""Rows that move with a lane when the block is compacted (the others are refilled each tick)."""
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt, cos_tilt):  # type: ignore[no-untyped-def]
+    """The controller for lanes ``0 .. n-1`` of a lockstep block: rotor commands, clipped to
+    the rotor limits as ``rk4_steps`` clips them, into rows ``BK_CMD``; new yaw references.
+    Vectorised over the lanes (``control_law`` is plain arithmetic)."""
+    L = LANES
+    lo = veh_prm[P_MIN_ROTOR_SPEED]
+    hi = veh_prm[P_MAX_ROTOR_SPEED]
+    for j in range(n):
+        w1, w2, w3, w4, ref = control_law(
+            ctrl_prm, veh_prm, blk[IVX * L + j], blk[IVY * L + j], blk[IVZ * L + j],
+            blk[IPHI * L + j], blk[ITHETA * L + j], blk[IPSI * L + j], blk[IP * L + j],
+            blk[IQ * L + j], blk[IR * L + j], blk[_B_VSP * L + j], blk[(_B_VSP + 1) * L + j],
+            blk[(_B_VSP + 2) * L + j], 0.0, blk[_B_YAW_REF * L + j], dt_s,
+            blk[BK_TRIG * L + j], blk[(BK_TRIG + 1) * L + j], blk[(BK_TRIG + 3) * L + j],
+            blk[(BK_TRIG + 4) * L + j], blk[(BK_TRIG + 5) * L + j], tan_tilt, cos_tilt)
+        blk[BK_CMD * L + j] = lo if w1 < lo else (hi if w1 > hi else w1)
+        blk[(BK_CMD + 1) * L + j] = lo if w2 < lo else (hi if w2 > hi else w2)
+        blk[(BK_CMD + 2) * L + j] = lo if w3 < lo else (hi if w3 > hi else w3)
+        blk[(BK_CMD + 3) * L + j] = lo if w4 < lo else (hi if w4 > hi else w4)
+        blk[_B_YAW_REF * L + j] = ref
+
+
+@numba.njit(cache=True)
+def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, rows,
+              row_offsets, vertices, vertex_offsets, rule, dt_s, physics_per_control,
+              control_per_plan, time_limits, radius_m, record_every, traj,
+              out):  # type: ignore[no-untyped-def]
+    """Flights ``0 .. B-1`` (``B <= LANES``) flown together in lockstep; writes their result
+    vectors into ``out`` (B, RESULT_SIZE) and the trajectory of flight 0 into ``traj``.
+
+    The same closed loop as :func:`fly_kernel`, tick for tick, with the vehicles in one block
+    of lanes (structure of arrays, :mod:`quad_sim.core.dynamics`) so that the controller and the
+    physics, the bulk of the work, run vectorised over the flights. Each controller tick is a
+    scalar pass over the flights still in the air (path, clearance, recording, the progress
+    rule at the planner's rate, the sines and cosines of the attitude), then, at planner ticks,
+    :func:`_plan_lanes`, then :func:`_control_lanes` and
+    :func:`quad_sim.core.dynamics.rk4_lanes` for all of them. A flight that ends leaves the
+    block: the last lane in the air moves into its place, so the vector loops only run over
+    flights in the air. Flight ``b`` has its own goal, method and time limit, obstacles
+    ``rows[row_offsets[b]:row_offsets[b + 1]]`` and vertices
+    ``vertices[vertex_offsets[b]:vertex_offsets[b + 1]]`` (prism vertex slices relative to
+    it, see :func:`pack_obstacle_sets`).
+
+    Clearance skip (exact): the distance from a point to a fixed set is 1-Lipschitz in the
+    point, and the nearest of several obstacles moved by at most ``u`` is at most ``u`` nearer.
+    So, ``c`` computed at some tick, the clearance now is at least ``c - s - v dt`` with ``s``
+    the path flown since (at least the straight distance), ``v`` the fastest obstacle's speed
+    and ``dt`` the time since. While that bound (less ``CLEARANCE_SLACK_M`` for rounding)
+    stays at or above both the smallest clearance so far and the vehicle radius, the clearance
+    now can neither lower the minimum nor be a collision, and is not computed: the minimum and
+    the collision flag are exactly those of computing it every tick.
+    """
+    nb = states0.shape[0]
+    L = LANES
+    # Own copies of what the loop reads through array views: a view counts references on its
+    # parent, and blocks on other cores sharing that counter would slow each other down.
+    goals = goals.copy()
+    apf_prm = apf_prm.copy()
+    ctrl_prm = ctrl_prm.copy()
+    veh_prm = veh_prm.copy()
+    rule = rule.copy()
+    r_lo = row_offsets[0]
+    v_lo = vertex_offsets[0]
+    rows = rows[r_lo:row_offsets[nb]].copy()  # indexed from r_lo, vertices from v_lo
+    vertices = vertices[v_lo:vertex_offsets[nb]].copy()
+    rows_now = rows.copy()  # moving obstacles where they are now
+    vertices_now = vertices.copy()
+    blk = np.zeros(_B_ROWS * L)
+    ids = np.arange(nb)  # lane -> flight; lanes 0 .. n-1 are in the air
+    any_robust = False
+    for b in range(nb):
+        if methods[b] == _ROBUST:
+            any_robust = True
+    rstate = np.empty((nb, R_SIZE))
+    rpath = np.empty((nb, MAX_PATH if any_robust else 1, 4))
+    mstate = np.empty((nb, M_SIZE))
+    # per flight: whether its obstacles move, and the fastest one's speed
+    moving = np.zeros(nb, dtype=np.bool_)
+    obstacle_speed = np.zeros(nb)
+    n_ticks = np.empty(nb, dtype=np.int64)
+    control_dt = dt_s * physics_per_control
+    plan_dt = control_dt * control_per_plan
+    for b in range(nb):
+        for i in range(row_offsets[b] - r_lo, row_offsets[b + 1] - r_lo):
+            for c in range(COL_VX, COL_VZ + 1):
+                if rows[i, c] != 0.0:
+                    moving[b] = True
+            speed = math.sqrt(rows[i, COL_VX] ** 2 + rows[i, COL_VY] ** 2 + rows[i, COL_VZ] ** 2)
+            obstacle_speed[b] = max(obstacle_speed[b], speed)
+        for i in range(STATE_SIZE):
+            blk[i * L + b] = states0[b, i]
+        blk[_B_YAW_REF * L + b] = states0[b, IPSI]
+        robust_reset(rstate[b], 0.0, goals[b], states0[b, 0:3])
+        progress_reset(mstate[b], 0.0)
+        n_ticks[b] = int(math.floor(time_limits[b] / control_dt + 0.5))
+    path = np.zeros(nb)
+    prev = states0[:, 0:3].copy()
+    min_clear = np.full(nb, np.inf)
+    collided = np.zeros(nb, dtype=np.bool_)
+    flight = np.ones(nb, dtype=np.int64)
+    clear_then = np.full(nb, -np.inf)  # clearance last computed, and the path and time then
+    path_then = np.zeros(nb)
+    t_then = np.zeros(nb)
+    records = 0
+    tan_tilt = math.tan(ctrl_prm[C_MAX_TILT])
+    cos_tilt = math.cos(ctrl_prm[C_MAX_TILT])
+    p = np.empty(3)
+    st = np.empty(STATE_SIZE)
+    n = nb
+    tick = 0
+    while n > 0:
+        t = tick * control_dt
+        plan_tick = tick % control_per_plan == 0
+        j = 0
+        while j < n:
+            b = ids[j]
+            p[0] = blk[IX * L + j]
+            p[1] = blk[IY * L + j]
+            p[2] = blk[IZ * L + j]
+            if tick > 0:  # the path of the last tick's motion
+                path[b] += math.sqrt((p[0] - prev[b, 0]) ** 2 + (p[1] - prev[b, 1]) ** 2
+                                     + (p[2] - prev[b, 2]) ** 2)
+                prev[b, 0] = p[0]
+                prev[b, 1] = p[1]
+                prev[b, 2] = p[2]
+            done = tick > n_ticks[b]  # flown through its last tick
+            t_end = n_ticks[b] * control_dt
+            if not done:
+                bound = (clear_then[b] - (path[b] - path_then[b])
+                         - obstacle_speed[b] * (t - t_then[b]) - CLEARANCE_SLACK_M)
+                r0 = row_offsets[b] - r_lo
+                r1 = row_offsets[b + 1] - r_lo
+                v0 = vertex_offsets[b] - v_lo
+                v1 = vertex_offsets[b + 1] - v_lo
+                if not bound >= min_clear[b] or not bound >= radius_m:
+                    if moving[b] or v1 > v0:  # moving obstacles or prisms
+                        clear = _lane_clearance(rows, vertices, rows_now, vertices_now, moving[b],
+                                                r0, r1, v0, v1, t, p)
+                    else:  # the same loop, written out: no array crosses a call (see below)
+                        clear = math.inf
+                        for i in range(r0, r1):
+                            d, _, _, _ = solid_distance(
+                                int(rows[i, COL_KIND]), rows[i, COL_CX], rows[i, COL_CY],
+                                rows[i, COL_CZ], rows[i, COL_RADIUS], rows[i, COL_HX],
+                                rows[i, COL_HY], rows[i, COL_HZ], rows[i, COL_YAW],
+                                rows[i, COL_ZMIN], rows[i, COL_ZMAX], p[0], p[1], p[2])
+                            if d < clear:
+                                clear = d
+                    clear_then[b] = clear
+                    path_then[b] = path[b]
+                    t_then[b] = t
+                    if clear < min_clear[b]:
+                        min_clear[b] = clear
+                    if clear < radius_m:
+                        collided[b] = True
+                if b == 0 and record_every > 0 and tick % record_every == 0 \
+                        and records < traj.shape[0]:
+                    traj[records, 0] = t
+                    traj[records, 1:4] = p
+                    for i in range(3):
+                        traj[records, 4 + i] = blk[(IVX + i) * L + j]
+                    records += 1
+                if plan_tick:  # the progress rule (the command follows, for all lanes)
+                    vx = blk[IVX * L + j]
+                    vy = blk[IVY * L + j]
+                    vz = blk[IVZ * L + j]
+                    dist = math.sqrt((p[0] - goals[b, 0]) ** 2 + (p[1] - goals[b, 1]) ** 2
+                                     + (p[2] - goals[b, 2]) ** 2)
+                    speed = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
+                    flight[b] = progress_update(mstate[b], rule, t, dist, speed)
+                    if flight[b] == 2 or tick == n_ticks[b]:
+                        done = True
+                        t_end = t
+            if done:
+                for i in range(STATE_SIZE):
+                    st[i] = blk[i * L + j]
+                _block_result(out[b], st, goals[b], flight[b], collided[b], mstate[b], path[b],
+                              min_clear[b], records if b == 0 else 0, t_end, rstate[b],
+                              methods[b] == _ROBUST)
+                n -= 1
+                if j < n:  # the last lane in the air takes this one's place
+                    for i in _CARRIED:
+                        blk[i * L + j] = blk[i * L + n]
+                    ids[j] = ids[n]
+                continue
+            if not point_model:  # (read first: each sin, cos pair is then one sincos call)
+                phi = blk[IPHI * L + j]
+                theta = blk[ITHETA * L + j]
+                psi = blk[IPSI * L + j]
+                sph = math.sin(phi)
+                cph = math.cos(phi)
+                sth = math.sin(theta)
+                cth = math.cos(theta)
+                sps = math.sin(psi)
+                cps = math.cos(psi)
+                blk[BK_TRIG * L + j] = sph
+                blk[(BK_TRIG + 1) * L + j] = cph
+                blk[(BK_TRIG + 2) * L + j] = sth
+                blk[(BK_TRIG + 3) * L + j] = cth
+                blk[(BK_TRIG + 4) * L + j] = sps
+                blk[(BK_TRIG + 5) * L + j] = cps
+            j += 1
+        if plan_tick and n > 0:
+            _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, goals, rows,
+                        vertices, rows_now, vertices_now, moving, row_offsets, vertex_offsets,
+                        plan_dt)
+        if not point_model and n > 0:
+            _control_lanes(blk, n, ctrl_prm, veh_prm, control_dt, tan_tilt, cos_tilt)
+            rk4_lanes(blk, n, veh_prm, dt_s, physics_per_control)
+        tick += 1
+
+
+@numba.njit(cache=True)
+def _lane_clearance(rows, vertices, rows_now, vertices_now, moving, r0, r1, v0, v1, t,
+                    p):  # type: ignore[no-untyped-def]
+    """``min_clearance`` at ``p`` of the obstacles ``r0 .. r1-1`` of a block (with vertices
+    ``v0 .. v1-1``) at time ``t``: the same loop, but it neither slices the arrays nor passes
+    them to a kernel for the spheres, cylinders and boxes (``solid_distance``), since in the hot
+    loop of :func:`fly_block` either costs reference counting on every tick."""
+    if moving:
+        moved_into(rows[r0:r1], vertices[v0:v1], t, rows_now[r0:r1], vertices_now[v0:v1])
+    obs = rows_now if moving else rows
+    best = math.inf
+    for i in range(r0, r1):
+        kind = int(obs[i, COL_KIND])
+        if kind == KIND_PRISM:  # its vertex slice counts from the lane's first vertex
+            obs_v = vertices_now[v0:v1] if moving else vertices[v0:v1]
+            d, _, _, _ = obstacle_distance(obs[r0:r1], obs_v, i - r0, p[0], p[1], p[2])
+        else:
+            d, _, _, _ = solid_distance(kind, obs[i, COL_CX], obs[i, COL_CY], obs[i, COL_CZ],
+                                        obs[i, COL_RADIUS], obs[i, COL_HX], obs[i, COL_HY],
+                                        obs[i, COL_HZ], obs[i, COL_YAW], obs[i, COL_ZMIN],
+                                        obs[i, COL_ZMAX], p[0], p[1], p[2])
+        if d < best:
+            best = d
+    return best
+
+
+@numba.njit(cache=True)
+def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, goals, rows,
+                vertices, rows_now, vertices_now, moving, row_offsets,
+                vertex_offsets, plan_dt):  # type: ignore[no-untyped-def]
+    """A planner tick of lanes ``0 .. n-1`` of a block (flights ``ids``): the velocity setpoint
+    into rows ``_B_VSP`` and, for the point model, the kinematic step. One call for the block
+    (rather than one per lane: a kernel called with arrays counts references to each)."""
+    L = LANES
+    r_lo = row_offsets[0]
+    v_lo = vertex_offsets[0]
+    p = np.empty(3)
+    for j in range(n):
+        b = ids[j]
+        for i in range(3):
+            p[i] = blk[i * L + j]
+        r0 = row_offsets[b] - r_lo
+        r1 = row_offsets[b + 1] - r_lo
+        v0 = vertex_offsets[b] - v_lo
+        v1 = vertex_offsets[b + 1] - v_lo
+        if moving[b]:
+            obs = rows_now[r0:r1]
+            obs_v = vertices_now[v0:v1]
+            moved_into(rows[r0:r1], vertices[v0:v1], t, obs, obs_v)
+        else:
+            obs = rows[r0:r1]
+            obs_v = vertices[v0:v1]
+        if methods[b] == _ROBUST:
+            v = robust_command(apf_prm, rstate[b], rpath[b], t, p, goals[b], obs, obs_v)
+        else:
+            v = command(methods[b], apf_prm, p, goals[b], obs, obs_v)
+        for i in range(3):
+            blk[(_B_VSP + i) * L + j] = v[i]
+        if point_model:
+            # Kinematic model: p' = v_cmd, held over one planning period.
+            for i in range(3):
+                blk[i * L + j] = p[i] + v[i] * plan_dt
+                blk[(3 + i) * L + j] = v[i]
+
+
+@numba.njit(cache=True)
+def _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t_end,
+                  rstate, robust):  # type: ignore[no-untyped-def]
+    """The result vector of a finished flight (as at the end of :func:`fly_kernel`)."""
+    if flight == 2:
+        out[R_OUTCOME] = 2.0 if collided else 0.0
+    elif collided:
+        out[R_OUTCOME] = 2.0
+    else:
+        out[R_OUTCOME] = 1.0 if flight == 3 else 3.0
+    out[R_TIME_TO_GOAL] = mstate[M_REACHED]
+    out[R_FINAL_DIST] = math.sqrt((state[0] - goal[0]) ** 2 + (state[1] - goal[1]) ** 2
+                                  + (state[2] - goal[2]) ** 2)
+    out[R_PATH] = path
+    out[R_MIN_CLEAR] = min_clear
+    out[R_COLLIDED] = 1.0 if collided else 0.0
+    out[R_RECORDS] = records
+    out[R_T_END] = t_end
+    out[R_X] = state[0]
+    out[R_Y] = state[1]
+    out[R_Z] = state[2]
+    out[R_ESCAPES] = rstate[R_PLANS] if robust else 0.0
+
+
 def _result(vec: np.ndarray, traj: np.ndarray) -> FlightResult:
     t_goal = float(vec[R_TIME_TO_GOAL])
     return FlightResult(
@@ -296,6 +654,30 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
     every = _record_every(setup)
     n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
     traj = np.zeros((n, 7))
+    out = np.empty((1, RESULT_SIZE))
+    fly_block(state0[None, :], goal3[None, :], np.array([method]), point, apf, ctrl, veh,
+              np.ascontiguousarray(obstacles.rows), np.array([0, len(obstacles)]),
+              np.ascontiguousarray(obstacles.vertices),
+              np.array([0, len(obstacles.vertices)]), setup.rule.as_array(),
+              setup.rates.physics_dt_s, setup.rates.physics_per_control,
+              setup.rates.control_per_plan, np.array([setup.time_limit_s]),
+              setup.vehicle.vehicle_radius_m, every, traj, out)
+    return _result(out[0], traj)
+
+
+def fly_reference(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
+                  obstacles: ObstacleSet, setup: FlightSetup | None = None) -> FlightResult:
+    """:func:`fly` with the plain one-flight loop :func:`fly_kernel` (``math.sin`` and
+    ``math.cos`` at every RK4 stage): slower, the reference that ``fly`` is tested against."""
+    from apf_planner.core.fields import validate_goal
+
+    setup = setup or FlightSetup()
+    state0 = initial_state(start, 0.0, setup.vehicle)
+    goal3 = validate_goal(goal, obstacles)
+    method, point, apf, ctrl, veh = _inputs(setup)
+    every = _record_every(setup)
+    n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
+    traj = np.zeros((n, 7))
     vec = fly_kernel(state0, goal3, method, point, apf, ctrl, veh, obstacles.rows,
                      obstacles.vertices, setup.rule.as_array(), setup.rates.physics_dt_s,
                      setup.rates.physics_per_control, setup.rates.control_per_plan,
@@ -305,34 +687,36 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
 
 @numba.njit(cache=True, parallel=True)
 def _fly_many(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, rows,
-              row_offsets, vertices, rule, dt_s, physics_per_control, control_per_plan,
-              time_limits, radius_m):  # type: ignore[no-untyped-def]
+              row_offsets, vertices, vertex_offsets, rule, dt_s, physics_per_control,
+              control_per_plan, time_limits, radius_m):  # type: ignore[no-untyped-def]
+    """:func:`fly_block` over blocks of ``LANES`` flights, the blocks spread over the cores."""
     n = states0.shape[0]
     out = np.empty((n, RESULT_SIZE))
-    for b in numba.prange(n):
-        traj = np.empty((0, 7))
-        out[b] = fly_kernel(states0[b], goals[b], methods[b], point_model, apf_prm, ctrl_prm,
-                            veh_prm, rows[row_offsets[b]:row_offsets[b + 1]], vertices, rule,
-                            dt_s, physics_per_control, control_per_plan, time_limits[b],
-                            radius_m, 0, traj)
+    traj = np.empty((0, 7))
+    for k in numba.prange((n + LANES - 1) // LANES):
+        lo = k * LANES
+        hi = min(n, lo + LANES)
+        fly_block(states0[lo:hi], goals[lo:hi], methods[lo:hi], point_model, apf_prm, ctrl_prm,
+                  veh_prm, rows, row_offsets[lo:hi + 1], vertices, vertex_offsets[lo:hi + 1],
+                  rule, dt_s, physics_per_control, control_per_plan, time_limits[lo:hi],
+                  radius_m, 0, traj, out[lo:hi])
     return out
 
 
-def pack_obstacle_sets(sets: Sequence[ObstacleSet]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Concatenate obstacle sets: ``(rows, row_offsets (len+1,), vertices)`` with each prism's
-    vertex slice rebased into the shared vertex array."""
-    rows, verts, offsets = [], [], [0]
-    base = 0
-    for s in sets:
-        r = s.rows.copy()
-        r[:, COL_VSTART] += base
-        rows.append(r)
-        verts.append(s.vertices)
-        base += len(s.vertices)
-        offsets.append(offsets[-1] + len(r))
+def pack_obstacle_sets(sets: Sequence[ObstacleSet]) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                              np.ndarray]:
+    """Concatenate obstacle sets: ``(rows, row_offsets, vertices, vertex_offsets)``; set k is
+    ``rows[row_offsets[k]:row_offsets[k + 1]]`` with its prisms' vertex slices relative to
+    ``vertices[vertex_offsets[k]:vertex_offsets[k + 1]]`` (the offsets have ``len(sets) + 1``
+    entries)."""
+    rows = [s.rows for s in sets]
+    verts = [s.vertices for s in sets]
+    row_offsets = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+    vertex_offsets = np.concatenate([[0], np.cumsum([len(v) for v in verts])]).astype(np.int64)
     return (np.ascontiguousarray(np.concatenate(rows)) if rows else np.zeros((0, 16)),
-            np.asarray(offsets, dtype=np.int64),
-            np.ascontiguousarray(np.concatenate(verts)) if verts else np.zeros((0, 2)))
+            row_offsets,
+            np.ascontiguousarray(np.concatenate(verts)) if verts else np.zeros((0, 2)),
+            vertex_offsets)
 
 
 def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[ObstacleSet],
@@ -366,10 +750,13 @@ def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[Obs
         np.array([int(m) for m in methods], dtype=np.int64)
     limits = np.full(b, setup.time_limit_s) if time_limits_s is None else \
         np.asarray(time_limits_s, dtype=np.float64)
-    rows, offsets, vertices = pack_obstacle_sets(obstacle_sets)
-    out = _fly_many(states0, goals, meth, point, apf, ctrl, veh, rows, offsets, vertices,
-                    setup.rule.as_array(), setup.rates.physics_dt_s,
-                    setup.rates.physics_per_control, setup.rates.control_per_plan, limits,
-                    setup.vehicle.vehicle_radius_m)
+    rows, row_offsets, vertices, vertex_offsets = pack_obstacle_sets(obstacle_sets)
+    # Blocks take unequal times (a block lasts as long as its longest flight): the cores take
+    # them one at a time rather than in two fixed halves.
+    with numba.parallel_chunksize(1):
+        out = _fly_many(states0, goals, meth, point, apf, ctrl, veh, rows, row_offsets,
+                        vertices, vertex_offsets, setup.rule.as_array(),
+                        setup.rates.physics_dt_s, setup.rates.physics_per_control,
+                        setup.rates.control_per_plan, limits, setup.vehicle.vehicle_radius_m)
     empty = np.zeros((0, 7))
     return [_result(v, empty) for v in out]
