@@ -158,6 +158,7 @@ class Launcher:
             else:
                 print('waiting for goals on goal_pose (Ctrl-C to stop)', flush=True)
             code = self._fly()
+            self.flight_wall_end = time.monotonic()  # before the graph stops
         except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
             # A message being taken when the signal shuts the context down fails inside rclpy
             # with a RuntimeError: then it is the interruption, not a fault (as in run_node).
@@ -284,9 +285,11 @@ class Launcher:
             'path_length_m': float(m.path_length_m),
             'sim_time_s': float(m.t_s),
             'wall_time_s': time.monotonic() - self.wall0,
-            # The flight alone (from the goal or the connected graph on), for the RTF figure.
+            # The flight alone (from the goal or the connected graph on to its end, not to the
+            # end of stopping the nodes), for the RTF figure.
             'flight_sim_s': float(m.t_s - getattr(self, 'flight_sim0', 0.0)),
-            'flight_wall_s': time.monotonic() - getattr(self, 'flight_wall0', self.wall0),
+            'flight_wall_s': getattr(self, 'flight_wall_end', time.monotonic())
+            - getattr(self, 'flight_wall0', self.wall0),
         }
 
     def _report(self, code: int) -> None:
