@@ -136,8 +136,8 @@ class ApfPlannerNode(Node):
         self._status_pub = self.create_publisher(DiagnosticArray, names.PLANNER_STATUS,
                                                  qos.STATUS)
         # Inputs on one thread apart from rclpy's executor (apf_msgs_py.hot_path). Odometry comes
-        # serialized: only the messages at planning instants (1 in 5 at the defaults) are
-        # deserialized.
+        # serialized: only the messages at planning instants (1 in 5 at the defaults) are read
+        # beyond their stamp (apf_msgs_py.serialized).
         self.hot_path = HotPath(self)
         # One subscription of each durability feed one callback (DESIGN.md §2, QoS rule).
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):

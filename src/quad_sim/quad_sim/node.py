@@ -22,7 +22,8 @@ Two ways to run (``lockstep`` parameter):
 
 The simulator owns simulated time, so its own stepping runs on the steady wall clock. The rotor
 commands and the stepping period are served by one loop on the main thread
-(:mod:`apf_msgs_py.hot_path`), apart from rclpy's executor, which costs a lockstep period less.
+(:mod:`apf_msgs_py.hot_path`), apart from rclpy's executor, whose per-message overhead was most of
+a lockstep period.
 """
 
 from __future__ import annotations
@@ -124,8 +125,8 @@ class QuadSimNode(Node):
         # /clock at a lower rate than odometry: every node with use_sim_time wakes for each
         # message in rclpy's executor (about 0.5 ms of CPU each, measured in lockstep), and the
         # nodes time everything they do by odometry stamps, not by their clock. It goes with
-        # every round(odom_rate_hz / clock_rate_hz)-th odometry (50 Hz: every fifth one, the
-        # planning instants).
+        # every round(odom_rate_hz / clock_rate_hz)-th odometry (50 Hz: every fifth one, between
+        # the planning instants, see _publish_state).
         self._clock_every = max(1, round(odom_rate_hz / clock_rate_hz))
         self._collided = False
         self._last_error = ''
