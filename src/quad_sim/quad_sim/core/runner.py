@@ -269,25 +269,8 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
                           + (cur[2] - prev[2]) ** 2)
         prev[:] = cur
     out = np.empty(RESULT_SIZE)
-    p = state[0:3]
-    if flight == 2:
-        out[R_OUTCOME] = 2.0 if collided else 0.0
-    elif collided:
-        out[R_OUTCOME] = 2.0
-    else:
-        out[R_OUTCOME] = 1.0 if flight == 3 else 3.0
-    out[R_TIME_TO_GOAL] = mstate[M_REACHED]
-    out[R_FINAL_DIST] = math.sqrt((p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2
-                                  + (p[2] - goal[2]) ** 2)
-    out[R_PATH] = path
-    out[R_MIN_CLEAR] = min_clear
-    out[R_COLLIDED] = 1.0 if collided else 0.0
-    out[R_RECORDS] = records
-    out[R_T_END] = t
-    out[R_X] = p[0]
-    out[R_Y] = p[1]
-    out[R_Z] = p[2]
-    out[R_ESCAPES] = rstate[R_PLANS] if robust else 0.0
+    _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t,
+                  rstate, robust)
     return out
 
 
@@ -587,7 +570,8 @@ def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, go
 @numba.njit(cache=True)
 def _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t_end,
                   rstate, robust):  # type: ignore[no-untyped-def]
-    """The result vector of a finished flight (as at the end of :func:`fly_kernel`)."""
+    """Fill ``out`` (RESULT_SIZE,) with the result vector of a finished flight (both
+    :func:`fly_kernel` and :func:`fly_block` end with it)."""
     if flight == 2:
         out[R_OUTCOME] = 2.0 if collided else 0.0
     elif collided:
