@@ -329,6 +329,28 @@ def _lane_derivative(vx, vy, vz, p, q, r, w1, w2, w3, w4, c1, c2, c3, c4, sph, c
     return (vx, vy, vz, dvx, dvy, dvz, dphi, dtheta, dpsi, dp, dq, dr, dw1, dw2, dw3, dw4)
 
 
+@numba.njit(cache=True, inline='always')
+def _lane_axpy(s, h, k):  # type: ignore[no-untyped-def]
+    """The stage state ``s + h k`` of one lane (16-tuples), as :func:`_rk4_into` forms it."""
+    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3],
+            s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7],
+            s[8] + h * k[8], s[9] + h * k[9], s[10] + h * k[10], s[11] + h * k[11],
+            s[12] + h * k[12], s[13] + h * k[13], s[14] + h * k[14], s[15] + h * k[15])
+
+
+@numba.njit(cache=True, inline='always')
+def _lane_stage(x, sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0, ps0, c1, c2, c3, c4,
+                m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin):  # type: ignore[no-untyped-def]
+    """One RK4 stage of one lane: the derivative at the stage state ``x`` (16-tuple), the sines
+    and cosines of its angles shifted from those at the start of the call (``*0``)."""
+    sph, cph = _sincos_shifted(sph0, cph0, x[6] - ph0)
+    sth, cth = _sincos_shifted(sth0, cth0, x[7] - th0)
+    sps, cps = _sincos_shifted(sps0, cps0, x[8] - ps0)
+    return _lane_derivative(x[3], x[4], x[5], x[9], x[10], x[11], x[12], x[13], x[14], x[15],
+                            c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
+                            m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+
+
 @numba.njit(cache=True, error_model='numpy')
 def _rk4_lanes_step(blk, n, prm, dt):  # type: ignore[no-untyped-def]
     """One RK4 step of every lane ``j < n`` of the block, in place (see :func:`rk4_lanes`)."""
@@ -366,42 +388,14 @@ def _rk4_lanes_step(blk, n, prm, dt):  # type: ignore[no-untyped-def]
              blk[IW1 * L + j], blk[IW2 * L + j], blk[IW3 * L + j], blk[IW4 * L + j])
 
         # k1 at s, k2 at s + dt/2 k1, k3 at s + dt/2 k2, k4 at s + dt k3 (as _rk4_into)
-        sph, cph = _sincos_shifted(sph0, cph0, s[6] - ph0)
-        sth, cth = _sincos_shifted(sth0, cth0, s[7] - th0)
-        sps, cps = _sincos_shifted(sps0, cps0, s[8] - ps0)
-        k1 = _lane_derivative(s[3], s[4], s[5], s[9], s[10], s[11], s[12], s[13], s[14], s[15],
-                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
-                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
-        a = (s[0] + h * k1[0], s[1] + h * k1[1], s[2] + h * k1[2], s[3] + h * k1[3],
-             s[4] + h * k1[4], s[5] + h * k1[5], s[6] + h * k1[6], s[7] + h * k1[7],
-             s[8] + h * k1[8], s[9] + h * k1[9], s[10] + h * k1[10], s[11] + h * k1[11],
-             s[12] + h * k1[12], s[13] + h * k1[13], s[14] + h * k1[14], s[15] + h * k1[15])
-        sph, cph = _sincos_shifted(sph0, cph0, a[6] - ph0)
-        sth, cth = _sincos_shifted(sth0, cth0, a[7] - th0)
-        sps, cps = _sincos_shifted(sps0, cps0, a[8] - ps0)
-        k2 = _lane_derivative(a[3], a[4], a[5], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
-                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
-                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
-        a = (s[0] + h * k2[0], s[1] + h * k2[1], s[2] + h * k2[2], s[3] + h * k2[3],
-             s[4] + h * k2[4], s[5] + h * k2[5], s[6] + h * k2[6], s[7] + h * k2[7],
-             s[8] + h * k2[8], s[9] + h * k2[9], s[10] + h * k2[10], s[11] + h * k2[11],
-             s[12] + h * k2[12], s[13] + h * k2[13], s[14] + h * k2[14], s[15] + h * k2[15])
-        sph, cph = _sincos_shifted(sph0, cph0, a[6] - ph0)
-        sth, cth = _sincos_shifted(sth0, cth0, a[7] - th0)
-        sps, cps = _sincos_shifted(sps0, cps0, a[8] - ps0)
-        k3 = _lane_derivative(a[3], a[4], a[5], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
-                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
-                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
-        a = (s[0] + dt * k3[0], s[1] + dt * k3[1], s[2] + dt * k3[2], s[3] + dt * k3[3],
-             s[4] + dt * k3[4], s[5] + dt * k3[5], s[6] + dt * k3[6], s[7] + dt * k3[7],
-             s[8] + dt * k3[8], s[9] + dt * k3[9], s[10] + dt * k3[10], s[11] + dt * k3[11],
-             s[12] + dt * k3[12], s[13] + dt * k3[13], s[14] + dt * k3[14], s[15] + dt * k3[15])
-        sph, cph = _sincos_shifted(sph0, cph0, a[6] - ph0)
-        sth, cth = _sincos_shifted(sth0, cth0, a[7] - th0)
-        sps, cps = _sincos_shifted(sps0, cps0, a[8] - ps0)
-        k4 = _lane_derivative(a[3], a[4], a[5], a[9], a[10], a[11], a[12], a[13], a[14], a[15],
-                              c1, c2, c3, c4, sph, cph, sth, cth, sps, cps,
-                              m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        k1 = _lane_stage(s, sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0, ps0, c1, c2, c3, c4,
+                         m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        k2 = _lane_stage(_lane_axpy(s, h, k1), sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0,
+                         ps0, c1, c2, c3, c4, m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        k3 = _lane_stage(_lane_axpy(s, h, k2), sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0,
+                         ps0, c1, c2, c3, c4, m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
+        k4 = _lane_stage(_lane_axpy(s, dt, k3), sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0,
+                         ps0, c1, c2, c3, c4, m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin)
         blk[0 * L + j] = s[0] + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
         blk[1 * L + j] = s[1] + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
         blk[2 * L + j] = s[2] + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
