@@ -310,6 +310,14 @@ def test_stamp_round_trip():
         assert conv.stamp_to_s(stamp) == pytest.approx(t_s, abs=1e-9)
 
 
+def test_stamp_nanoseconds_round_trip_exactly():
+    rng = np.random.default_rng(SEED + 6)
+    for t_ns in rng.integers(0, 10**15, N_RANDOM):
+        stamp = conv.ns_to_stamp(int(t_ns))
+        assert conv.stamp_to_ns(stamp) == int(t_ns)
+        assert 0 <= stamp.nanosec < 1_000_000_000
+
+
 def test_stamp_nanosecond_values_and_carry():
     stamp = conv.s_to_stamp(12.345678901)
     assert (stamp.sec, stamp.nanosec) == (12, 345678901)

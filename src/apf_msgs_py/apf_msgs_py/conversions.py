@@ -40,6 +40,11 @@ def ns_to_stamp(t_ns: int) -> Time:
     return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
 
 
+def stamp_to_ns(stamp: Time) -> int:
+    """A message stamp in integer nanoseconds (exact, unlike :func:`stamp_to_s`)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 def check_world_frame(frame_id: str, what: str) -> None:
     """Refuse a frame the graph does not know (no TF here: world data must be in ``odom``)."""
     if frame_id not in names.ACCEPTED_WORLD_FRAMES:

@@ -112,8 +112,7 @@ def state_from_serialized_odometry(data: bytes) -> tuple[int, np.ndarray]:
     if fast is not None:
         return fast
     msg = deserialize_message(data, Odometry)
-    stamp = msg.header.stamp
-    return stamp.sec * 1_000_000_000 + stamp.nanosec, conv.state_from_odometry(msg)
+    return conv.stamp_to_ns(msg.header.stamp), conv.state_from_odometry(msg)
 
 
 def _sequence_count(data: bytes, offset: int, order: str) -> tuple[int, int]:
@@ -174,8 +173,7 @@ def rotor_speeds_from_serialized(data: bytes) -> tuple[int, np.ndarray]:
     if fast is not None:
         return fast
     msg = deserialize_message(data, JointState)
-    stamp = msg.header.stamp
-    return stamp.sec * 1_000_000_000 + stamp.nanosec, conv.rotor_speeds_from_joint_state(msg)
+    return conv.stamp_to_ns(msg.header.stamp), conv.rotor_speeds_from_joint_state(msg)
 
 
 class _Template:

@@ -96,11 +96,6 @@ DEFAULT_PLAN_RATE_HZ = 50.0
 STAMP_EPSILON_S = 1e-6
 
 
-def t_ns_of(stamp: Time) -> int:
-    """A stamp in integer nanoseconds."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
 class ApfPlannerNode(Node):
     """Thin ROS wrapper of :mod:`apf_planner.core.fields` and :mod:`apf_planner.core.robust`."""
 
@@ -245,7 +240,7 @@ class ApfPlannerNode(Node):
         if not np.all(np.isfinite(command)):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return
-        self._cmd_pub.publish(self._cmd_writer.write(command, 0.0, t_ns_of(stamp)))
+        self._cmd_pub.publish(self._cmd_writer.write(command, 0.0, conv.stamp_to_ns(stamp)))
         self._last_command = command  # shown by _publish_viz
         clearance = float(min_clearance(obs.rows, obs.vertices, position))
         distance = float(np.linalg.norm(position - self._goal))

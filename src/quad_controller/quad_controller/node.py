@@ -141,7 +141,7 @@ class QuadControllerNode(Node):
             return
         self._setpoint_fresh = True
         if self._sync_ns:
-            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp_ns = conv.stamp_to_ns(msg.header.stamp)
             self._expect_ns = stamp_ns + self._sync_ns
             waiting = self._waiting
             if waiting is not None and waiting[0] <= stamp_ns:
