@@ -46,12 +46,14 @@ from typing import Any
 import numba
 import numpy as np
 
+from apf_experiments.core.runner import FlightSetup, fly, fly_batch
+from apf_msgs_py.core.obstacles import ObstacleSet, ObstacleSpec, cylinder, min_clearance
+from apf_msgs_py.core.rates import LoopRates
+from apf_msgs_py.core.vehicle import IW1, IW4
 from apf_planner.core.fields import Method, command
-from apf_planner.core.obstacles import ObstacleSet, ObstacleSpec, cylinder, min_clearance
 from apf_planner.core.params import ApfParams
 from quad_controller.core.controller import control
-from quad_sim.core.dynamics import IW1, IW4, initial_state, rk4_steps
-from quad_sim.core.runner import FlightSetup, LoopRates, fly, fly_batch
+from quad_sim.core.dynamics import initial_state, rk4_steps
 from quad_sim.core.scenario import builtin_scenario, paper_suite
 
 SEED = 20240611
@@ -239,8 +241,8 @@ def bench_batch(cfg: BenchConfig) -> BenchResult:
 
 
 COARSE_PHYSICS_DT_S = 0.004
-"""Physics step of ``batch_scenario_s_per_s_dt4ms``: one RK4 step per controller tick (DESIGN.md
-section 4: 1, 2 or 5 ms change no outcome of the paper's scenes)."""
+"""Physics step of ``batch_scenario_s_per_s_dt4ms``: one RK4 step per controller tick
+(docs/design.md §5: 1, 2 or 5 ms change no outcome of the paper's scenes)."""
 
 
 def bench_batch_coarse(cfg: BenchConfig) -> BenchResult:

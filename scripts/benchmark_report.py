@@ -3,12 +3,12 @@
 
 Flies ``khatib``, ``virtual``, ``new`` and ``robust`` on the 6-DOF and the point model over the
 paper suite (all 48 rows of Tables I-VIII, each method on every row, not each table's own method)
-and over worlds ``0 .. count - 1`` of the random generator (``quad_sim.core.worlds``), with the
-in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as its
-JSON). Then writes the report: success and collision rates, median time to goal and path ratio per
-suite, per world category and for the moving-obstacle worlds; success against obstacle density; a
-typical failure of each method; and every failure of ``robust`` with a diagnosis. Every number and
-every statement about the numbers in the report is computed here, so the report stays true when
+and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.core.worlds``), with
+the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
+its JSON). Then writes the report: success and collision rates, median time to goal and path ratio
+per suite, per world category and for the moving-obstacle worlds; success against obstacle density;
+a typical failure of each method; and every failure of ``robust`` with a diagnosis. Every number
+and every statement about the numbers in the report is computed here, so the report stays true when
 the code changes: rerun the command.
 
 Example (the command behind ``docs/benchmark.md``)::
@@ -160,7 +160,7 @@ def write_runs_json(folder: Path, flights: Flights, seed: int, count: int) -> li
 
 def _obstacle_words(obstacles: Any, i: int) -> str:
     """``'box 3'``, ``'non-convex prism 0'``, ``'moving sphere 2'``..."""
-    from apf_planner.core.obstacles import (
+    from apf_msgs_py.core.obstacles import (
         COL_KIND,
         COL_VCOUNT,
         COL_VSTART,
@@ -202,7 +202,7 @@ def escape_from(row: ex.Row, result: Any) -> tuple[str, str]:
     """What the robust method's escape planner finds from where a flight ended: its own search
     (``apf_planner.core.robust.plan_escape``, for this flight's start and goal) from the end
     point, the obstacles where they are at the end. Returns ``(kind, sentence)``."""
-    from apf_planner.core.obstacles import min_clearance
+    from apf_msgs_py.core.obstacles import min_clearance
     from apf_planner.core.params import ApfParams
     from apf_planner.core.robust import MAX_PATH, R_SIZE, plan_escape, robust_reset
 
@@ -234,8 +234,8 @@ def escape_from(row: ex.Row, result: Any) -> tuple[str, str]:
 def diagnose(row: ex.Row, model: str, result: Any) -> Diagnosis:
     """An account of a recorded flight: how it ended, where it came closest, and for a flight
     that came to rest what the escape grid finds from there."""
-    from quad_sim.core.benchmark import off_plane_distance
-    from quad_sim.core.params import QuadrotorParams
+    from apf_experiments.core.benchmark import off_plane_distance
+    from apf_msgs_py.core.vehicle import QuadrotorParams
 
     radius = QuadrotorParams().vehicle_radius_m
     obstacles = row.scenario.obstacles
@@ -269,7 +269,7 @@ def diagnose(row: ex.Row, model: str, result: Any) -> Diagnosis:
 def typical_failure(flights: Flights, method: str) -> tuple[dict[str, Any], str] | None:
     """The random-suite failure that stands for ``method``: of its most common failure kind,
     the run with the median final distance (collisions: the median clearance)."""
-    from quad_sim.core.benchmark import FAILURE_KINDS, failure_kind
+    from apf_experiments.core.benchmark import FAILURE_KINDS, failure_kind
 
     failed = [r for r in flights.suite('random', method) if failure_kind(r) is not None]
     if not failed:
@@ -289,7 +289,7 @@ def typical_failure(flights: Flights, method: str) -> tuple[dict[str, Any], str]
 
 def plot_density(path: Path, flights: Flights) -> None:
     """Success rate against obstacle density per method: clutter worlds and all worlds."""
-    from quad_sim.core.benchmark import density_bins, succeeded
+    from apf_experiments.core.benchmark import density_bins, succeeded
 
     plt = ex._pyplot()  # noqa: SLF001 (the figures share its matplotlib set-up)
     fig, axes = plt.subplots(1, 2, figsize=(13.0, 5.0), sharey=True)
@@ -327,7 +327,7 @@ def plot_density(path: Path, flights: Flights) -> None:
 
 
 def _failure_item(model: str, row: ex.Row, run: dict[str, Any], found: Diagnosis) -> str:
-    from quad_sim.core.benchmark import failure_kind
+    from apf_experiments.core.benchmark import failure_kind
 
     if _suite_of(run) == 'random':
         label = (f'world **{run["index"]}** ({run["category"]}'
@@ -402,8 +402,8 @@ def _summary_table(flights_by_model: dict[str, Flights], suite: str) -> list[str
 
 def _category_table(flights: Flights) -> list[str]:
     """Success (collisions) per category and method, and the moving-obstacle worlds."""
-    from quad_sim.core.benchmark import summarize
-    from quad_sim.core.worlds import CATEGORIES
+    from apf_experiments.core.benchmark import summarize
+    from apf_experiments.core.worlds import CATEGORIES
 
     head = '| category | worlds | ' + ' | '.join(METHODS) + ' |'
     lines = [head, '|---|---|' + '---|' * len(METHODS)]
@@ -422,7 +422,7 @@ def _category_table(flights: Flights) -> list[str]:
 
 
 def _failure_kind_table(flights_by_model: dict[str, Flights]) -> list[str]:
-    from quad_sim.core.benchmark import FAILURE_KINDS, failure_counts
+    from apf_experiments.core.benchmark import FAILURE_KINDS, failure_counts
 
     head = '| failure | ' + ' | '.join(f'{m} {ex.MODEL_TITLES[model]}' for model in
                                        flights_by_model for m in METHODS) + ' |'
@@ -438,7 +438,7 @@ def _failure_kind_table(flights_by_model: dict[str, Flights]) -> list[str]:
 
 def _verdict(flights: Flights) -> list[str]:
     """The issue's done criterion, checked on these numbers."""
-    from quad_sim.core.benchmark import summarize
+    from apf_experiments.core.benchmark import summarize
 
     s = summarize(flights.suite('random', 'robust'))
     moving = summarize(r for r in flights.suite('random', 'robust') if r['moving'])
@@ -457,7 +457,7 @@ def _verdict(flights: Flights) -> list[str]:
 
 
 def _world_section(worlds: Sequence[Any]) -> list[str]:
-    from quad_sim.core.worlds import CATEGORIES, CATEGORY_WEIGHTS, WorldParams
+    from apf_experiments.core.worlds import CATEGORIES, CATEGORY_WEIGHTS, WorldParams
 
     params = WorldParams()
     lines = ['| category | share drawn | worlds here | density (min - median - max) |',
@@ -467,7 +467,7 @@ def _world_section(worlds: Sequence[Any]) -> list[str]:
         spread = (f'{100 * min(dens):.1f} - {100 * float(np.median(dens)):.1f} - '
                   f'{100 * max(dens):.1f} %' if dens else '-')
         lines.append(f'| {category} | {100 * weight:.0f} % | {len(dens)} | {spread} |')
-    lines += ['', '| generator parameter (`quad_sim.core.worlds.WorldParams`) | value |',
+    lines += ['', '| generator parameter (`apf_experiments.core.worlds.WorldParams`) | value |',
               '|---|---|']
     lines += [f'| `{f.name}` | {getattr(params, f.name)} |' for f in fields(params)]
     return lines
@@ -479,9 +479,9 @@ def write_report(path: Path, *, args: argparse.Namespace, command: str, revision
                  failure_notes: dict[str, str],
                  robust_failures: list[tuple[str, dict[str, Any], Diagnosis]],
                  timings: dict[str, float]) -> None:
+    from apf_experiments.core.benchmark import NEAR_GOAL_M, ON_PLANE_M
+    from apf_msgs_py.core.vehicle import QuadrotorParams
     from apf_planner.core.params import ApfParams
-    from quad_sim.core.benchmark import NEAR_GOAL_M, ON_PLANE_M
-    from quad_sim.core.params import QuadrotorParams
 
     radius = QuadrotorParams().vehicle_radius_m
     apf = ApfParams()
@@ -505,7 +505,7 @@ def write_report(path: Path, *, args: argparse.Namespace, command: str, revision
         '## What is compared',
         '',
         '- Methods: `khatib` (Khatib\'s APF), `virtual` (the gradient of the paper\'s virtual '
-        'force, eq 38), `new` (New APF, Ge & Cui), all as in DESIGN.md section 3, and `robust`, '
+        'force, eq 38), `new` (New APF, Ge & Cui), all as in docs/design.md §3, and `robust`, '
         '**this project\'s extension** (not in the paper): New APF with a braking-aware safety '
         'filter and grid-search escape sub-goals (`apf_planner.core.robust`). One gain set '
         f'(`ApfParams` defaults: `k_a` {apf.attractive_gain_1_s:g} 1/s, `r_O` '
@@ -523,7 +523,8 @@ def write_report(path: Path, *, args: argparse.Namespace, command: str, revision
         f'- Paper suite: the 48 rows of Tables I-VIII (paper-point obstacles as poles, 60 s), '
         f'**every method on every row**, not each table\'s own method '
         f'(`docs/paper-results.md` has the rows against the paper). Random suite: worlds 0 - '
-        f'{args.count - 1} of seed {args.seed} (`quad_sim.core.worlds`, described at the end), '
+        f'{args.count - 1} of seed {args.seed} (`apf_experiments.core.worlds`, described at the '
+        f'end), '
         f'{moving} of them with moving obstacles.',
         '',
         '## Verdict',
@@ -557,14 +558,15 @@ def write_report(path: Path, *, args: argparse.Namespace, command: str, revision
         '### What each failure type looks like',
         '',
         'A failed flight of the random suite is sorted by what it left behind '
-        '(`quad_sim.core.benchmark.failure_kind`): a collision first; else a timeout if it was '
-        f'still moving; else where it came to rest: within {NEAR_GOAL_M:g} m of the goal, on the '
-        f'symmetry plane of a symmetric world (within {ON_PLANE_M:g} m), or elsewhere. Counts:',
+        '(`apf_experiments.core.benchmark.failure_kind`): a collision first; else a timeout if it '
+        f'was still moving; else where it came to rest: within {NEAR_GOAL_M:g} m of the goal, on '
+        f'the symmetry plane of a symmetric world (within {ON_PLANE_M:g} m), or elsewhere. '
+        'Counts:',
         '',
         *_failure_kind_table(flights_by_model),
         '',
     ]
-    from quad_sim.core.benchmark import FAILURE_KINDS
+    from apf_experiments.core.benchmark import FAILURE_KINDS
 
     for kind in FAILURE_KINDS:
         lines += [f'- **{kind}**: {FAILURE_TEXT[kind]}']
@@ -587,7 +589,7 @@ def write_report(path: Path, *, args: argparse.Namespace, command: str, revision
     lines += ['### Every failure of `robust`', '',
               'Each flown again with its trajectory recorded (reproduce one with '
               '`scripts/experiments.py --suite random --seed S --count N --method robust` and '
-              'the world index, or `quad_sim.core.worlds.random_world(seed, index)`).', '']
+              'the world index, or `apf_experiments.core.worlds.random_world(seed, index)`).', '']
     lines += _robust_failure_section(flights_by_model, robust_failures)
     lines += ['', '## The random worlds', '',
               'Each world is drawn from its own random stream (`SeedSequence(seed, spawn_key='
@@ -627,7 +629,7 @@ def write_report(path: Path, *, args: argparse.Namespace, command: str, revision
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from quad_sim.core.benchmark import failure_kind, succeeded
+    from apf_experiments.core.benchmark import failure_kind, succeeded
     from quad_sim.core.scenario import paper_suite
 
     t0 = time.monotonic()

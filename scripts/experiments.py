@@ -2,16 +2,17 @@
 """Fly the paper's experiments (Tables I-VIII), random worlds or scenario files.
 
 Every test of every scenario is flown once, in-process (the numba closed loop of
-``quad_sim.core.runner``, on all cores) or through the three-node ROS graph (``scripts/launch.py``
-per flight, at most ``--jobs`` graphs at a time on distinct domain ids). The results go to a JSON
-file, a Markdown report that sets them against the paper's "reach goal" column, and figures.
+``apf_experiments.core.runner``, on all cores) or through the three-node ROS graph
+(``scripts/launch.py`` per flight, at most ``--jobs`` graphs at a time on distinct domain ids). The
+results go to a JSON file, a Markdown report that sets them against the paper's "reach goal"
+column, and figures.
 
 ``--suite random --seed S --count N`` flies worlds 0 .. N-1 of the seeded generator
-(``quad_sim.core.worlds``: clutter, symmetric starts, gaps, U-walls, goals near obstacles and
-obstacles crossing the path, each with a collision-free path checked when it is generated), each
-with the generated scenario's method (``robust``) unless ``--method`` says otherwise. Its report
-groups the runs by world category and lists every failure; its figures are top views of failed
-flights. ``scripts/benchmark_report.py`` flies every method on both suites for
+(``apf_experiments.core.worlds``: clutter, symmetric starts, gaps, U-walls, goals near obstacles
+and obstacles crossing the path, each with a collision-free path checked when it is generated),
+each with the generated scenario's method (``robust``) unless ``--method`` says otherwise. Its
+report groups the runs by world category and lists every failure; its figures are top views of
+failed flights. ``scripts/benchmark_report.py`` flies every method on both suites for
 ``docs/benchmark.md``.
 
 Examples::
@@ -33,9 +34,9 @@ The JSON holds one model's runs::
                "outcome": str, "time_to_goal_s": float or null, "final_distance_m": float,
                "path_length_m": float, "min_clearance_m": float, "collided": bool}]}
 
-``outcome`` is a ``quad_sim.core.runner.Outcome`` value (REACHED, STUCK, COLLIDED, TIMEOUT), or
-ERROR when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a world
-without obstacles (where it is infinite), and ``final_distance_m`` only after an ERROR.
+``outcome`` is an ``apf_msgs_py.core.progress.Outcome`` value (REACHED, STUCK, COLLIDED,
+TIMEOUT), or ERROR when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a
+world without obstacles (where it is infinite), and ``final_distance_m`` only after an ERROR.
 
 The random suite adds ``"seed": int, "count": int`` after ``runs`` at the top level, and to each
 run, after the keys above, the world's tags and what the flight left behind::
@@ -256,7 +257,7 @@ def load_rows(args: argparse.Namespace) -> tuple[str, list[Any], list[Row]]:
 
 def generate_worlds(seed: int, count: int) -> list[Any]:
     """Worlds ``0 .. count - 1`` of the random generator, with a progress bar."""
-    from quad_sim.core.worlds import random_world
+    from apf_experiments.core.worlds import random_world
 
     bar = ProgressBar(count, 'random worlds ')
     worlds = []
@@ -400,8 +401,8 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> 
     the threads better when flight lengths differ (``prange`` splits a chunk evenly by count)."""
     import numba
 
+    from apf_experiments.core.runner import FlightSetup, Model, fly_batch
     from apf_planner.core.fields import Method
-    from quad_sim.core.runner import FlightSetup, Model, fly_batch
 
     setup = FlightSetup(model=Model(model), record_every_s=0.0)
     chunk = chunk or 4 * numba.get_num_threads()
@@ -429,8 +430,8 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> 
 
 def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:
     """6-DOF trajectories ``(K, 7)`` of every row (``fly`` records them, ``fly_batch`` not)."""
+    from apf_experiments.core.runner import FlightSetup, fly
     from apf_planner.core.fields import Method
-    from quad_sim.core.runner import FlightSetup, fly
 
     bar = ProgressBar(len(rows), 'trajectories  ')
     out = []
@@ -549,7 +550,7 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path) -> tuple[ModelRun, l
 
 def _segment_clearance(row: Row, samples: int = 2001) -> float:
     """Smallest obstacle-surface distance (m) along the straight start-goal segment."""
-    from apf_planner.core.obstacles import min_clearance
+    from apf_msgs_py.core.obstacles import min_clearance
 
     obs = row.scenario.obstacles
     s = np.linspace(0.0, 1.0, samples)[:, None]
@@ -588,7 +589,7 @@ def explain(row: Row, run: dict[str, Any], final: np.ndarray | None,
                     f'{_xy(row.test.start)} to {_xy(row.test.goal)} stays {clearance:.2f} m from '
                     f'the nearest obstacle, more than r_O = {r_o:g} m, so no repulsion ever acts '
                     f'and the attraction alone brings the vehicle straight to the goal '
-                    f'(DESIGN.md section 5; the text names the second test as the failure).')
+                    f'(docs/design.md §6; the text names the second test as the failure).')
         return 'reached although the paper says not: not explained by the geometry alone.'
     if not run['reached'] and row.test.paper_reached and final is not None:
         off, normal = _off_line_distance(row, final)
@@ -639,7 +640,7 @@ def _pyplot():  # type: ignore[no-untyped-def]
 
 
 def _draw_obstacles(ax, obstacles, r_o: float, label: bool = True) -> None:  # noqa: ANN001
-    from apf_planner.core.obstacles import (
+    from apf_msgs_py.core.obstacles import (
         COL_CX,
         COL_CY,
         COL_KIND,
@@ -771,8 +772,8 @@ NEWTON_STEP_M = 1e-6
 
 
 def _field_context(scene: FieldScene, method: str) -> tuple[int, np.ndarray, np.ndarray, Any]:
+    from apf_msgs_py.core.obstacles import ObstacleSet, cylinder
     from apf_planner.core.fields import Method
-    from apf_planner.core.obstacles import ObstacleSet, cylinder
     from apf_planner.core.params import ApfParams
 
     obs = ObstacleSet.of([cylinder(c, 0.0) for c in scene.obstacles_xy])
@@ -1002,11 +1003,11 @@ def write_markdown(path: Path, *, suite: str, rows: Sequence[Row], model_runs: S
                    figures: Sequence[Path], total_wall_s: float, command: str,
                    compare: dict[str, Any] | None) -> None:
     """The report: rows against the paper, agreement, reasons, collisions, errata, gains."""
+    from apf_msgs_py.core.progress import ProgressRule
+    from apf_msgs_py.core.rates import LoopRates
+    from apf_msgs_py.core.vehicle import QuadrotorParams
     from apf_planner.core.params import ApfParams
-    from apf_planner.core.progress import ProgressRule
     from quad_controller.core.params import ControllerParams
-    from quad_sim.core.params import QuadrotorParams
-    from quad_sim.core.runner import LoopRates
 
     by_model = {mr.model: mr for mr in model_runs}
     models = [m for m in ('6dof', 'point') if m in by_model]
@@ -1119,7 +1120,7 @@ def write_markdown(path: Path, *, suite: str, rows: Sequence[Row], model_runs: S
         lines += _comparison(rows, by_model['6dof'], compare)
 
     lines += ['', '## The paper\'s errata, as implemented', '',
-              'Where the printed paper is wrong (DESIGN.md section 3), the code implements the '
+              'Where the printed paper is wrong (docs/design.md §4), the code implements the '
               'mathematically consistent version:', '']
     lines += [f'{i}. {e}' for i, e in enumerate(ERRATA, 1)]
     lines += [
@@ -1217,9 +1218,9 @@ LOW_TOP_M = 3.0
 
 
 def recorded_flight(row: Row, model: str) -> Any:
-    """The flight of ``row`` with its trajectory (``quad_sim.core.runner.FlightResult``)."""
+    """The flight of ``row`` with its trajectory (``apf_experiments.core.runner.FlightResult``)."""
+    from apf_experiments.core.runner import FlightSetup, Model, fly
     from apf_planner.core.fields import Method
-    from quad_sim.core.runner import FlightSetup, Model, fly
 
     setup = FlightSetup(method=Method.parse(row.method), model=Model(model),
                         time_limit_s=row.scenario.time_limit_s, record_every_s=0.02)
@@ -1245,7 +1246,7 @@ class Approach:
 def closest_approach(obstacles: Any, traj: np.ndarray) -> Approach | None:
     """The sample of ``traj`` (K, 7) closest to any obstacle surface (obstacles moved to each
     sample's time); None without samples or obstacles."""
-    from apf_planner.core.obstacles import COL_VX, COL_VZ, obstacle_distance, surface_distances
+    from apf_msgs_py.core.obstacles import COL_VX, COL_VZ, obstacle_distance, surface_distances
 
     if len(traj) == 0 or len(obstacles) == 0:
         return None
@@ -1277,7 +1278,7 @@ def draw_world(ax, obstacles, t_s: float = 0.0) -> None:  # noqa: ANN001
     their track and their velocity."""
     from matplotlib.patches import Circle, Polygon
 
-    from apf_planner.core.obstacles import (
+    from apf_msgs_py.core.obstacles import (
         COL_CX,
         COL_CY,
         COL_CZ,
@@ -1341,7 +1342,7 @@ def plot_flight(row: Row, model: str, path: Path, title: str | None = None,
                 result: Any = None) -> Any:
     """Top view of a random-world flight (``result``, or flown again with its trajectory) and
     its clearance and distance to the goal over time; returns the ``FlightResult``."""
-    from quad_sim.core.params import QuadrotorParams
+    from apf_msgs_py.core.vehicle import QuadrotorParams
 
     plt = _pyplot()
     res = result if result is not None else recorded_flight(row, model)
@@ -1384,7 +1385,7 @@ def plot_flight(row: Row, model: str, path: Path, title: str | None = None,
                  f'{METHOD_TITLES.get(row.method, row.method)}, {MODEL_TITLES[model]}',
                  fontsize=10)
     if len(traj):
-        from apf_planner.core.obstacles import min_clearance
+        from apf_msgs_py.core.obstacles import min_clearance
 
         clear = [min_clearance(*_moved_arrays(row.scenario.obstacles, s[0]), s[1:4].copy())
                  for s in traj]
@@ -1415,7 +1416,7 @@ def _moved_arrays(obstacles: Any, t_s: float) -> tuple[np.ndarray, np.ndarray]:
 def plot_random_failures(out_dir: Path, rows: Sequence[Row], runs: Sequence[dict[str, Any]],
                          model: str) -> list[Path]:
     """Top views of the first ``MAX_FAILURE_FIGURES`` failed flights of ``model``."""
-    from quad_sim.core.benchmark import succeeded
+    from apf_experiments.core.benchmark import succeeded
 
     written = []
     failed = [k for k, run in enumerate(runs) if not succeeded(run)]
@@ -1444,7 +1445,7 @@ SUMMARY_HEADER = ('flights | success | collisions | median t goal (s) | median p
 
 def summary_cells(runs: Sequence[dict[str, Any]]) -> str:
     """The cells of ``SUMMARY_HEADER`` for ``runs`` (Markdown, no outer pipes)."""
-    from quad_sim.core.benchmark import summarize
+    from apf_experiments.core.benchmark import summarize
 
     s = summarize(runs)
     return (f'{s.flights} | {percent(s.successes, s.flights)} | '
@@ -1455,7 +1456,7 @@ def summary_cells(runs: Sequence[dict[str, Any]]) -> str:
 
 def failure_line(run: dict[str, Any], model: str) -> str:
     """One Markdown list item naming a failed random-world flight and what it left behind."""
-    from quad_sim.core.benchmark import failure_kind
+    from apf_experiments.core.benchmark import failure_kind
 
     final = run.get('final_position')
     where = '' if final is None else f', ended at {xyz_text(final)}'
@@ -1478,8 +1479,8 @@ def write_random_markdown(path: Path, *, rows: Sequence[Row], model_runs: Sequen
                           count: int) -> None:
     """The random-suite report: figures per model, per category, the moving-obstacle worlds and
     every failed flight."""
-    from quad_sim.core.benchmark import succeeded
-    from quad_sim.core.worlds import CATEGORIES
+    from apf_experiments.core.benchmark import succeeded
+    from apf_experiments.core.worlds import CATEGORIES
 
     methods = sorted({r.method for r in rows})
     lines = [
@@ -1550,7 +1551,7 @@ def write_json(path: Path, suite: str, run: ModelRun, seed: int | None = None,
 
 
 def _summary_line(run: ModelRun, write: Callable[[str], None]) -> None:
-    from quad_sim.core.benchmark import succeeded
+    from apf_experiments.core.benchmark import succeeded
 
     known = [r for r in run.runs if r['paper_reached'] is not None]
     if not known:

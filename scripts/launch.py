@@ -135,7 +135,7 @@ class Launcher:
         import rclpy
         from rclpy.executors import ExternalShutdownException
 
-        from apf_msgs_py.flight_monitor import FlightMonitor
+        from apf_experiments.flight_monitor import FlightMonitor
 
         os.environ.update(self.graph.env)
         # SIGTERM stops the launcher as Ctrl-C does (the graph stopped, a recording closed):
@@ -220,7 +220,7 @@ class Launcher:
         return False
 
     def _fly(self) -> int:
-        from apf_planner.core.progress import FlightState
+        from apf_msgs_py.core.progress import FlightState
 
         m = self.monitor
         t_start = m.t_s
@@ -256,19 +256,13 @@ class Launcher:
               else '\n', flush=True)
 
     def summary(self) -> dict[str, object]:
-        from apf_planner.core.progress import FlightState
-        from quad_sim.core.params import QuadrotorParams
-        from quad_sim.core.runner import Outcome
+        from apf_msgs_py.core.progress import FlightState, classify_outcome
+        from apf_msgs_py.core.vehicle import QuadrotorParams
 
         m = self.monitor
         reached = m.state is FlightState.REACHED
         collided = m.min_clearance_m < QuadrotorParams().vehicle_radius_m
-        if reached and not collided:
-            outcome = Outcome.REACHED
-        elif collided:
-            outcome = Outcome.COLLIDED
-        else:
-            outcome = Outcome.STUCK if m.state is FlightState.STUCK else Outcome.TIMEOUT
+        outcome = classify_outcome(m.state, collided)
         final = m.position
         return {
             'scenario': self.scenario.name,
@@ -329,7 +323,7 @@ def plot_trajectory(traj: np.ndarray, scenario, goal, path: Path, title: str) ->
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from apf_planner.core.obstacles import COL_CX, COL_CY, COL_RADIUS, KIND_CYLINDER, KIND_SPHERE
+    from apf_msgs_py.core.obstacles import COL_CX, COL_CY, COL_RADIUS, KIND_CYLINDER, KIND_SPHERE
     from apf_planner.core.params import ApfParams
 
     fig, ax = plt.subplots(figsize=(6, 6))

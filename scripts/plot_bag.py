@@ -13,7 +13,7 @@ radius) and ``rotor_speeds.png`` (the four commanded rotor speeds, hover and lim
 the bag's time (simulated seconds, from the odometry stamps).
 
 The bag is read with the ``rosbags`` library and its ROS 2 Jazzy types; clearance is the planner's
-own geometry (:func:`apf_planner.core.obstacles.min_clearance`) over the obstacles in force when
+own geometry (:func:`apf_msgs_py.core.obstacles.min_clearance`) over the obstacles in force when
 each odometry sample was recorded, read from ``obstacles`` as the planner reads them
 (:class:`apf_msgs_py.obstacle_markers.ObstacleRegistry`). The influence rings are the planner's
 own (its last ``planner_markers``); without them, the default ``r_O`` is used.
@@ -68,9 +68,9 @@ def read_flight(bag: Path) -> Flight:
     from rosbags.typesys import Stores, get_typestore
 
     from apf_msgs_py import names
-    from apf_msgs_py.obstacle_markers import ObstacleRegistry
-    from apf_msgs_py.viz import NS_INFLUENCE
-    from apf_planner.core.obstacles import min_clearance
+    from apf_msgs_py.core.obstacles import min_clearance
+    from apf_planner.obstacle_registry import ObstacleRegistry
+    from apf_planner.viz import NS_INFLUENCE
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     registry = ObstacleRegistry()
@@ -142,8 +142,8 @@ def plot_trajectory(flight: Flight, path: Path, title: str) -> None:
     """Top view: obstacle footprints at the flight altitude, influence rings, path, start, goal."""
     import matplotlib.pyplot as plt
 
-    from apf_msgs_py.viz import influence_ring
     from apf_planner.core.params import ApfParams
+    from apf_planner.viz import influence_ring
 
     pos = np.asarray(flight.position)
     z = float(np.median(pos[:, 2]))
@@ -190,7 +190,7 @@ def plot_speed(flight: Flight, path: Path, title: str) -> None:
 
 
 def plot_clearance(flight: Flight, path: Path, title: str) -> None:
-    from quad_sim.core.params import QuadrotorParams
+    from apf_msgs_py.core.vehicle import QuadrotorParams
 
     radius = QuadrotorParams().vehicle_radius_m
     clearance = np.asarray(flight.clearance_m)
@@ -210,7 +210,7 @@ def plot_clearance(flight: Flight, path: Path, title: str) -> None:
 
 def plot_rotor_speeds(flight: Flight, path: Path, title: str) -> None:
     from apf_msgs_py import names
-    from quad_sim.core.params import QuadrotorParams
+    from apf_msgs_py.core.vehicle import QuadrotorParams
 
     vehicle = QuadrotorParams()
     fig, ax = _time_axes(f'{title}: rotor speeds', 'rotor speed (rad/s)', flight)

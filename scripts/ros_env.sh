@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Run a command inside the project's ROS 2 environment: the virtual environment with the Jazzy
-# wheels, the colcon install space, and discovery restricted to this machine (DESIGN.md §6).
+# wheels, the colcon install space, and discovery restricted to this machine (docs/design.md §7).
 # Usage: scripts/ros_env.sh COMMAND [ARGS...]
 set -eo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

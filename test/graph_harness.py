@@ -18,8 +18,8 @@ import time
 import rclpy
 from rclpy.context import Context
 
+from apf_experiments.flight_monitor import FlightMonitor
 from apf_msgs_py import names
-from apf_msgs_py.flight_monitor import FlightMonitor
 from apf_msgs_py.launching import DomainLease, Graph
 
 # Domain ids 100..199 for tests, leased so that parallel runs on this machine never share one;

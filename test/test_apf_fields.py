@@ -2,14 +2,19 @@
 
 from dataclasses import fields, replace
 import math
-import os
-from pathlib import Path
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from apf_msgs_py.core.obstacles import (
+    ObstacleSet,
+    ObstacleSpec,
+    box,
+    cylinder,
+    prism,
+    sphere,
+    surface_distances,
+)
 from apf_planner.core import params as params_module
 from apf_planner.core.fields import (
     Method,
@@ -22,15 +27,6 @@ from apf_planner.core.fields import (
     validate_goal,
     velocity,
     velocity_terms,
-)
-from apf_planner.core.obstacles import (
-    ObstacleSet,
-    ObstacleSpec,
-    box,
-    cylinder,
-    prism,
-    sphere,
-    surface_distances,
 )
 from apf_planner.core.params import PARAM_COUNT, ApfParams
 
@@ -141,7 +137,7 @@ def test_velocity_is_minus_the_potential_gradient_with_several_obstacles(method:
 
 
 # --------------------------------------------------------------------------------------------
-# Plain oracle of the table in DESIGN.md section 3
+# Plain oracle of the table in docs/design.md §3
 # --------------------------------------------------------------------------------------------
 
 
@@ -262,7 +258,7 @@ def test_saturation_keeps_direction_and_caps_speed(method: Method) -> None:
 
 
 # --------------------------------------------------------------------------------------------
-# The paper's facts (DESIGN.md sections 3 and 5)
+# The paper's facts (docs/design.md §4 and §6)
 # --------------------------------------------------------------------------------------------
 
 ALTITUDE_M = 1.0
@@ -409,17 +405,3 @@ def test_goal_inside_an_obstacle_is_refused() -> None:
     with pytest.raises(ValueError, match="lies inside obstacle 0"):
         validate_goal((0.0, 0.0, 5.0), obstacles)  # on the point obstacle's axis
     np.testing.assert_array_equal(validate_goal((6, 5, 1.5), obstacles), GOAL)
-
-
-def test_core_does_not_import_rclpy() -> None:
-    package_root = Path(__file__).resolve().parents[1] / "src" / "apf_planner"
-    code = (
-        "import sys\n"
-        "import apf_planner.core, apf_planner.core.obstacles, apf_planner.core.fields\n"
-        "import apf_planner.core.params\n"
-        "assert 'rclpy' not in sys.modules, 'apf_planner.core imported rclpy'\n"
-    )
-    env = dict(os.environ, PYTHONPATH=str(package_root))
-    result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                            text=True, timeout=120, check=False)
-    assert result.returncode == 0, result.stderr

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     COL_CX,
     COL_CZ,
     COL_HX,

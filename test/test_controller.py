@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
+from apf_msgs_py.core import vehicle as vparams
+from apf_msgs_py.core.vehicle import QuadrotorParams, vehicle_array
 from quad_controller.core import controller as ctl
 from quad_controller.core import params as cparams
 from quad_controller.core.mixer import allocation_matrix
-from quad_controller.core.params import ControllerParams, vehicle_array
+from quad_controller.core.params import ControllerParams
 from quad_sim.core import dynamics as dyn
-from quad_sim.core import params as vparams
-from quad_sim.core.params import QuadrotorParams
 
 PRM = QuadrotorParams()
 VP = PRM.as_array()
@@ -31,10 +31,10 @@ YAW_TOLERANCE_RAD = np.deg2rad(0.5)
 
 def _fly(state, t_end_s, v_sp=None, yaw_rate_sp=0.0, hold=None, cp=CP):
     """Closed loop; returns time (n,), states (n, 16), rotor commands (n, 4)."""
-    yaw_ref = state[dyn.IPSI]
+    yaw_ref = state[vparams.IPSI]
     n = round(t_end_s / CONTROL_DT_S)
     steps = round(CONTROL_DT_S / PHYSICS_DT_S)
-    states = np.empty((n, dyn.STATE_SIZE))
+    states = np.empty((n, vparams.STATE_SIZE))
     cmds = np.empty((n, 4))
     s = state
     for i in range(n):
@@ -52,18 +52,23 @@ def _settling_time(t, error, band):
 
 
 def _tilt(states):
-    return np.arccos(np.cos(states[:, dyn.IPHI]) * np.cos(states[:, dyn.ITHETA]))
+    return np.arccos(np.cos(states[:, vparams.IPHI]) * np.cos(states[:, vparams.ITHETA]))
 
 
-def test_vehicle_and_state_layouts_mirror_quad_sim():
-    for name in dir(vparams):
-        if name.startswith('P_') or name == 'PARAMS_SIZE':
-            assert getattr(cparams, name) == getattr(vparams, name), name
-    pairs = {'S_X': 'IX', 'S_Y': 'IY', 'S_Z': 'IZ', 'S_VX': 'IVX', 'S_VY': 'IVY', 'S_VZ': 'IVZ',
-             'S_PHI': 'IPHI', 'S_THETA': 'ITHETA', 'S_PSI': 'IPSI', 'S_P': 'IP', 'S_Q': 'IQ',
-             'S_R': 'IR', 'S_W1': 'IW1', 'STATE_SIZE': 'STATE_SIZE'}
-    for mine, theirs in pairs.items():
-        assert getattr(ctl, mine) == getattr(dyn, theirs), mine
+def test_controller_vehicle_estimate_defaults_to_the_simulated_vehicle():
+    # One layout (apf_msgs_py.core.vehicle): the estimate packs every field it models at the
+    # simulated vehicle's index, and the fields it leaves out (rotor radius, motor lag, drag) as 0.
+    estimate = cparams.VehicleModel().as_array()
+    truth = QuadrotorParams().as_array()
+    modelled = [vparams.V_MASS, vparams.V_JXX, vparams.V_JYY, vparams.V_JZZ, vparams.V_ARM,
+                vparams.V_THRUST_COEFF, vparams.V_DRAG_TORQUE_COEFF, vparams.V_MAX_ROTOR_SPEED,
+                vparams.V_MIN_ROTOR_SPEED, vparams.V_GRAVITY]
+    np.testing.assert_array_equal(estimate[modelled], truth[modelled])
+    rest = np.setdiff1d(np.arange(vparams.VEHICLE_SIZE), modelled)
+    np.testing.assert_array_equal(estimate[rest], 0.0)
+    # An estimate set apart from the truth packs what it was given.
+    heavier = cparams.VehicleModel(mass_kg=5.0).as_array()
+    assert heavier[vparams.V_MASS] == 5.0
 
 
 def test_controller_params_array_and_validation():
@@ -83,7 +88,7 @@ def test_vehicle_array_validates():
     with pytest.raises(ValueError, match='vehicle'):
         vehicle_array(np.zeros(5))
     bad = VP.copy()
-    bad[cparams.P_MASS] = np.nan
+    bad[vparams.V_MASS] = np.nan
     with pytest.raises(ValueError, match='vehicle'):
         vehicle_array(bad)
 
@@ -92,9 +97,9 @@ def _control_oracle(state, v_sp, yaw_rate_sp, yaw_ref, dt_s):
     """Plain numpy restatement of the cascade, valid where nothing saturates."""
     g, m = PRM.gravity_m_s2, PRM.mass_kg
     J = np.array([PRM.inertia_xx_kg_m2, PRM.inertia_yy_kg_m2, PRM.inertia_zz_kg_m2])
-    a = CTRL.velocity_gain_1_s * (v_sp - state[dyn.VELOCITY])
-    phi, theta, psi = state[dyn.EULER]
-    omega = state[dyn.BODY_RATES]
+    a = CTRL.velocity_gain_1_s * (v_sp - state[vparams.VELOCITY])
+    phi, theta, psi = state[vparams.EULER]
+    omega = state[vparams.BODY_RATES]
     Rz = dyn.rotation_matrix(0.0, 0.0, psi)
     f = Rz.T @ (a + [0.0, 0.0, g])
     theta_d = math.atan2(f[0], f[2])
@@ -119,11 +124,11 @@ def test_control_matches_a_numpy_oracle_where_nothing_saturates():
     compared = 0
     for _ in range(200):
         s = dyn.initial_state([0.0, 0.0, 5.0], yaw_rad=rng.uniform(-3.0, 3.0))
-        s[dyn.VELOCITY] = rng.normal(scale=0.3, size=3)
-        s[dyn.EULER][:2] = rng.normal(scale=0.02, size=2)
-        s[dyn.BODY_RATES] = rng.normal(scale=0.02, size=3)
-        v_sp = s[dyn.VELOCITY] + rng.normal(scale=0.1, size=3)
-        yaw_ref = s[dyn.IPSI] + rng.normal(scale=0.002)
+        s[vparams.VELOCITY] = rng.normal(scale=0.3, size=3)
+        s[vparams.EULER][:2] = rng.normal(scale=0.02, size=2)
+        s[vparams.BODY_RATES] = rng.normal(scale=0.02, size=3)
+        v_sp = s[vparams.VELOCITY] + rng.normal(scale=0.1, size=3)
+        yaw_ref = s[vparams.IPSI] + rng.normal(scale=0.002)
         w, ref = ctl.control(CP, VP, s, v_sp, 0.02, yaw_ref, CONTROL_DT_S)
         w_oracle, ref_oracle, saturated = _control_oracle(s, v_sp, 0.02, yaw_ref, CONTROL_DT_S)
         assert ref == pytest.approx(ctl.wrap_angle(ref_oracle))
@@ -178,18 +183,18 @@ def test_unit_velocity_step_is_tracked(v_sp, yaw_rad):
     v_sp = np.array(v_sp)
     start = dyn.initial_state([0.0, 0.0, 5.0], yaw_rad=yaw_rad)
     t, states, cmds = _fly(start, 5.0, v_sp=v_sp)
-    error = np.linalg.norm(states[:, dyn.VELOCITY] - v_sp, axis=1) / np.linalg.norm(v_sp)
+    error = np.linalg.norm(states[:, vparams.VELOCITY] - v_sp, axis=1) / np.linalg.norm(v_sp)
     assert _settling_time(t, error, SETTLING_BAND) < SETTLING_TIME_S
     assert error[-1] < 1e-3
     # no overshoot beyond the band, no rotor at a limit, tilt well under the limit
-    assert np.max(states[:, dyn.VELOCITY] @ v_sp) < 1.0 + SETTLING_BAND
+    assert np.max(states[:, vparams.VELOCITY] @ v_sp) < 1.0 + SETTLING_BAND
     assert np.all(cmds < 0.99 * PRM.max_rotor_speed_rad_s)
     assert np.all(cmds > PRM.min_rotor_speed_rad_s)
     assert np.max(_tilt(states)) < MAX_TILT_RAD
-    yaw_error = [ctl.wrap_angle(a - yaw_rad) for a in states[:, dyn.IPSI]]
+    yaw_error = [ctl.wrap_angle(a - yaw_rad) for a in states[:, vparams.IPSI]]
     assert np.max(np.abs(yaw_error)) < YAW_TOLERANCE_RAD
     if v_sp[2] == 0.0:
-        assert np.max(np.abs(states[:, dyn.IZ] - 5.0)) < 1e-3
+        assert np.max(np.abs(states[:, vparams.IZ] - 5.0)) < 1e-3
 
 
 def test_large_step_respects_the_tilt_limit():
@@ -206,10 +211,10 @@ def test_yaw_rate_setpoint_is_tracked_through_the_wrap():
     t_end_s = 8.0  # 4 rad: the reference wraps through +-pi
     _, states, _ = _fly(dyn.initial_state([0.0, 0.0, 5.0]), t_end_s, v_sp=np.zeros(3),
                         yaw_rate_sp=yaw_rate)
-    assert ctl.wrap_angle(states[-1, dyn.IPSI] - yaw_rate * t_end_s) == pytest.approx(0.0,
+    assert ctl.wrap_angle(states[-1, vparams.IPSI] - yaw_rate * t_end_s) == pytest.approx(0.0,
                                                                                      abs=0.02)
-    assert states[-1, dyn.IR] == pytest.approx(yaw_rate, abs=1e-3)
-    np.testing.assert_allclose(states[:, dyn.POSITION], [[0.0, 0.0, 5.0]] * len(states),
+    assert states[-1, vparams.IR] == pytest.approx(yaw_rate, abs=1e-3)
+    np.testing.assert_allclose(states[:, vparams.POSITION], [[0.0, 0.0, 5.0]] * len(states),
                                atol=1e-3)
 
 
@@ -224,9 +229,9 @@ def test_hold_position_setpoint_is_a_speed_limited_p_loop():
 def test_hold_position_keeps_the_vehicle_within_a_few_cm():
     hold = np.array([2.0, -1.0, 5.0])
     start = dyn.initial_state(hold)
-    start[dyn.VELOCITY] = [0.05, -0.05, 0.02]  # a gust
+    start[vparams.VELOCITY] = [0.05, -0.05, 0.02]  # a gust
     _, states, cmds = _fly(start, 10.0, hold=hold)
-    deviation = np.linalg.norm(states[:, dyn.POSITION] - hold, axis=1)
+    deviation = np.linalg.norm(states[:, vparams.POSITION] - hold, axis=1)
     assert np.max(deviation) < 0.05
     assert deviation[-1] < 1e-3
     assert np.all(cmds < PRM.max_rotor_speed_rad_s)
@@ -236,6 +241,6 @@ def test_hold_position_returns_from_afar_at_the_hold_speed():
     hold = np.array([0.0, 0.0, 5.0])
     start = dyn.initial_state([3.0, 4.0, 5.0])
     _, states, _ = _fly(start, 15.0, hold=hold)
-    speed = np.linalg.norm(states[:, dyn.VELOCITY], axis=1)
+    speed = np.linalg.norm(states[:, vparams.VELOCITY], axis=1)
     assert np.max(speed) < CTRL.hold_max_speed_m_s * (1.0 + SETTLING_BAND)
-    assert np.linalg.norm(states[-1, dyn.POSITION] - hold) < 0.01
+    assert np.linalg.norm(states[-1, vparams.POSITION] - hold) < 0.01

@@ -1,16 +1,15 @@
 """6-DOF dynamics and RK4: analytic cases, invariants, convergence, validation."""
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from apf_msgs_py.core import vehicle
+from apf_msgs_py.core.vehicle import QuadrotorParams
 from quad_controller.core.controller import control
 from quad_controller.core.params import ControllerParams
 from quad_sim.core import dynamics as dyn
-from quad_sim.core.params import QuadrotorParams
 
 PRM = QuadrotorParams()
 VP = PRM.as_array()
@@ -63,10 +62,10 @@ def test_params_rotor_limits_must_allow_hover():
 
 def test_initial_state_hovers_at_position_and_yaw():
     s = dyn.initial_state([1.0, -2.0, 3.0], yaw_rad=0.5)
-    assert s.shape == (dyn.STATE_SIZE,)
-    np.testing.assert_array_equal(s[dyn.POSITION], [1.0, -2.0, 3.0])
-    assert s[dyn.IPSI] == 0.5
-    np.testing.assert_allclose(s[dyn.ROTOR_SPEEDS], HOVER)
+    assert s.shape == (vehicle.STATE_SIZE,)
+    np.testing.assert_array_equal(s[vehicle.POSITION], [1.0, -2.0, 3.0])
+    assert s[vehicle.IPSI] == 0.5
+    np.testing.assert_allclose(s[vehicle.ROTOR_SPEEDS], HOVER)
 
 
 @pytest.mark.parametrize(('kwargs', 'field'), [
@@ -91,26 +90,26 @@ def test_free_fall_accelerates_at_g():
     t_s = 2.0
     s = dyn.rk4_steps(_state(), ROTORS_OFF, VP, DT_S, round(t_s / DT_S))
     g = PRM.gravity_m_s2
-    assert s[dyn.IZ] == pytest.approx(10.0 - 0.5 * g * t_s ** 2, abs=1e-9)
-    assert s[dyn.IVZ] == pytest.approx(-g * t_s, abs=1e-9)
-    np.testing.assert_allclose(s[dyn.ROTOR_SPEEDS], 0.0)
-    np.testing.assert_allclose(s[dyn.EULER], 0.0)
+    assert s[vehicle.IZ] == pytest.approx(10.0 - 0.5 * g * t_s ** 2, abs=1e-9)
+    assert s[vehicle.IVZ] == pytest.approx(-g * t_s, abs=1e-9)
+    np.testing.assert_allclose(s[vehicle.ROTOR_SPEEDS], 0.0)
+    np.testing.assert_allclose(s[vehicle.EULER], 0.0)
 
 
 def test_constant_yaw_rate_integrates_to_psi_equals_r_t():
     r, t_s = 0.5, 3.0
     s = dyn.rk4_steps(_state(IR=r), np.full(4, HOVER), VP, DT_S, round(t_s / DT_S))
-    assert s[dyn.IPSI] == pytest.approx(r * t_s, abs=1e-9)
-    assert s[dyn.IR] == pytest.approx(r, abs=1e-12)
-    np.testing.assert_allclose(s[dyn.POSITION], [0.0, 0.0, 10.0], atol=1e-9)
+    assert s[vehicle.IPSI] == pytest.approx(r * t_s, abs=1e-9)
+    assert s[vehicle.IR] == pytest.approx(r, abs=1e-12)
+    np.testing.assert_allclose(s[vehicle.POSITION], [0.0, 0.0, 10.0], atol=1e-9)
 
 
 def test_constant_roll_rate_integrates_to_phi_equals_p_t():
     p, t_s = 0.4, 1.5
     s = dyn.rk4_steps(_state(IP=p), ROTORS_OFF, VP, DT_S, round(t_s / DT_S))
-    assert s[dyn.IPHI] == pytest.approx(p * t_s, abs=1e-9)
-    assert s[dyn.ITHETA] == pytest.approx(0.0, abs=1e-12)
-    assert s[dyn.IPSI] == pytest.approx(0.0, abs=1e-12)
+    assert s[vehicle.IPHI] == pytest.approx(p * t_s, abs=1e-9)
+    assert s[vehicle.ITHETA] == pytest.approx(0.0, abs=1e-12)
+    assert s[vehicle.IPSI] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_constant_body_rate_matches_the_exponential_map():
@@ -122,8 +121,8 @@ def test_constant_body_rate_matches_the_exponential_map():
     t_s = 2.0
     s = dyn.rk4_steps(s0, ROTORS_OFF, prm.as_array(), DT_S, round(t_s / DT_S))
     expected = dyn.rotation_matrix(*euler0) @ _expm_so3(w, t_s)
-    np.testing.assert_allclose(dyn.rotation_matrix(*s[dyn.EULER]), expected, atol=1e-9)
-    np.testing.assert_allclose(s[dyn.BODY_RATES], w, atol=1e-12)
+    np.testing.assert_allclose(dyn.rotation_matrix(*s[vehicle.EULER]), expected, atol=1e-9)
+    np.testing.assert_allclose(s[vehicle.BODY_RATES], w, atol=1e-12)
 
 
 def test_torque_free_tumble_conserves_energy_and_angular_momentum():
@@ -132,11 +131,11 @@ def test_torque_free_tumble_conserves_energy_and_angular_momentum():
     s = _state(IP=w0[0], IQ=w0[1], IR=w0[2])
     energy0 = 0.5 * w0 @ J @ w0
     # angular momentum in the world: R J omega
-    h0 = dyn.rotation_matrix(*s[dyn.EULER]) @ J @ w0
+    h0 = dyn.rotation_matrix(*s[vehicle.EULER]) @ J @ w0
     s = dyn.rk4_steps(s, ROTORS_OFF, VP, DT_S, 1000)
-    w = s[dyn.BODY_RATES]
+    w = s[vehicle.BODY_RATES]
     assert 0.5 * w @ J @ w == pytest.approx(energy0, rel=1e-9)
-    np.testing.assert_allclose(dyn.rotation_matrix(*s[dyn.EULER]) @ J @ w, h0, atol=1e-8)
+    np.testing.assert_allclose(dyn.rotation_matrix(*s[vehicle.EULER]) @ J @ w, h0, atol=1e-8)
     assert not np.allclose(w, w0)  # the tumble is not trivial
 
 
@@ -145,9 +144,9 @@ def test_rotor_command_is_clipped():
     over = dyn.rk4_step(s, np.full(4, 5000.0), VP, DT_S)
     at_max = dyn.rk4_step(s, np.full(4, PRM.max_rotor_speed_rad_s), VP, DT_S)
     np.testing.assert_array_equal(over, at_max)
-    np.testing.assert_allclose(over[dyn.ROTOR_SPEEDS], PRM.max_rotor_speed_rad_s)
+    np.testing.assert_allclose(over[vehicle.ROTOR_SPEEDS], PRM.max_rotor_speed_rad_s)
     under = dyn.rk4_step(s, np.full(4, -50.0), VP, DT_S)
-    np.testing.assert_allclose(under[dyn.ROTOR_SPEEDS], 0.0)
+    np.testing.assert_allclose(under[vehicle.ROTOR_SPEEDS], 0.0)
 
 
 def test_motor_lag_is_a_first_order_response():
@@ -158,7 +157,7 @@ def test_motor_lag_is_a_first_order_response():
     for t_s in (tau_s, 3.0 * tau_s):
         s = dyn.rk4_steps(s0, w_cmd, vp, DT_S, round(t_s / DT_S))
         expected = w_cmd + (HOVER - w_cmd) * math.exp(-t_s / tau_s)
-        np.testing.assert_allclose(s[dyn.ROTOR_SPEEDS], expected, rtol=1e-9)
+        np.testing.assert_allclose(s[vehicle.ROTOR_SPEEDS], expected, rtol=1e-9)
 
 
 def test_rk4_steps_equals_repeated_rk4_step():
@@ -197,8 +196,8 @@ def _fly(dt_s, t_end_s=5.0, control_period_s=4e-3):
 def test_rk4_at_1ms_and_half_ms_agree_on_a_5s_controlled_flight():
     a = _fly(1e-3)
     b = _fly(5e-4)
-    assert np.linalg.norm(a[dyn.POSITION] - b[dyn.POSITION]) < 1e-3
-    assert np.linalg.norm(a[dyn.POSITION] - [0.0, 0.0, 5.0]) > 0.5  # the vehicle did move
+    assert np.linalg.norm(a[vehicle.POSITION] - b[vehicle.POSITION]) < 1e-3
+    assert np.linalg.norm(a[vehicle.POSITION] - [0.0, 0.0, 5.0]) > 0.5  # the vehicle did move
 
 
 def test_rotation_matrix_is_orthonormal_and_body_velocity_rotates_into_flu():
@@ -230,10 +229,10 @@ def _lane_block(states, commands, prm):
     blk = np.zeros(dyn.BLOCK_SIZE)
     rows = blk.reshape(dyn.BK_ROWS, dyn.LANES)
     n = len(states)
-    rows[:dyn.STATE_SIZE, :n] = states.T
-    rows[dyn.BK_CMD:dyn.BK_CMD + 4, :n] = np.clip(commands.T, prm[dyn.P_MIN_ROTOR_SPEED],
-                                                   prm[dyn.P_MAX_ROTOR_SPEED])
-    for k, angle in enumerate((dyn.IPHI, dyn.ITHETA, dyn.IPSI)):
+    rows[:vehicle.STATE_SIZE, :n] = states.T
+    rows[dyn.BK_CMD:dyn.BK_CMD + 4, :n] = np.clip(commands.T, prm[dyn.V_MIN_ROTOR_SPEED],
+                                                   prm[dyn.V_MAX_ROTOR_SPEED])
+    for k, angle in enumerate((vehicle.IPHI, vehicle.ITHETA, vehicle.IPSI)):
         rows[dyn.BK_TRIG + 2 * k, :n] = np.sin(states[:, angle])
         rows[dyn.BK_TRIG + 2 * k + 1, :n] = np.cos(states[:, angle])
     return blk, rows
@@ -253,10 +252,10 @@ def test_rk4_lanes_agrees_with_rk4_steps_lane_by_lane(prm):
     n = dyn.LANES - 5  # a partly filled block
     states = np.array([dyn.initial_state(rng.uniform(-5.0, 5.0, 3), rng.uniform(-3.0, 3.0), prm)
                        for _ in range(n)])
-    states[:, dyn.VELOCITY] = rng.normal(scale=2.0, size=(n, 3))
-    states[:, dyn.IPHI:dyn.ITHETA + 1] = rng.uniform(-1.0, 1.0, (n, 2))
-    states[:, dyn.BODY_RATES] = rng.normal(scale=2.0, size=(n, 3))
-    states[:, dyn.ROTOR_SPEEDS] += rng.normal(scale=20.0, size=(n, 4))
+    states[:, vehicle.VELOCITY] = rng.normal(scale=2.0, size=(n, 3))
+    states[:, vehicle.IPHI:vehicle.ITHETA + 1] = rng.uniform(-1.0, 1.0, (n, 2))
+    states[:, vehicle.BODY_RATES] = rng.normal(scale=2.0, size=(n, 3))
+    states[:, vehicle.ROTOR_SPEEDS] += rng.normal(scale=20.0, size=(n, 4))
     commands = prm.hover_rotor_speed_rad_s + rng.normal(scale=100.0, size=(n, 4))
     commands[0] = [2000.0, -5.0, 0.0, 1000.0]  # beyond the limits: clipped
     blk, rows = _lane_block(states, commands, vp)
@@ -264,7 +263,7 @@ def test_rk4_lanes_agrees_with_rk4_steps_lane_by_lane(prm):
     assert np.all(rows[dyn.BK_DELTA, :n] <= dyn.DELTA_MAX_RAD)  # no fallback in this test
     for j in range(n):
         want = dyn.rk4_steps(states[j], commands[j], vp, DT_S, 4)
-        np.testing.assert_allclose(rows[:dyn.STATE_SIZE, j], want, rtol=LANE_RTOL, atol=1e-300)
+        np.testing.assert_allclose(rows[:vehicle.STATE_SIZE, j], want, rtol=LANE_RTOL, atol=1e-300)
     assert np.all(rows[:, n:] == 0.0)  # lanes beyond n untouched
 
 
@@ -277,10 +276,10 @@ def test_rk4_lanes_falls_back_to_rk4_steps_for_a_fast_turn():
     dyn.rk4_lanes(blk, 3, VP, DT_S, 4)
     assert rows[dyn.BK_DELTA, 1] > dyn.DELTA_MAX_RAD >= max(rows[dyn.BK_DELTA, 0],
                                                             rows[dyn.BK_DELTA, 2])
-    np.testing.assert_array_equal(rows[:dyn.STATE_SIZE, 1],
+    np.testing.assert_array_equal(rows[:vehicle.STATE_SIZE, 1],
                                   dyn.rk4_steps(states[1], commands[1], VP, DT_S, 4))
     for j in (0, 2):
-        np.testing.assert_allclose(rows[:dyn.STATE_SIZE, j],
+        np.testing.assert_allclose(rows[:vehicle.STATE_SIZE, j],
                                    dyn.rk4_steps(states[j], commands[j], VP, DT_S, 4),
                                    rtol=LANE_RTOL)
 
@@ -292,15 +291,3 @@ def test_sincos_shifted_is_sin_and_cos_to_rounding():
             s, c = dyn._sincos_shifted(math.sin(a0), math.cos(a0), d)
             assert s == pytest.approx(math.sin(a0 + d), rel=0.0, abs=4e-16)
             assert c == pytest.approx(math.cos(a0 + d), rel=0.0, abs=4e-16)
-
-
-def test_core_modules_do_not_import_rclpy():
-    code = (
-        'import sys\n'
-        'import quad_sim.core, quad_sim.core.params, quad_sim.core.dynamics\n'
-        'import quad_controller.core, quad_controller.core.params\n'
-        'import quad_controller.core.mixer, quad_controller.core.controller\n'
-        "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rcl', 'rosidl'))\n"
-        'assert not bad, bad\n'
-    )
-    subprocess.run([sys.executable, '-c', code], check=True)

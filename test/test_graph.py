@@ -18,11 +18,11 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from visualization_msgs.msg import Marker, MarkerArray
 
+from apf_experiments.core.runner import FlightSetup, fly
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos
+from apf_msgs_py.core.progress import FlightState, Outcome
 from apf_planner.core.fields import Method
-from apf_planner.core.progress import FlightState
-from quad_sim.core.runner import FlightSetup, Outcome, fly
 from quad_sim.core.scenario import builtin_scenario
 
 DEMO_GOAL = np.array([2.0, -2.0, 2.0])

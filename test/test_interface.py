@@ -1,7 +1,7 @@
 """apf_msgs_py without DDS: message conversions, obstacle markers, the registry, QoS, plumbing.
 
 No ``rclpy.init`` and no nodes: only message objects and the functions that read and write them
-(DESIGN.md §2).
+(docs/design.md §2).
 """
 
 from dataclasses import dataclass
@@ -19,9 +19,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos
 from apf_msgs_py import obstacle_markers as om
+from apf_msgs_py.core import obstacles as geo
 from apf_msgs_py.launching import param_arg, ros_environment
 from apf_msgs_py.runtime import dataclass_update
-from apf_planner.core import obstacles as geo
+from apf_planner import obstacle_registry
 from quad_sim.core.dynamics import rotation_matrix
 
 SEED = 20240607
@@ -609,7 +610,7 @@ def action(act: int, marker_id: int = 0, ns: str = NS) -> Marker:
 
 
 def test_registry_add_modify_delete_deleteall():
-    reg = om.ObstacleRegistry()
+    reg = obstacle_registry.ObstacleRegistry()
     assert len(reg) == 0 and len(reg.obstacle_set()) == 0
     sphere, cyl = BOUNDED_SPECS['sphere'], BOUNDED_SPECS['bounded cylinder']
     box, prism = BOUNDED_SPECS['box with yaw'], BOUNDED_SPECS['convex prism']
@@ -634,7 +635,7 @@ def test_registry_add_modify_delete_deleteall():
 
 
 def test_registry_rejections_do_not_stop_the_array():
-    reg = om.ObstacleRegistry()
+    reg = obstacle_registry.ObstacleRegistry()
     arrow = valid_marker(Marker.ARROW)
     arrow.ns, arrow.id = 'bad', 42
     tilted = add(BOUNDED_SPECS['box with yaw'], 43, 'bad')
@@ -652,7 +653,7 @@ def test_registry_rejections_do_not_stop_the_array():
 
 
 def test_registry_refused_modify_keeps_the_old_obstacle():
-    reg = om.ObstacleRegistry()
+    reg = obstacle_registry.ObstacleRegistry()
     reg.apply(MarkerArray(markers=[add(BOUNDED_SPECS['sphere'], 0)]))
     version = reg.version
     bad = add(BOUNDED_SPECS['sphere'], 0)
@@ -663,7 +664,7 @@ def test_registry_refused_modify_keeps_the_old_obstacle():
 
 
 def test_registry_version_counts_changes_only():
-    reg = om.ObstacleRegistry()
+    reg = obstacle_registry.ObstacleRegistry()
     specs = [BOUNDED_SPECS['sphere'], BOUNDED_SPECS['non-convex prism']]
     assert reg.version == 0
     reg.apply(MarkerArray())
@@ -692,7 +693,7 @@ def test_registry_version_counts_changes_only():
 
 
 def test_registry_obstacle_set_packs_in_order():
-    reg = om.ObstacleRegistry()
+    reg = obstacle_registry.ObstacleRegistry()
     specs = [BOUNDED_SPECS['convex prism'], BOUNDED_SPECS['sphere'],
              BOUNDED_SPECS['non-convex prism'], BOUNDED_SPECS['bounded cylinder']]
     reg.apply(om.marker_array_from_specs(specs, STAMP))
@@ -824,7 +825,7 @@ def _moving_array(t_s: float, x_m: float, radius_m: float = 0.5) -> MarkerArray:
 
 
 def test_registry_estimates_velocity_from_successive_updates():
-    reg = om.ObstacleRegistry()
+    reg = obstacle_registry.ObstacleRegistry()
     assert reg.apply(_moving_array(1.0, 0.0)) == []
     assert not reg.obstacle_set().moving
     reg.apply(_moving_array(1.1, 0.08))
@@ -841,11 +842,12 @@ def test_registry_estimates_velocity_from_successive_updates():
     assert at.rows[0, geo.COL_CX] == pytest.approx(0.08 + 0.8 * 0.25)
     assert at.rows[1, geo.COL_CX] == pytest.approx(5.0)
     late = reg.obstacle_set_at(100.0)
-    assert late.rows[0, geo.COL_CX] == pytest.approx(0.08 + 0.8 * om.MAX_EXTRAPOLATION_S)
+    assert late.rows[0, geo.COL_CX] == pytest.approx(
+        0.08 + 0.8 * obstacle_registry.MAX_EXTRAPOLATION_S)
 
 
 def test_registry_resets_velocity_when_the_shape_changes():
-    reg = om.ObstacleRegistry()
+    reg = obstacle_registry.ObstacleRegistry()
     reg.apply(_moving_array(1.0, 0.0))
     reg.apply(_moving_array(1.1, 0.08))
     reg.apply(_moving_array(1.2, 0.16, radius_m=0.7))

@@ -3,6 +3,13 @@
 import numpy as np
 import pytest
 
+from apf_msgs_py.core.vehicle import (
+    IP,
+    IQ,
+    IR,
+    IVZ,
+    QuadrotorParams,
+)
 from quad_controller.core.mixer import (
     allocation_matrix,
     allocation_matrix_inverse,
@@ -12,16 +19,11 @@ from quad_controller.core.mixer import (
     wrench_to_rotor_speeds,
 )
 from quad_sim.core.dynamics import (
-    IP,
-    IQ,
-    IR,
-    IVZ,
     derivative,
     initial_state,
     rk4_steps,
     rotation_matrix,
 )
-from quad_sim.core.params import QuadrotorParams
 
 PRM = QuadrotorParams()
 VP = PRM.as_array()

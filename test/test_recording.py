@@ -42,7 +42,7 @@ from apf_msgs_py.recorder import (
     prepare_bag_path,
     type_name,
 )
-from apf_msgs_py.viz import NS_GOAL, NS_INFLUENCE, VizParams
+from apf_planner.viz import NS_GOAL, NS_INFLUENCE, VizParams
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'scripts' / 'launch.py'

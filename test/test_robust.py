@@ -8,9 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from apf_planner.core.fields import Method
-from apf_planner.core.grid import clearance_grid, fit_resolution, grid_path
-from apf_planner.core.obstacles import (
+from apf_experiments.core.runner import FlightSetup, Model, fly
+from apf_msgs_py.core.obstacles import (
     ObstacleSet,
     box,
     cylinder,
@@ -20,10 +19,12 @@ from apf_planner.core.obstacles import (
     sphere,
     with_velocity,
 )
+from apf_msgs_py.core.progress import Outcome
+from apf_msgs_py.core.vehicle import QuadrotorParams
+from apf_planner.core.fields import Method
+from apf_planner.core.grid import clearance_grid, fit_resolution, grid_path
 from apf_planner.core.params import ApfParams
 from apf_planner.core.robust import MODE_PATH, R_MODE, RobustPlanner, safety_filter
-from quad_sim.core.params import QuadrotorParams
-from quad_sim.core.runner import FlightSetup, Model, Outcome, fly
 from quad_sim.core.scenario import builtin_scenario
 
 PRM = ApfParams()
@@ -190,7 +191,7 @@ def test_filter_never_speeds_up_toward_obstacles() -> None:
         out = _filtered(p, v, obstacles)
         assert np.linalg.norm(out) <= np.linalg.norm(v) + 1e-9
         for i in range(len(obstacles)):
-            from apf_planner.core.obstacles import obstacle_distance
+            from apf_msgs_py.core.obstacles import obstacle_distance
             d, nx, ny, nz = obstacle_distance(obstacles.rows, obstacles.vertices, i, *p)
             closing = -(nx * out[0] + ny * out[1] + nz * out[2])
             assert closing <= max(_closing_limit(d - PRM.robust_safety_radius_m), 0.0) + 1e-6

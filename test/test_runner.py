@@ -1,6 +1,7 @@
-"""In-process closed loop (quad_sim.core.runner): batch = sequential, the paper's rows, outcomes.
+"""In-process closed loop (apf_experiments.core.runner): batch = sequential, the paper's rows,
+outcomes.
 
-The paper rows below pin the agreement with the paper (DESIGN.md sections 3 and 5) so that a
+The paper rows below pin the agreement with the paper (docs/design.md §4 and §6) so that a
 change to a gain, the controller or the dynamics cannot silently break it. Flights are
 deterministic (no randomness inside the loop); the only random draw, the jitter of the mixed
 batch, comes from a seeded generator.
@@ -11,20 +12,20 @@ import math
 import numpy as np
 import pytest
 
-from apf_planner.core.fields import Method
-from apf_planner.core.obstacles import ObstacleSet, box, cylinder, prism, sphere
-from apf_planner.core.params import ApfParams
-from quad_sim.core.dynamics import LANES
-from quad_sim.core.params import QuadrotorParams
-from quad_sim.core.runner import (
+from apf_experiments.core.runner import (
     FlightSetup,
-    LoopRates,
     Model,
-    Outcome,
     fly,
     fly_batch,
     fly_reference,
 )
+from apf_msgs_py.core.obstacles import ObstacleSet, box, cylinder, prism, sphere
+from apf_msgs_py.core.progress import Outcome
+from apf_msgs_py.core.rates import LoopRates
+from apf_msgs_py.core.vehicle import QuadrotorParams
+from apf_planner.core.fields import Method
+from apf_planner.core.params import ApfParams
+from quad_sim.core.dynamics import LANES
 from quad_sim.core.scenario import builtin_scenario
 
 SEED = 7
@@ -38,7 +39,7 @@ GOAL_TOLERANCE_M = 0.1
 GNRON_MIN_FINAL_DISTANCE_M = 0.1
 """A GNRON failure ends farther than the goal tolerance from the goal."""
 OVERSHOOT_CLEARANCE_M = (0.10, 0.30)
-"""DESIGN.md section 3: in Tables VII-VIII test 2 the 6-DOF vehicle passes 0.16-0.22 m from the
+"""docs/design.md §4: in Tables VII-VIII test 2 the 6-DOF vehicle passes 0.16-0.22 m from the
 obstacle point (band widened a little so that a harmless retune does not trip it)."""
 SHORT_TIME_LIMIT_S = 3.0
 """Too short to fly the demo's ~10 m (at most 2 m/s)."""
@@ -216,7 +217,7 @@ def test_table_v_virtual_force_fails_gnron():
     assert not r.reached
     assert r.outcome is Outcome.STUCK
     assert r.final_distance_m > GNRON_MIN_FINAL_DISTANCE_M
-    # DESIGN.md section 3: the (repulsive) virtual force moves the GNRON end point further
+    # docs/design.md §4: the (repulsive) virtual force moves the GNRON end point further
     # from the goal than Khatib's.
     assert r.final_distance_m > _fly_row('table_iii', 1).final_distance_m
 
@@ -238,7 +239,7 @@ def test_table_vii_new_apf_reaches_gnron_goal():
 def test_table_iv_symmetric_start_both_models_reach():
     """Row 4 starts at (-8, -8) toward (4, 4), on the line y = x about which the two obstacles
     (-0.8, 0.8) and (0.8, -0.8) are symmetric. With the virtual force at the default gains
-    (k_r 15, below the ~20 at which the gap becomes a minimum, DESIGN.md section 3) the pull of
+    (k_r 15, below the ~20 at which the gap becomes a minimum, docs/design.md §4) the pull of
     the goal beyond the gap beats the repulsion along the line: the point model, which never
     leaves the line, flies straight through the gap's midpoint, and the 6-DOF vehicle reaches
     too."""
@@ -257,8 +258,8 @@ def test_saddle_on_symmetry_line_traps_only_the_point_model(table):
     """Row 2 flies from (-8, 8) to (2, -2): the line y = -x passes through the obstacle points,
     so the scene is symmetric about the start-goal line and the repulsion ahead balances the
     pull on that line, a saddle. The point model never leaves the line and stays STUCK in front
-    of the obstacle; the 6-DOF vehicle drifts off by millimetres and escapes (DESIGN.md
-    section 3)."""
+    of the obstacle; the 6-DOF vehicle drifts off by millimetres and escapes
+    (docs/design.md §4)."""
     point = _fly_row(table, 2, Model.POINT)
     assert point.outcome is Outcome.STUCK
     assert point.final_distance_m > 1.0
@@ -268,7 +269,7 @@ def test_saddle_on_symmetry_line_traps_only_the_point_model(table):
 @pytest.mark.parametrize('table', ['table_vii', 'table_viii'])
 def test_row_2_reached_but_collided(table):
     """The APF command ignores braking: escaping the saddle the vehicle overshoots toward the
-    obstacle point, inside its own radius (DESIGN.md section 3: 0.16-0.22 m). The paper counts
+    obstacle point, inside its own radius (docs/design.md §4: 0.16-0.22 m). The paper counts
     it as reached; so does the runner, with outcome COLLIDED."""
     r = _fly_row(table, 2)
     assert r.outcome is Outcome.COLLIDED
@@ -280,7 +281,7 @@ def test_row_2_reached_but_collided(table):
 
 def test_table_ii_row_1_reaches_although_paper_says_no():
     """The paper prints "No" for (8, 8) -> (-4, 4), but the straight path stays more than r_O
-    from both obstacles, so no APF can fail there (DESIGN.md section 5): the table is
+    from both obstacles, so no APF can fail there (docs/design.md §6): the table is
     inconsistent with its own geometry, and the runner reports REACHED."""
     scenario, test, _ = _row('table_ii', 1)
     assert test.paper_reached is False

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     COL_CX,
     COL_CY,
     COL_KIND,

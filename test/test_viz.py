@@ -1,4 +1,4 @@
-"""apf_msgs_py.viz without DDS: the path buffer, the influence rings and the planner markers.
+"""apf_planner.viz without DDS: the path buffer, the influence rings and the planner markers.
 
 The rings are checked against the planner's own geometry: every ring point must lie at the
 influence radius from the obstacle's surface, as :func:`obstacle_distance` measures it.
@@ -13,9 +13,10 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker
 
 from apf_msgs_py import conversions as conv
-from apf_msgs_py import names, viz
+from apf_msgs_py import names
+from apf_msgs_py.core import obstacles as geo
+from apf_planner import viz
 from apf_planner.core import fields
-from apf_planner.core import obstacles as geo
 from apf_planner.core.params import ApfParams
 
 STAMP = conv.s_to_stamp(3.25)

@@ -6,18 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apf_planner.core.obstacles import (
-    COL_VX,
-    COL_VZ,
-    ObstacleSet,
-    box,
-    min_clearance,
-    surface_distances,
-)
-from apf_planner.core.params import ApfParams
-from quad_sim.core.params import QuadrotorParams
-from quad_sim.core.scenario import parse_scenario, scenario_to_yaml
-from quad_sim.core.worlds import (
+from apf_experiments.core.worlds import (
     CATEGORIES,
     WorldParams,
     escape_search_box,
@@ -28,6 +17,17 @@ from quad_sim.core.worlds import (
     world_problem,
     world_rng,
 )
+from apf_msgs_py.core.obstacles import (
+    COL_VX,
+    COL_VZ,
+    ObstacleSet,
+    box,
+    min_clearance,
+    surface_distances,
+)
+from apf_msgs_py.core.vehicle import QuadrotorParams
+from apf_planner.core.params import ApfParams
+from quad_sim.core.scenario import parse_scenario, scenario_to_yaml
 
 SEED = 1
 BATCH = 60

@@ -3,14 +3,12 @@
 <package format="3">
   <name>quad_sim</name>
   <version>0.1.0</version>
-  <description>6-DOF quadrotor simulator (Corke model) with scenario worlds and an in-process flight runner.</description>
+  <description>6-DOF quadrotor simulator (Corke model) and scenario worlds.</description>
   <maintainer email="maintainers@apf-quadrotor.invalid">APF quadrotor maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>apf_msgs_py</exec_depend>
-  <exec_depend>apf_planner</exec_depend>
-  <exec_depend>quad_controller</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>

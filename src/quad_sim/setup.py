@@ -21,8 +21,7 @@ setup(
     maintainer='APF quadrotor maintainers',
     maintainer_email='maintainers@apf-quadrotor.invalid',
     description=(
-        '6-DOF quadrotor simulator (Corke model) with scenario worlds '
-        'and an in-process flight runner.'
+        '6-DOF quadrotor simulator (Corke model) and scenario worlds.'
     ),
     license='Apache-2.0',
     entry_points={

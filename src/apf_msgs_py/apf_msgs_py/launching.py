@@ -22,6 +22,7 @@ import tempfile
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
 from apf_msgs_py import names
+from apf_msgs_py.core.rates import DEFAULT_RATES
 
 # How long a node gets to exit after SIGINT before it is killed, s.
 STOP_GRACE_S = 5.0
@@ -198,9 +199,8 @@ class Graph:
         if self.sim_params.get('lockstep'):
             # The controller waits at each planning instant for the planner's setpoint, so a
             # lockstep flight is the in-process runner's (see quad_controller.node).
-            from apf_planner.node import DEFAULT_PLAN_RATE_HZ
-
-            rate = float(self.planner_params.get('plan_rate_hz', DEFAULT_PLAN_RATE_HZ))
+            rate = float(self.planner_params.get('plan_rate_hz',
+                                                 DEFAULT_RATES.plan_rate_hz))
             controller['lockstep_setpoint_period_s'] = 1.0 / rate
             # Simulated time starts once every node that follows odometry listens: the
             # planner, the controller, the recorder and the launcher's (or the test's) flight

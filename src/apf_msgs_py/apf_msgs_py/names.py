@@ -4,7 +4,7 @@ Topic names are relative so that a namespace (``/uav1``) puts several vehicles s
 ``/clock`` is global by ROS convention.
 """
 
-# Topics (DESIGN.md §2).
+# Topics (docs/design.md §2).
 ODOM = 'odom'
 GOAL_POSE = 'goal_pose'
 OBSTACLES = 'obstacles'

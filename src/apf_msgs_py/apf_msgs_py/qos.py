@@ -1,4 +1,4 @@
-"""QoS profiles of the graph (DESIGN.md §2, the QoS rule).
+"""QoS profiles of the graph (docs/design.md §2, the QoS rule).
 
 DDS matches a publisher and a subscription only if the subscription asks for no more than the
 publisher offers. ``ros2 topic pub`` and RViz publish reliable + volatile, so a subscription that

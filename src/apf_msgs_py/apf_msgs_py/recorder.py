@@ -14,7 +14,7 @@ What is recorded:
 
 - the graph's topics (:data:`GRAPH_TOPICS`), subscribed from the start so nothing early is lost;
   ``obstacles`` and ``goal_pose``, which a user may publish by hand as well as latched, once per
-  durability as the planner does (DESIGN.md §2), the transient-local one getting the latched
+  durability as the planner does (docs/design.md §2), the transient-local one getting the latched
   sample; a sample that arrives through both is written once;
 - any other topic that appears on the domain (``/rosout``, another node's), found every
   ``discovery_period_s`` and subscribed with the QoS its publishers offer.
@@ -106,7 +106,7 @@ GRAPH_TOPICS = (
     GraphTopic(names.OBSTACLES, MarkerArray, qos.LATCHED, BOTH),
     GraphTopic(names.GOAL_POSE, PoseStamped, qos.LATCHED, BOTH),
 )
-"""The topics of the graph (DESIGN.md §2 and the visualisation), recorded from the start."""
+"""The topics of the graph (docs/design.md §2 and the visualisation), recorded from the start."""
 
 
 def type_name(msg_type: type) -> str:

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  Fast DDS profile for the APF quadrotor graph on one machine (DESIGN.md section 6).
+  Fast DDS profile for the APF quadrotor graph on one machine (docs/design.md §7).
   Fresh processes otherwise need about 3 s to discover each other; frequent initial
   announcements and a short lease make matching take well under a second.
   Loaded through FASTRTPS_DEFAULT_PROFILES_FILE by scripts/launch.py and the tests.

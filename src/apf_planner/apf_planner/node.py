@@ -6,7 +6,7 @@ world ``odom`` frame) and ``planner_status`` (diagnostic_msgs/DiagnosticArray: s
 goal, nearest clearance, method). For RViz (frame ``odom``, switch off with ``viz.enabled``) it
 also publishes the flown ``path`` (nav_msgs/Path) and ``planner_markers``
 (visualization_msgs/MarkerArray: goal, influence rings, the velocity terms, the state), see
-:mod:`apf_msgs_py.viz`.
+:mod:`apf_planner.viz`.
 
 Planning runs at ``plan_rate_hz`` on odometry time: each odometry message whose stamp reaches the
 next planning instant triggers one evaluation of the field, so the planner follows the simulator's
@@ -39,9 +39,11 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
-from apf_msgs_py import names, qos, serialized, viz
+from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.core.obstacles import ObstacleSet, cylinder, min_clearance
+from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
+from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
-from apf_msgs_py.obstacle_markers import ObstacleRegistry
 from apf_msgs_py.runtime import (
     FloatRange,
     dataclass_update,
@@ -49,11 +51,11 @@ from apf_msgs_py.runtime import (
     run_node,
     set_result,
 )
+from apf_planner import viz
 from apf_planner.core import fields
-from apf_planner.core.obstacles import ObstacleSet, cylinder, min_clearance
 from apf_planner.core.params import ApfParams
-from apf_planner.core.progress import FlightState, ProgressRule, ReachMonitor
 from apf_planner.core.robust import RobustPlanner, plan_escape
+from apf_planner.obstacle_registry import ObstacleRegistry
 
 APF_RANGES = {
     'attractive_gain_1_s': FloatRange(0.0, 100.0, 'k_a, attraction gain, 1/s'),
@@ -91,7 +93,6 @@ PROGRESS_RANGES = {
 APF_PREFIX = 'apf'
 PROGRESS_PREFIX = 'progress'
 DEFAULT_METHOD = 'new'
-DEFAULT_PLAN_RATE_HZ = 50.0
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
 STAMP_EPSILON_S = 1e-6
 
@@ -108,7 +109,7 @@ class ApfPlannerNode(Node):
         self._apf = declare_dataclass(self, ApfParams, APF_PREFIX, APF_RANGES)
         self._apf_array = self._apf.as_array()
         rule = declare_dataclass(self, ProgressRule, PROGRESS_PREFIX, PROGRESS_RANGES)
-        rate = float(self.declare_parameter('plan_rate_hz', DEFAULT_PLAN_RATE_HZ).value)
+        rate = float(self.declare_parameter('plan_rate_hz', DEFAULT_RATES.plan_rate_hz).value)
         if not 0.1 <= rate <= 1000.0:
             raise ValueError(f'plan_rate_hz must lie in [0.1, 1000], got {rate}')
         self._plan_period_s = 1.0 / rate
@@ -134,7 +135,7 @@ class ApfPlannerNode(Node):
         # serialized: only the messages at planning instants (1 in 5 at the defaults) are read
         # beyond their stamp (apf_msgs_py.serialized).
         self.hot_path = HotPath(self)
-        # One subscription of each durability feed one callback (DESIGN.md §2, QoS rule).
+        # One subscription of each durability feed one callback (docs/design.md §2, QoS rule).
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
             self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
             self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)

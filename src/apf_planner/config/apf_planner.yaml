@@ -1,4 +1,4 @@
-# Default parameters of the APF planner (DESIGN.md section 3: one gain set per method with which
+# Default parameters of the APF planner (docs/design.md §4: one gain set per method with which
 # the paper's qualitative claims hold on its scenes). Pass with --params-file.
 apf_planner:
   ros__parameters:

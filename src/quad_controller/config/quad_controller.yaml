@@ -1,4 +1,4 @@
-# Default parameters of the cascaded controller (DESIGN.md section 4) and its vehicle model
+# Default parameters of the cascaded controller (docs/design.md §5) and its vehicle model
 # (Corke's quadrotor, as simulated). Pass with --params-file.
 quad_controller:
   ros__parameters:

@@ -42,10 +42,7 @@ from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
-from apf_msgs_py.hot_path import HotPath, spin_hot_path
-from apf_msgs_py.obstacle_markers import marker_array_from_specs
-from apf_msgs_py.runtime import run_node
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     COL_VCOUNT,
     COL_VSTART,
     COL_VX,
@@ -54,8 +51,11 @@ from apf_planner.core.obstacles import (
     ObstacleSpec,
     min_clearance,
 )
+from apf_msgs_py.core.vehicle import QuadrotorParams
+from apf_msgs_py.hot_path import HotPath, spin_hot_path
+from apf_msgs_py.obstacle_markers import marker_array_from_specs
+from apf_msgs_py.runtime import run_node
 from quad_sim.core.dynamics import initial_state, rk4_steps
-from quad_sim.core.params import QuadrotorParams
 from quad_sim.core.scenario import (
     Scenario,
     builtin_names,

@@ -4,8 +4,8 @@ name: table_ii
 description: >-
   Khatib APF, local minimum between two obstacles (paper Table II, Fig. 14). paper_reached as
   printed; row 1 ("No" from (8, 8)) contradicts the geometry: the straight path to (-4, 4) stays
-  more than 4 m from both obstacles, and the text names the second test as the failure (DESIGN.md
-  section 5). Rows 3 and 4 repeat (-8, -8).
+  more than 4 m from both obstacles, and the text names the second test as the failure (docs/design.md
+  §6). Rows 3 and 4 repeat (-8, -8).
 altitude_m: 2.0
 method: khatib
 time_limit_s: 60

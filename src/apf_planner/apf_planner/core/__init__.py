@@ -1,4 +1,5 @@
-"""APF planner core: obstacle geometry, gains and the APF field kernels (numpy + numba, no ROS).
+"""APF planner core: gains, the APF field kernels, the robust method and its grid (numpy + numba,
+no ROS). Obstacle geometry is the contract's (:mod:`apf_msgs_py.core.obstacles`).
 
 Positions are world ENU (``odom``) metres, velocities m/s. See docs/architecture.md.
 """
@@ -15,39 +16,17 @@ from apf_planner.core.fields import (
     velocity,
     velocity_terms,
 )
-from apf_planner.core.obstacles import (
-    ObstacleSet,
-    ObstacleSpec,
-    box,
-    containing_obstacle,
-    contains,
-    cylinder,
-    min_clearance,
-    prism,
-    sphere,
-    surface_distances,
-)
 from apf_planner.core.params import ApfParams
 
 __all__ = [
     "ApfParams",
     "Method",
-    "ObstacleSet",
-    "ObstacleSpec",
-    "box",
     "command",
-    "contains",
-    "containing_obstacle",
-    "cylinder",
     "evaluate_command",
     "evaluate_potential",
     "evaluate_velocity",
     "evaluate_velocity_terms",
-    "min_clearance",
     "potential",
-    "prism",
-    "sphere",
-    "surface_distances",
     "validate_goal",
     "velocity",
     "velocity_terms",

@@ -1,4 +1,4 @@
-"""The APF methods (DESIGN.md section 3, corrected equations) as numba kernels.
+"""The APF methods (docs/design.md §3, corrected equations) as numba kernels.
 
 Notation: robot position ``p``, goal ``g`` (world ENU, m), ``rho_G = |p - g|``; for obstacle j,
 ``rho`` is the surface distance from :func:`obstacle_distance` clamped below at
@@ -41,7 +41,7 @@ import math
 import numba
 import numpy as np
 
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     COL_KIND,
     KIND_NAMES,
     ObstacleSet,

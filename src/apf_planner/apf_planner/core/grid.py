@@ -31,7 +31,7 @@ import math
 import numba
 import numpy as np
 
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     COL_CX,
     COL_CY,
     COL_CZ,

@@ -1,6 +1,6 @@
 """APF gains and limits as a frozen dataclass, packed into a float64 array for the kernels.
 
-The defaults are the gain set of DESIGN.md section 3 with which the paper's qualitative claims
+The defaults are the gain set of docs/design.md §4 with which the paper's qualitative claims
 hold on its scenes (point obstacles, influence radius 4 m).
 """
 

@@ -1,6 +1,6 @@
 """The ``robust`` method: New APF that does not get stuck and does not hit.
 
-New APF (Ge & Cui, DESIGN.md §3) keeps its property that a goal near an obstacle is the global
+New APF (Ge & Cui, docs/design.md §3) keeps its property that a goal near an obstacle is the global
 minimum, and keeps the classic failures of a gradient field: a start on a symmetry line stops on a
 saddle, a gap turns into a true minimum once the repulsion gain is high enough, a U-shaped wall
 traps outright, and the command ignores how fast the vehicle can brake. ``robust`` adds three
@@ -37,7 +37,7 @@ things on top of New APF, each deterministic (no reliance on numerical noise):
 
 Moving obstacles: rows carry each obstacle's velocity (``COL_VX..COL_VZ``); the filter uses it as
 above. The planner node estimates it from successive updates of the same marker
-(``apf_msgs_py.obstacle_markers.ObstacleRegistry``, with :func:`apf_planner.core.obstacles.
+(``apf_msgs_py.obstacle_markers.ObstacleRegistry``, with :func:`apf_msgs_py.core.obstacles.
 displacement`); the in-process runner passes the true velocity, which is what
 that estimate converges to for an obstacle at constant velocity.
 
@@ -55,9 +55,7 @@ import math
 import numba
 import numpy as np
 
-from apf_planner.core.fields import _NEW, saturate, velocity
-from apf_planner.core.grid import MAX_CELLS, _segment_clear, fit_resolution, grid_path
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     COL_KIND,
     COL_VCOUNT,
     COL_VSTART,
@@ -72,6 +70,8 @@ from apf_planner.core.obstacles import (
     min_clearance,
     obstacle_distance,
 )
+from apf_planner.core.fields import _NEW, saturate, velocity
+from apf_planner.core.grid import MAX_CELLS, _segment_clear, fit_resolution, grid_path
 from apf_planner.core.params import (
     P_BRAKE,
     P_GRID,

@@ -4,6 +4,7 @@
 '+' layout, ``controller`` the velocity -> attitude -> rotor-speed cascade.
 """
 
+from apf_msgs_py.core.vehicle import vehicle_array
 from quad_controller.core.controller import control, hold_position_setpoint, wrap_angle
 from quad_controller.core.mixer import (
     allocation_matrix,
@@ -13,7 +14,7 @@ from quad_controller.core.mixer import (
     unmix,
     wrench_to_rotor_speeds,
 )
-from quad_controller.core.params import ControllerParams, vehicle_array
+from quad_controller.core.params import ControllerParams
 
 __all__ = [
     'ControllerParams',

@@ -1,4 +1,4 @@
-"""Cascaded velocity controller for the '+' quadrotor (DESIGN.md section 4).
+"""Cascaded velocity controller for the '+' quadrotor (docs/design.md §5).
 
 From a world-frame (ENU) velocity setpoint and a yaw-rate setpoint to four rotor speeds::
 
@@ -22,7 +22,7 @@ pitch angular acceleration to ``max_angular_accel_rad_s2``, so that a step in th
 setpoint (a step in the desired tilt) does not saturate the rotors. Yaw has little authority on
 this vehicle (drag torque only); when it saturates, the mixer lets yaw give way first.
 
-Deviations from the printed paper (DESIGN.md section 3): eqs 13-14 (and 36-37) pair the x
+Deviations from the printed paper (docs/design.md §4): eqs 13-14 (and 36-37) pair the x
 acceleration with roll and the y acceleration with pitch and add a velocity error directly to a
 torque; here a velocity error sets an acceleration, the acceleration sets the attitude (x with
 pitch, y with roll, at the current yaw) and only attitude errors and body rates make torques.
@@ -30,9 +30,8 @@ Eq 16 has no gravity feed-forward; here the thrust carries ``m g`` divided by
 ``cos(phi) cos(theta)``. Eq 17 maps to squared rotor speeds (see the mixer).
 
 The controller takes two float64 arrays: its gains (``ControllerParams.as_array()``) and its
-model of the vehicle (``quad_sim.core.params.QuadrotorParams.as_array()`` layout). It also reads
-the 16-element state of ``quad_sim.core.dynamics``; the ``S_*`` indices below restate that
-layout (a test checks they agree).
+model of the vehicle (``apf_msgs_py.core.vehicle.QuadrotorParams.as_array()`` layout). It reads
+the 16-element state in the layout of :mod:`apf_msgs_py.core.vehicle` (the ``I*`` indices).
 """
 
 from __future__ import annotations
@@ -42,6 +41,25 @@ import math
 import numba
 import numpy as np
 
+from apf_msgs_py.core.vehicle import (
+    IP,
+    IPHI,
+    IPSI,
+    IQ,
+    IR,
+    ITHETA,
+    IVX,
+    IVY,
+    IVZ,
+    IX,
+    IY,
+    IZ,
+    V_GRAVITY,
+    V_JXX,
+    V_JYY,
+    V_JZZ,
+    V_MASS,
+)
 from quad_controller.core.mixer import speeds_for_wrench
 from quad_controller.core.params import (
     C_ATT_WN,
@@ -56,21 +74,7 @@ from quad_controller.core.params import (
     C_VELOCITY_GAIN,
     C_YAW_WN,
     C_YAW_ZETA,
-    P_GRAVITY,
-    P_JXX,
-    P_JYY,
-    P_JZZ,
-    P_MASS,
 )
-
-# State layout of quad_sim.core.dynamics (checked by a test).
-S_X, S_Y, S_Z = 0, 1, 2
-S_VX, S_VY, S_VZ = 3, 4, 5
-S_PHI, S_THETA, S_PSI = 6, 7, 8
-S_P, S_Q, S_R = 9, 10, 11
-S_W1 = 12
-STATE_SIZE = 16
-
 
 _TWO_PI = 2.0 * math.pi
 
@@ -162,11 +166,11 @@ def control_law(cp, vp, vx, vy, vz, phi, theta, psi, p, q, r, vx_sp, vy_sp, vz_s
     (:func:`_hypot`, :func:`atan_of_ratio`, :func:`wrap_angle`), so that a loop of it over many
     vehicles vectorises; :func:`control_into` is it for one.
     """
-    m = vp[P_MASS]
-    g = vp[P_GRAVITY]
-    Jxx = vp[P_JXX]
-    Jyy = vp[P_JYY]
-    Jzz = vp[P_JZZ]
+    m = vp[V_MASS]
+    g = vp[V_GRAVITY]
+    Jxx = vp[V_JXX]
+    Jyy = vp[V_JYY]
+    Jzz = vp[V_JZZ]
 
     # velocity loop -> desired acceleration (world ENU), saturated
     kv = cp[C_VELOCITY_GAIN]
@@ -227,13 +231,13 @@ def control_law(cp, vp, vx, vy, vz, phi, theta, psi, p, q, r, vx_sp, vy_sp, vz_s
 def control_into(cp, vp, state, vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, out):
     """Allocation-free kernel of :func:`control`: writes rotor speeds (4,) rad/s into ``out``
     and returns the new yaw reference, rad."""
-    phi = state[S_PHI]
-    theta = state[S_THETA]
-    psi = state[S_PSI]
+    phi = state[IPHI]
+    theta = state[ITHETA]
+    psi = state[IPSI]
     max_tilt = cp[C_MAX_TILT]
     w1, w2, w3, w4, new_ref = control_law(
-        cp, vp, state[S_VX], state[S_VY], state[S_VZ], phi, theta, psi, state[S_P], state[S_Q],
-        state[S_R], vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, math.sin(phi),
+        cp, vp, state[IVX], state[IVY], state[IVZ], phi, theta, psi, state[IP], state[IQ],
+        state[IR], vx_sp, vy_sp, vz_sp, yaw_rate_sp, yaw_ref, dt_s, math.sin(phi),
         math.cos(phi), math.cos(theta), math.sin(psi), math.cos(psi), math.tan(max_tilt),
         math.cos(max_tilt))
     out[0] = w1
@@ -274,9 +278,9 @@ def hold_position_setpoint(ctrl_prm: np.ndarray, state: np.ndarray,
     ``K_p (p_hold - p)``, its norm limited to ``hold_max_speed_m_s`` (direction kept). Used when
     velocity setpoints time out."""
     kp = ctrl_prm[C_POSITION_GAIN]
-    vx = kp * (hold_position[0] - state[S_X])
-    vy = kp * (hold_position[1] - state[S_Y])
-    vz = kp * (hold_position[2] - state[S_Z])
+    vx = kp * (hold_position[0] - state[IX])
+    vy = kp * (hold_position[1] - state[IY])
+    vz = kp * (hold_position[2] - state[IZ])
     n = math.sqrt(vx * vx + vy * vy + vz * vz)
     vmax = ctrl_prm[C_HOLD_MAX_SPEED]
     out = np.empty(3)
@@ -296,9 +300,9 @@ def braking_point(ctrl_prm: np.ndarray, state: np.ndarray) -> np.ndarray:
     vehicle that loses its setpoints at speed stop without overshooting and coming back.
     """
     out = np.empty(3)
-    vh = math.sqrt(state[S_VX] ** 2 + state[S_VY] ** 2)
+    vh = math.sqrt(state[IVX] ** 2 + state[IVY] ** 2)
     kh = vh / (2.0 * ctrl_prm[C_MAX_ACCEL])
-    out[0] = state[S_X] + state[S_VX] * kh
-    out[1] = state[S_Y] + state[S_VY] * kh
-    out[2] = state[S_Z] + state[S_VZ] * abs(state[S_VZ]) / (2.0 * ctrl_prm[C_MAX_VERTICAL_ACCEL])
+    out[0] = state[IX] + state[IVX] * kh
+    out[1] = state[IY] + state[IVY] * kh
+    out[2] = state[IZ] + state[IVZ] * abs(state[IVZ]) / (2.0 * ctrl_prm[C_MAX_VERTICAL_ACCEL])
     return out

@@ -11,7 +11,7 @@ counter-clockwise, so the reaction torque of 1 and 3 on the body is +z. With squ
     [tau_z]   [ k    -k     k    -k  ] [s4]
 
 Its inverse ``Gamma = A^-1`` is the paper's eq 17, which maps the wrench to the *squared* rotor
-speeds (the printed eq 17 is read as giving speeds; see DESIGN.md section 3). The square root is
+speeds (the printed eq 17 is read as giving speeds; see docs/design.md §4). The square root is
 taken after the limits are applied.
 
 Saturation (priorities, cheapest that keeps the vehicle upright): roll/pitch torque first, then
@@ -20,7 +20,7 @@ thrust, then yaw torque. If the roll/pitch-and-thrust part does not fit in
 changes); then the yaw part is scaled into the remaining headroom; finally every squared speed is
 clipped to ``[w_min^2, w_max^2]``.
 
-Kernels (``numba.njit``) take the vehicle array of ``quad_sim.core.params.QuadrotorParams``;
+Kernels (``numba.njit``) take the vehicle array of ``apf_msgs_py.core.vehicle.QuadrotorParams``;
 :func:`mix` and :func:`unmix` are validating wrappers for Python callers.
 """
 
@@ -32,12 +32,12 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
-from quad_controller.core.params import (
-    P_ARM,
-    P_DRAG_TORQUE_COEFF,
-    P_MAX_ROTOR_SPEED,
-    P_MIN_ROTOR_SPEED,
-    P_THRUST_COEFF,
+from apf_msgs_py.core.vehicle import (
+    V_ARM,
+    V_DRAG_TORQUE_COEFF,
+    V_MAX_ROTOR_SPEED,
+    V_MIN_ROTOR_SPEED,
+    V_THRUST_COEFF,
     vehicle_array,
 )
 
@@ -49,9 +49,9 @@ YAW_SIGNS = (1.0, -1.0, 1.0, -1.0)
 def allocation_matrix(vp: np.ndarray) -> np.ndarray:
     """``A`` (4, 4): squared rotor speeds [w1^2..w4^2] (rad/s)^2 -> [T N, tau_x, tau_y, tau_z N m].
     """
-    b = vp[P_THRUST_COEFF]
-    db = vp[P_ARM] * b
-    k = vp[P_DRAG_TORQUE_COEFF]
+    b = vp[V_THRUST_COEFF]
+    db = vp[V_ARM] * b
+    k = vp[V_DRAG_TORQUE_COEFF]
     A = np.zeros((4, 4))
     A[0, 0] = b
     A[0, 1] = b
@@ -71,9 +71,9 @@ def allocation_matrix(vp: np.ndarray) -> np.ndarray:
 @numba.njit(cache=True)
 def allocation_matrix_inverse(vp: np.ndarray) -> np.ndarray:
     """``Gamma = A^-1`` (4, 4), closed form: wrench -> squared rotor speeds (eq 17, corrected)."""
-    qb = 0.25 / vp[P_THRUST_COEFF]
-    hdb = 0.5 / (vp[P_ARM] * vp[P_THRUST_COEFF])
-    qk = 0.25 / vp[P_DRAG_TORQUE_COEFF]
+    qb = 0.25 / vp[V_THRUST_COEFF]
+    hdb = 0.5 / (vp[V_ARM] * vp[V_THRUST_COEFF])
+    qk = 0.25 / vp[V_DRAG_TORQUE_COEFF]
     G = np.zeros((4, 4))
     G[0, 0] = qb
     G[0, 2] = -hdb
@@ -95,11 +95,11 @@ def speeds_for_wrench(vp, thrust, tau_x, tau_y, tau_z):  # type: ignore[no-untyp
     """The rotor speeds ``(w1, w2, w3, w4)`` rad/s for the wrench, with the saturation
     priorities of the module docstring. Scalar kernel for other kernels (plain arithmetic: it
     vectorises in a loop over vehicles)."""
-    b = vp[P_THRUST_COEFF]
-    db = vp[P_ARM] * b
-    k = vp[P_DRAG_TORQUE_COEFF]
-    smin = vp[P_MIN_ROTOR_SPEED] * vp[P_MIN_ROTOR_SPEED]
-    smax = vp[P_MAX_ROTOR_SPEED] * vp[P_MAX_ROTOR_SPEED]
+    b = vp[V_THRUST_COEFF]
+    db = vp[V_ARM] * b
+    k = vp[V_DRAG_TORQUE_COEFF]
+    smin = vp[V_MIN_ROTOR_SPEED] * vp[V_MIN_ROTOR_SPEED]
+    smax = vp[V_MAX_ROTOR_SPEED] * vp[V_MAX_ROTOR_SPEED]
     t0 = 0.25 * thrust / b
     rx = 0.5 * tau_x / db
     ry = 0.5 * tau_y / db
@@ -156,9 +156,9 @@ def wrench_to_rotor_speeds(vp: np.ndarray, wrench: np.ndarray) -> np.ndarray:
 @numba.njit(cache=True)
 def rotor_speeds_to_wrench(vp: np.ndarray, rotor_speeds: np.ndarray) -> np.ndarray:
     """Wrench [T N, tau_x, tau_y, tau_z N m] (FLU) produced by rotor speeds (4,) rad/s."""
-    b = vp[P_THRUST_COEFF]
-    db = vp[P_ARM] * b
-    k = vp[P_DRAG_TORQUE_COEFF]
+    b = vp[V_THRUST_COEFF]
+    db = vp[V_ARM] * b
+    k = vp[V_DRAG_TORQUE_COEFF]
     s1 = rotor_speeds[0] * rotor_speeds[0]
     s2 = rotor_speeds[1] * rotor_speeds[1]
     s3 = rotor_speeds[2] * rotor_speeds[2]

@@ -2,13 +2,12 @@
 
 The controller also needs a model of the vehicle (mass, inertia, rotor coefficients and limits).
 It takes that as a separate float64 array in the layout of
-``quad_sim.core.params.QuadrotorParams.as_array()``, so the vehicle's numbers live in one place.
-The ``P_*`` indices below restate that layout (quad_sim depends on quad_controller for its
-in-process runner, so quad_controller must not import quad_sim); ``test_controller.py`` checks
-that the two agree.
+``apf_msgs_py.core.vehicle.QuadrotorParams.as_array()`` (the ``V_*`` indices of that module, the
+one definition of the layout). :class:`VehicleModel` is the controller's own *estimate* of the
+vehicle, which defaults to the simulated vehicle's numbers and may be set apart from them.
 
-Default gains: DESIGN.md section 4 (a working set on Corke's quadrotor: K_v = 2 1/s, acceleration
-limit 4 m/s^2, attitude natural frequency 12 rad/s with damping 0.8).
+Default gains: docs/design.md, "The vehicle" (a working set on Corke's quadrotor: K_v = 2 1/s,
+acceleration limit 4 m/s^2, attitude natural frequency 12 rad/s with damping 0.8).
 """
 
 from __future__ import annotations
@@ -17,23 +16,24 @@ from dataclasses import asdict, dataclass
 import math
 
 import numpy as np
-from numpy.typing import ArrayLike
 
-# Vehicle-model layout, identical to quad_sim.core.params (checked by a test).
-P_MASS = 0
-P_JXX = 1
-P_JYY = 2
-P_JZZ = 3
-P_ARM = 4
-P_ROTOR_RADIUS = 5
-P_THRUST_COEFF = 6
-P_DRAG_TORQUE_COEFF = 7
-P_MAX_ROTOR_SPEED = 8
-P_MIN_ROTOR_SPEED = 9
-P_MOTOR_TIME_CONSTANT = 10
-P_GRAVITY = 11
-P_LINEAR_DRAG = 12
-PARAMS_SIZE = 13
+from apf_msgs_py.core.vehicle import (
+    V_ARM,
+    V_DRAG_TORQUE_COEFF,
+    V_GRAVITY,
+    V_JXX,
+    V_JYY,
+    V_JZZ,
+    V_MASS,
+    V_MAX_ROTOR_SPEED,
+    V_MIN_ROTOR_SPEED,
+    V_THRUST_COEFF,
+    VEHICLE_SIZE,
+    QuadrotorParams,
+    vehicle_array,
+)
+
+_CORKE = QuadrotorParams()
 
 # Layout of ControllerParams.as_array().
 C_VELOCITY_GAIN = 0
@@ -53,7 +53,7 @@ CONTROLLER_SIZE = 12
 
 @dataclass(frozen=True)
 class ControllerParams:
-    """Cascade gains (DESIGN.md section 4).
+    """Cascade gains (docs/design.md, "The vehicle").
 
     Attributes:
         velocity_gain_1_s: K_v, desired acceleration per unit velocity error, 1/s.
@@ -115,42 +115,15 @@ class ControllerParams:
         return out
 
 
-def vehicle_array(vehicle: object) -> np.ndarray:
-    """The vehicle model as a kernel array: ``vehicle.as_array()`` if it has one, else the
-    array-like itself, checked for shape (PARAMS_SIZE,) and finite entries.
-
-    Raises:
-        ValueError: naming ``vehicle`` if the shape or values are wrong.
-    """
-    as_array = getattr(vehicle, 'as_array', None)
-    raw: ArrayLike = as_array() if callable(as_array) else vehicle  # type: ignore[assignment]
-    try:
-        arr = np.asarray(raw, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f'vehicle must be a QuadrotorParams or array, got {vehicle!r}') from exc
-    if arr.shape != (PARAMS_SIZE,):
-        raise ValueError(f'vehicle must have shape ({PARAMS_SIZE},), got {arr.shape}')
-    if not np.all(np.isfinite(arr)):
-        raise ValueError('vehicle must be finite')
-    for idx, name in ((P_MASS, 'mass'), (P_JXX, 'Jxx'), (P_JYY, 'Jyy'), (P_JZZ, 'Jzz'),
-                      (P_ARM, 'arm length'), (P_THRUST_COEFF, 'thrust coefficient'),
-                      (P_DRAG_TORQUE_COEFF, 'drag-torque coefficient'),
-                      (P_MAX_ROTOR_SPEED, 'max rotor speed'), (P_GRAVITY, 'gravity')):
-        if arr[idx] <= 0.0:
-            raise ValueError(f'vehicle {name} (index {idx}) must be > 0, got {arr[idx]}')
-    if not 0.0 <= arr[P_MIN_ROTOR_SPEED] < arr[P_MAX_ROTOR_SPEED]:
-        raise ValueError('vehicle min rotor speed must be in [0, max rotor speed)')
-    return arr
-
-
 @dataclass(frozen=True)
 class VehicleModel:
     """The controller's model of the vehicle (what it believes the plant is).
 
-    The defaults are Corke's quadrotor, the same numbers as ``quad_sim.core.params`` (a test
-    checks they agree); the controller node declares each as a parameter so a run can give the
-    controller a model that differs from the simulated vehicle. Fields the controller does not
-    use (rotor radius, motor lag, drag) are not part of the model and pack as 0.
+    The defaults are the simulated vehicle's numbers, read from
+    :class:`apf_msgs_py.core.vehicle.QuadrotorParams` (not restated); the controller node
+    declares each as a parameter so a run can give the controller a model that differs from the
+    simulated vehicle. Fields the controller does not use (rotor radius, motor lag, drag) are not
+    part of the model and pack as 0.
 
     Attributes:
         mass_kg: m, kg.
@@ -162,31 +135,31 @@ class VehicleModel:
         gravity_m_s2: g, m/s^2.
     """
 
-    mass_kg: float = 4.0
-    inertia_xx_kg_m2: float = 0.082
-    inertia_yy_kg_m2: float = 0.082
-    inertia_zz_kg_m2: float = 0.149
-    arm_length_m: float = 0.315
-    thrust_coeff_n_s2: float = 1.323e-5
-    drag_torque_coeff_n_m_s2: float = 1.070e-7
-    max_rotor_speed_rad_s: float = 1000.0
-    min_rotor_speed_rad_s: float = 0.0
-    gravity_m_s2: float = 9.81
+    mass_kg: float = _CORKE.mass_kg
+    inertia_xx_kg_m2: float = _CORKE.inertia_xx_kg_m2
+    inertia_yy_kg_m2: float = _CORKE.inertia_yy_kg_m2
+    inertia_zz_kg_m2: float = _CORKE.inertia_zz_kg_m2
+    arm_length_m: float = _CORKE.arm_length_m
+    thrust_coeff_n_s2: float = _CORKE.thrust_coeff_n_s2
+    drag_torque_coeff_n_m_s2: float = _CORKE.drag_torque_coeff_n_m_s2
+    max_rotor_speed_rad_s: float = _CORKE.max_rotor_speed_rad_s
+    min_rotor_speed_rad_s: float = _CORKE.min_rotor_speed_rad_s
+    gravity_m_s2: float = _CORKE.gravity_m_s2
 
     def __post_init__(self) -> None:
         vehicle_array(self)  # validates, naming the field
 
     def as_array(self) -> np.ndarray:
-        """Pack in the vehicle-array layout (``P_*``), unused entries 0."""
-        out = np.zeros(PARAMS_SIZE, dtype=np.float64)
-        out[P_MASS] = self.mass_kg
-        out[P_JXX] = self.inertia_xx_kg_m2
-        out[P_JYY] = self.inertia_yy_kg_m2
-        out[P_JZZ] = self.inertia_zz_kg_m2
-        out[P_ARM] = self.arm_length_m
-        out[P_THRUST_COEFF] = self.thrust_coeff_n_s2
-        out[P_DRAG_TORQUE_COEFF] = self.drag_torque_coeff_n_m_s2
-        out[P_MAX_ROTOR_SPEED] = self.max_rotor_speed_rad_s
-        out[P_MIN_ROTOR_SPEED] = self.min_rotor_speed_rad_s
-        out[P_GRAVITY] = self.gravity_m_s2
+        """Pack in the vehicle-array layout (``V_*``), unused entries 0."""
+        out = np.zeros(VEHICLE_SIZE, dtype=np.float64)
+        out[V_MASS] = self.mass_kg
+        out[V_JXX] = self.inertia_xx_kg_m2
+        out[V_JYY] = self.inertia_yy_kg_m2
+        out[V_JZZ] = self.inertia_zz_kg_m2
+        out[V_ARM] = self.arm_length_m
+        out[V_THRUST_COEFF] = self.thrust_coeff_n_s2
+        out[V_DRAG_TORQUE_COEFF] = self.drag_torque_coeff_n_m_s2
+        out[V_MAX_ROTOR_SPEED] = self.max_rotor_speed_rad_s
+        out[V_MIN_ROTOR_SPEED] = self.min_rotor_speed_rad_s
+        out[V_GRAVITY] = self.gravity_m_s2
         return out

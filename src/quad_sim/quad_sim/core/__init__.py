@@ -1,11 +1,10 @@
 """Numerical core of the quadrotor simulator (numpy + numba, no ROS).
 
-``params`` holds Corke's vehicle (:class:`QuadrotorParams`), ``dynamics`` the 6-DOF model, its
-16-element state layout and the RK4 integrator.
+``dynamics`` holds the 6-DOF model and the RK4 integrator, ``scenario`` the world files. The
+vehicle's parameters and the state layout are the contract's (:mod:`apf_msgs_py.core.vehicle`).
 """
 
 from quad_sim.core.dynamics import (
-    STATE_SIZE,
     body_velocity,
     derivative,
     initial_state,
@@ -14,12 +13,8 @@ from quad_sim.core.dynamics import (
     rk4_steps,
     rotation_matrix,
 )
-from quad_sim.core.params import PARAMS_SIZE, QuadrotorParams
 
 __all__ = [
-    'PARAMS_SIZE',
-    'QuadrotorParams',
-    'STATE_SIZE',
     'body_velocity',
     'derivative',
     'initial_state',

@@ -1,6 +1,7 @@
 """6-DOF quadrotor rigid-body dynamics and a fixed-step RK4 integrator.
 
-State, float64 array of shape ``(STATE_SIZE,) = (16,)``:
+State, float64 array of shape ``(STATE_SIZE,) = (16,)``, in the layout that
+:mod:`apf_msgs_py.core.vehicle` defines:
 
 ====== ================ =====================================================
 index  name             meaning
@@ -14,7 +15,7 @@ index  name             meaning
 ====== ================ =====================================================
 
 Equations (standard rigid body; the paper's eqs 1-3 and 7-9 mix Euler rates and body rates and are
-not used, see DESIGN.md section 3)::
+not used, see docs/design.md)::
 
     p_dot     = v
     m v_dot   = R(phi, theta, psi) [0, 0, T] - m g e_z - c v
@@ -47,34 +48,40 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
-from quad_sim.core.params import (
-    P_ARM,
-    P_DRAG_TORQUE_COEFF,
-    P_GRAVITY,
-    P_JXX,
-    P_JYY,
-    P_JZZ,
-    P_LINEAR_DRAG,
-    P_MASS,
-    P_MAX_ROTOR_SPEED,
-    P_MIN_ROTOR_SPEED,
-    P_MOTOR_TIME_CONSTANT,
-    P_THRUST_COEFF,
+from apf_msgs_py.core.vehicle import (
+    IP,
+    IPHI,
+    IPSI,
+    IQ,
+    IR,
+    ITHETA,
+    IVX,
+    IVY,
+    IVZ,
+    IW1,
+    IW2,
+    IW3,
+    IW4,
+    IX,
+    IY,
+    IZ,
+    POSITION,
+    ROTOR_SPEEDS,
+    STATE_SIZE,
+    V_ARM,
+    V_DRAG_TORQUE_COEFF,
+    V_GRAVITY,
+    V_JXX,
+    V_JYY,
+    V_JZZ,
+    V_LINEAR_DRAG,
+    V_MASS,
+    V_MAX_ROTOR_SPEED,
+    V_MIN_ROTOR_SPEED,
+    V_MOTOR_TIME_CONSTANT,
+    V_THRUST_COEFF,
     QuadrotorParams,
 )
-
-IX, IY, IZ = 0, 1, 2
-IVX, IVY, IVZ = 3, 4, 5
-IPHI, ITHETA, IPSI = 6, 7, 8
-IP, IQ, IR = 9, 10, 11
-IW1, IW2, IW3, IW4 = 12, 13, 14, 15
-STATE_SIZE = 16
-
-POSITION = slice(IX, IZ + 1)
-VELOCITY = slice(IVX, IVZ + 1)
-EULER = slice(IPHI, IPSI + 1)
-BODY_RATES = slice(IP, IR + 1)
-ROTOR_SPEEDS = slice(IW1, IW4 + 1)
 
 
 @numba.njit(cache=True)
@@ -85,14 +92,14 @@ def _clip(x: float, lo: float, hi: float) -> float:
 @numba.njit(cache=True)
 def _derivative_into(s, c1, c2, c3, c4, prm, out):
     """Write ds/dt into ``out`` (16,) for the clipped rotor commands c1..c4 (rad/s)."""
-    m = prm[P_MASS]
-    Jxx = prm[P_JXX]
-    Jyy = prm[P_JYY]
-    Jzz = prm[P_JZZ]
-    d = prm[P_ARM]
-    b = prm[P_THRUST_COEFF]
-    k = prm[P_DRAG_TORQUE_COEFF]
-    tau_m = prm[P_MOTOR_TIME_CONSTANT]
+    m = prm[V_MASS]
+    Jxx = prm[V_JXX]
+    Jyy = prm[V_JYY]
+    Jzz = prm[V_JZZ]
+    d = prm[V_ARM]
+    b = prm[V_THRUST_COEFF]
+    k = prm[V_DRAG_TORQUE_COEFF]
+    tau_m = prm[V_MOTOR_TIME_CONSTANT]
 
     if tau_m > 0.0:
         w1 = s[IW1]
@@ -131,7 +138,7 @@ def _derivative_into(s, c1, c2, c3, c4, prm, out):
     vx = s[IVX]
     vy = s[IVY]
     vz = s[IVZ]
-    c_lin = prm[P_LINEAR_DRAG]
+    c_lin = prm[V_LINEAR_DRAG]
     a_t = thrust / m
     out[IX] = vx
     out[IY] = vy
@@ -139,7 +146,7 @@ def _derivative_into(s, c1, c2, c3, c4, prm, out):
     # third column of R = Rz Ry Rx: the body z axis in the world
     out[IVX] = a_t * (cps * sth * cph + sps * sph) - c_lin * vx / m
     out[IVY] = a_t * (sps * sth * cph - cps * sph) - c_lin * vy / m
-    out[IVZ] = a_t * (cth * cph) - prm[P_GRAVITY] - c_lin * vz / m
+    out[IVZ] = a_t * (cth * cph) - prm[V_GRAVITY] - c_lin * vz / m
 
     p = s[IP]
     q = s[IQ]
@@ -160,8 +167,8 @@ def derivative(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray) -> np.
 
     With no motor lag the rotor-speed rows are 0 and the forces use the clipped command.
     """
-    lo = prm[P_MIN_ROTOR_SPEED]
-    hi = prm[P_MAX_ROTOR_SPEED]
+    lo = prm[V_MIN_ROTOR_SPEED]
+    hi = prm[V_MAX_ROTOR_SPEED]
     out = np.empty(STATE_SIZE)
     _derivative_into(state, _clip(rotor_cmd[0], lo, hi), _clip(rotor_cmd[1], lo, hi),
                      _clip(rotor_cmd[2], lo, hi), _clip(rotor_cmd[3], lo, hi), prm, out)
@@ -189,7 +196,7 @@ def _rk4_into(s, c1, c2, c3, c4, prm, dt, work, out):
     h6 = dt / 6.0
     for i in range(STATE_SIZE):
         out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    if prm[P_MOTOR_TIME_CONSTANT] <= 0.0:
+    if prm[V_MOTOR_TIME_CONSTANT] <= 0.0:
         out[IW1] = c1
         out[IW2] = c2
         out[IW3] = c3
@@ -204,8 +211,8 @@ def rk4_step(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray,
     ``rotor_cmd`` (4,) rad/s is held constant over the step and clipped to the rotor limits.
     Returns a new array; ``state`` is not modified.
     """
-    lo = prm[P_MIN_ROTOR_SPEED]
-    hi = prm[P_MAX_ROTOR_SPEED]
+    lo = prm[V_MIN_ROTOR_SPEED]
+    hi = prm[V_MAX_ROTOR_SPEED]
     work = np.empty((5, STATE_SIZE))
     out = np.empty(STATE_SIZE)
     _rk4_into(state, _clip(rotor_cmd[0], lo, hi), _clip(rotor_cmd[1], lo, hi),
@@ -217,8 +224,8 @@ def rk4_step(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray,
 def rk4_steps(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray, dt_s: float,
               n: int) -> np.ndarray:
     """Advance the state by ``n`` RK4 steps of ``dt_s`` with a constant rotor command (4,)."""
-    lo = prm[P_MIN_ROTOR_SPEED]
-    hi = prm[P_MAX_ROTOR_SPEED]
+    lo = prm[V_MIN_ROTOR_SPEED]
+    hi = prm[V_MAX_ROTOR_SPEED]
     c1 = _clip(rotor_cmd[0], lo, hi)
     c2 = _clip(rotor_cmd[1], lo, hi)
     c3 = _clip(rotor_cmd[2], lo, hi)
@@ -354,16 +361,16 @@ def _lane_stage(x, sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0, ps0, c1, c2, c3
 @numba.njit(cache=True, error_model='numpy')
 def _rk4_lanes_step(blk, n, prm, dt):  # type: ignore[no-untyped-def]
     """One RK4 step of every lane ``j < n`` of the block, in place (see :func:`rk4_lanes`)."""
-    m = prm[P_MASS]
-    Jxx = prm[P_JXX]
-    Jyy = prm[P_JYY]
-    Jzz = prm[P_JZZ]
-    d = prm[P_ARM]
-    b = prm[P_THRUST_COEFF]
-    k = prm[P_DRAG_TORQUE_COEFF]
-    tau_m = prm[P_MOTOR_TIME_CONSTANT]
-    g = prm[P_GRAVITY]
-    c_lin = prm[P_LINEAR_DRAG]
+    m = prm[V_MASS]
+    Jxx = prm[V_JXX]
+    Jyy = prm[V_JYY]
+    Jzz = prm[V_JZZ]
+    d = prm[V_ARM]
+    b = prm[V_THRUST_COEFF]
+    k = prm[V_DRAG_TORQUE_COEFF]
+    tau_m = prm[V_MOTOR_TIME_CONSTANT]
+    g = prm[V_GRAVITY]
+    c_lin = prm[V_LINEAR_DRAG]
     h = 0.5 * dt
     h6 = dt / 6.0
     L = LANES

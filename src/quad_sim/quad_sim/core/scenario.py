@@ -24,8 +24,9 @@ names the file, the path into the document and the reason, e.g.
 ``table_i.yaml: obstacles[1].radius: must be finite and >= 0``.
 
 ``tags`` (optional) is a flat mapping of names to strings, numbers or booleans that the planner
-ignores: the random world generator (:mod:`quad_sim.core.worlds`) records a world's seed, index,
-category, density and whether it has moving obstacles there, so results can be grouped by them.
+ignores: the random world generator (:mod:`apf_experiments.core.worlds`) records a world's seed,
+index, category, density and whether it has moving obstacles there, so results can be grouped by
+them.
 
 This module is part of the ``quad_sim`` core: it never imports rclpy.
 """
@@ -43,7 +44,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     ObstacleSet,
     ObstacleSpec,
     box,
@@ -336,7 +337,7 @@ def _parse_obstacle(chk: _Checker, entry: Any, path: str) -> Mapping[str, Any]:
 
 
 def build_obstacle(spec: Mapping[str, Any]) -> ObstacleSpec:
-    """One ``apf_planner.core.obstacles`` spec from a validated, normalised entry."""
+    """One ``apf_msgs_py.core.obstacles`` spec from a validated, normalised entry."""
     kind = spec['type']
     velocity = spec['velocity']
     if kind == 'cylinder':

@@ -42,7 +42,7 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker, MarkerArray
 
 from apf_msgs_py import names
-from apf_planner.core import obstacles as geo
+from apf_msgs_py.core import obstacles as geo
 
 # Largest angle (rad) between two points of a ring's arc: 36 points on a full circle.
 ARC_STEP_RAD = math.radians(10.0)

@@ -47,8 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from apf_planner.core.grid import MAX_CELLS, clearance_grid, fit_resolution, grid_path
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     ObstacleSet,
     ObstacleSpec,
     box,
@@ -57,6 +56,7 @@ from apf_planner.core.obstacles import (
     sphere,
     surface_distances,
 )
+from apf_planner.core.grid import MAX_CELLS, clearance_grid, fit_resolution, grid_path
 from apf_planner.core.params import ApfParams
 from apf_planner.core.robust import search_box
 from quad_sim.core.scenario import Scenario, parse_scenario
@@ -111,7 +111,7 @@ class WorldParams:
     background_density: tuple[float, float] = (0.0, 0.04)
     """Range of the target density of the background clutter of the trap categories."""
     time_limit_s: float = 60.0
-    """s: time limit of each world's test (DESIGN.md section 5)."""
+    """s: time limit of each world's test (docs/design.md §6)."""
     max_attempts: int = 60
     """Draws of a world before the generator gives up (RuntimeError)."""
 

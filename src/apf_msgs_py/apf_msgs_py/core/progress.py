@@ -1,7 +1,8 @@
-"""How a flight is going: reached, stuck or still tracking (DESIGN.md §5).
+"""How a flight is going (reached, stuck or still tracking) and how it ended.
 
 One rule serves the planner node (its status topic), the in-process runner, the batch runner and
-the launcher's summary, so "reached" means the same everywhere:
+the launcher's summary, so "reached" means the same everywhere (docs/design.md, "The
+experiments"):
 
 - REACHED: within ``goal_tolerance_m`` of the goal at under ``speed_tolerance_m_s``, held for
   ``hold_s`` without a break. The time to goal is when that hold began.
@@ -9,14 +10,24 @@ the launcher's summary, so "reached" means the same everywhere:
   ``stuck_window_s`` (a local minimum, a saddle, or a GNRON end point). A stuck flight may get
   going again (a 6-DOF vehicle drifting off a saddle), so STUCK is a state, not an end.
 
+How a flight ended (:class:`Outcome`, the ``outcome`` of every run record) follows from the
+last state and the collision verdict, by :func:`outcome_code` (one definition for the runner's
+kernels, the launcher's summary and the reports):
+
+- ``REACHED``: reached, and no collision on the way;
+- ``COLLIDED``: the vehicle came within its radius of an obstacle surface (reached or not);
+- ``STUCK``: not reached, and stuck at the end;
+- ``TIMEOUT``: not reached, still making progress at the end.
+
 The rule is a numba kernel over a small state vector so the batch runner can call it in its loop;
-:class:`ReachMonitor` wraps it for Python callers.
+:class:`ReachMonitor` wraps it for Python callers. Kernels use the named integers below
+(``TRACKING``, ``REACHED``, ... and ``OUTCOME_*``), never bare numbers.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import Enum, IntEnum
 import math
 
 import numba
@@ -30,6 +41,45 @@ class FlightState(IntEnum):
     TRACKING = 1
     REACHED = 2
     STUCK = 3
+
+
+# FlightState as numba compile-time constants.
+IDLE = int(FlightState.IDLE)
+TRACKING = int(FlightState.TRACKING)
+REACHED = int(FlightState.REACHED)
+STUCK = int(FlightState.STUCK)
+
+
+class Outcome(Enum):
+    """How a flight ended (see the module docstring); the value is the run record's string."""
+
+    REACHED = 'REACHED'
+    STUCK = 'STUCK'
+    COLLIDED = 'COLLIDED'
+    TIMEOUT = 'TIMEOUT'
+
+
+# Outcome codes of the kernels' result vectors: OUTCOMES[code] is the Outcome.
+OUTCOME_REACHED = 0
+OUTCOME_STUCK = 1
+OUTCOME_COLLIDED = 2
+OUTCOME_TIMEOUT = 3
+OUTCOMES = (Outcome.REACHED, Outcome.STUCK, Outcome.COLLIDED, Outcome.TIMEOUT)
+
+
+@numba.njit(cache=True)
+def outcome_code(state: int, collided: bool) -> int:
+    """The ``OUTCOME_*`` code of a flight that ended in FlightState ``state``."""
+    if collided:
+        return OUTCOME_COLLIDED
+    if state == REACHED:
+        return OUTCOME_REACHED
+    return OUTCOME_STUCK if state == STUCK else OUTCOME_TIMEOUT
+
+
+def classify_outcome(state: FlightState, collided: bool) -> Outcome:
+    """How a flight ended, from its last :class:`FlightState` and the collision verdict."""
+    return OUTCOMES[outcome_code(int(state), bool(collided))]
 
 
 @dataclass(frozen=True)
@@ -57,10 +107,23 @@ class ProgressRule:
             raise ValueError(f'ProgressRule hold_s must be finite and >= 0, got {self.hold_s!r}')
 
     def as_array(self) -> np.ndarray:
-        """Packed for :func:`progress_update`."""
-        return np.array([self.goal_tolerance_m, self.speed_tolerance_m_s, self.hold_s,
-                         self.stuck_window_s, self.stuck_progress_m])
+        """Packed for :func:`progress_update` (float64, indexed by the ``PR_*`` constants)."""
+        out = np.empty(PR_SIZE, dtype=np.float64)
+        out[PR_GOAL_TOL] = self.goal_tolerance_m
+        out[PR_SPEED_TOL] = self.speed_tolerance_m_s
+        out[PR_HOLD] = self.hold_s
+        out[PR_STUCK_WINDOW] = self.stuck_window_s
+        out[PR_STUCK_PROGRESS] = self.stuck_progress_m
+        return out
 
+
+# Layout of ProgressRule.as_array().
+PR_GOAL_TOL = 0
+PR_SPEED_TOL = 1
+PR_HOLD = 2
+PR_STUCK_WINDOW = 3
+PR_STUCK_PROGRESS = 4
+PR_SIZE = 5
 
 # Layout of the monitor state vector.
 M_BEST = 0       # best distance to the goal so far, m
@@ -87,21 +150,21 @@ def progress_update(mstate: np.ndarray, rule: np.ndarray, t_s: float, distance_m
     Once reached, a flight stays reached (the time to goal is kept).
     """
     if not np.isnan(mstate[M_REACHED]):
-        return 2
-    if distance_m < mstate[M_BEST] - rule[4]:
+        return REACHED
+    if distance_m < mstate[M_BEST] - rule[PR_STUCK_PROGRESS]:
         mstate[M_BEST] = distance_m
         mstate[M_T_BEST] = t_s
-    if distance_m < rule[0] and speed_m_s < rule[1]:
+    if distance_m < rule[PR_GOAL_TOL] and speed_m_s < rule[PR_SPEED_TOL]:
         if np.isnan(mstate[M_HOLD]):
             mstate[M_HOLD] = t_s
-        if t_s - mstate[M_HOLD] >= rule[2]:
+        if t_s - mstate[M_HOLD] >= rule[PR_HOLD]:
             mstate[M_REACHED] = mstate[M_HOLD]
-            return 2
+            return REACHED
     else:
         mstate[M_HOLD] = np.nan
-    if t_s - mstate[M_T_BEST] > rule[3]:
-        return 3
-    return 1
+    if t_s - mstate[M_T_BEST] > rule[PR_STUCK_WINDOW]:
+        return STUCK
+    return TRACKING
 
 
 class ReachMonitor:

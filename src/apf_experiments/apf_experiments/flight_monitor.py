@@ -2,7 +2,7 @@
 
 Used by ``scripts/launch.py`` (progress line and summary) and by the topic-level tests. It counts
 success with the same rule as the planner and the in-process runner
-(:mod:`apf_planner.core.progress`) and measures clearance with the same geometry, so a flight
+(:mod:`apf_msgs_py.core.progress`) and measures clearance with the same geometry, so a flight
 over DDS and a flight in process are judged alike.
 """
 
@@ -22,10 +22,10 @@ from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.core.obstacles import min_clearance
+from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
 from apf_msgs_py.hot_path import HotPath
-from apf_msgs_py.obstacle_markers import ObstacleRegistry
-from apf_planner.core.obstacles import min_clearance
-from apf_planner.core.progress import FlightState, ProgressRule, ReachMonitor
+from apf_planner.obstacle_registry import ObstacleRegistry
 
 # How often spin_once also serves the node's parameter services, wall s.
 SERVICE_PERIOD_S = 0.1

@@ -8,7 +8,7 @@ comparison.
 
 How a flight ends (:class:`Outcome`):
 
-- ``REACHED``: the success rule of :mod:`apf_planner.core.progress` (0.1 m, 0.1 m/s, held 1 s)
+- ``REACHED``: the success rule of :mod:`apf_msgs_py.core.progress` (0.1 m, 0.1 m/s, held 1 s)
   within the time limit, and no collision on the way.
 - ``COLLIDED``: the vehicle's centre came closer to an obstacle surface than the vehicle radius
   (0.48 m for Corke's quadrotor). The flight is not stopped there: the paper's obstacles are
@@ -42,8 +42,7 @@ import math
 import numba
 import numpy as np
 
-from apf_planner.core.fields import Method, command
-from apf_planner.core.obstacles import (
+from apf_msgs_py.core.obstacles import (
     COL_CX,
     COL_CY,
     COL_CZ,
@@ -65,21 +64,20 @@ from apf_planner.core.obstacles import (
     obstacle_distance,
     solid_distance,
 )
-from apf_planner.core.params import ApfParams
-from apf_planner.core.progress import (
+from apf_msgs_py.core.progress import (
     M_REACHED,
     M_SIZE,
+    OUTCOMES,
+    REACHED,
+    TRACKING,
+    Outcome,
     ProgressRule,
+    outcome_code,
     progress_reset,
     progress_update,
 )
-from apf_planner.core.robust import MAX_PATH, R_PLANS, R_SIZE, robust_command, robust_reset
-from quad_controller.core.controller import control, control_law
-from quad_controller.core.params import C_MAX_TILT, ControllerParams
-from quad_sim.core.dynamics import (
-    BK_CMD,
-    BK_ROWS,
-    BK_TRIG,
+from apf_msgs_py.core.rates import LoopRates
+from apf_msgs_py.core.vehicle import (
     IP,
     IPHI,
     IPSI,
@@ -92,13 +90,25 @@ from quad_sim.core.dynamics import (
     IX,
     IY,
     IZ,
-    LANES,
     STATE_SIZE,
+    V_MAX_ROTOR_SPEED,
+    V_MIN_ROTOR_SPEED,
+    QuadrotorParams,
+)
+from apf_planner.core.fields import Method, command
+from apf_planner.core.params import ApfParams
+from apf_planner.core.robust import MAX_PATH, R_PLANS, R_SIZE, robust_command, robust_reset
+from quad_controller.core.controller import control, control_law
+from quad_controller.core.params import C_MAX_TILT, ControllerParams
+from quad_sim.core.dynamics import (
+    BK_CMD,
+    BK_ROWS,
+    BK_TRIG,
+    LANES,
     initial_state,
     rk4_lanes,
     rk4_steps,
 )
-from quad_sim.core.params import P_MAX_ROTOR_SPEED, P_MIN_ROTOR_SPEED, QuadrotorParams
 
 
 class Model(Enum):
@@ -106,49 +116,6 @@ class Model(Enum):
 
     SIX_DOF = '6dof'
     POINT = 'point'
-
-
-class Outcome(Enum):
-    """How a flight ended (see the module docstring)."""
-
-    REACHED = 'REACHED'
-    STUCK = 'STUCK'
-    COLLIDED = 'COLLIDED'
-    TIMEOUT = 'TIMEOUT'
-
-
-@dataclass(frozen=True)
-class LoopRates:
-    """Rates of the closed loop."""
-
-    physics_dt_s: float = 0.001
-    """Physics (RK4) step, s."""
-    control_rate_hz: float = 250.0
-    """Controller rate = odometry rate, Hz; must divide the physics rate."""
-    plan_rate_hz: float = 50.0
-    """Planner rate, Hz; must divide the control rate."""
-
-    def __post_init__(self) -> None:
-        for name in ('physics_dt_s', 'control_rate_hz', 'plan_rate_hz'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'LoopRates {name} must be finite and > 0, got {value!r}')
-        if abs(self.physics_per_control * self.physics_dt_s * self.control_rate_hz - 1.0) > 1e-9:
-            raise ValueError(f'LoopRates: control_rate_hz {self.control_rate_hz} must divide the '
-                             f'physics rate {1.0 / self.physics_dt_s}')
-        if abs(self.control_per_plan * self.plan_rate_hz / self.control_rate_hz - 1.0) > 1e-9:
-            raise ValueError(f'LoopRates: plan_rate_hz {self.plan_rate_hz} must divide '
-                             f'control_rate_hz {self.control_rate_hz}')
-
-    @property
-    def physics_per_control(self) -> int:
-        """Physics steps per controller tick."""
-        return max(1, round(1.0 / (self.physics_dt_s * self.control_rate_hz)))
-
-    @property
-    def control_per_plan(self) -> int:
-        """Controller ticks per planner tick."""
-        return max(1, round(self.control_rate_hz / self.plan_rate_hz))
 
 
 @dataclass(frozen=True)
@@ -187,19 +154,26 @@ class FlightResult:
     """Escape paths the robust method planned (0 for the other methods)."""
 
 
-# Layout of the kernel's result vector.
-R_OUTCOME, R_TIME_TO_GOAL, R_FINAL_DIST, R_PATH, R_MIN_CLEAR, R_COLLIDED, R_RECORDS, R_T_END, \
-    R_X, R_Y, R_Z, R_ESCAPES = range(12)
-RESULT_SIZE = 12
+# Layout of the kernels' result vector (one prefix, RES_; the robust method's state is R_).
+RES_OUTCOME = 0       # OUTCOME_* code of apf_msgs_py.core.progress
+RES_TIME_TO_GOAL = 1  # s (NaN: not reached)
+RES_FINAL_DIST = 2    # m
+RES_PATH = 3          # path length, m
+RES_MIN_CLEAR = 4     # m
+RES_COLLIDED = 5      # 1.0 or 0.0
+RES_RECORDS = 6       # trajectory samples written
+RES_T_END = 7         # simulated time at the end, s
+RES_X, RES_Y, RES_Z = 8, 9, 10  # final position, m
+RES_ESCAPES = 11      # escape plans of the robust method
+RES_SIZE = 12
 _ROBUST = int(Method.ROBUST)
-_OUTCOME_CODES = (Outcome.REACHED, Outcome.STUCK, Outcome.COLLIDED, Outcome.TIMEOUT)
 
 
 @numba.njit(cache=True)
 def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, rows, vertices,
                rule, dt_s, physics_per_control, control_per_plan, time_limit_s, radius_m,
                record_every, traj):  # type: ignore[no-untyped-def]
-    """One closed-loop flight; returns the result vector (RESULT_SIZE,), fills ``traj``.
+    """One closed-loop flight; returns the result vector (RES_SIZE,), fills ``traj``.
 
     ``record_every`` is in controller ticks (0: no recording); ``traj`` has shape (K, 7) and
     receives at most K samples. The reference loop (:func:`fly_reference`); :func:`fly_block`
@@ -227,7 +201,7 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     path = 0.0
     min_clear = np.inf
     collided = False
-    flight = 1
+    flight = TRACKING
     records = 0
     t = 0.0
     prev = state[0:3].copy()
@@ -251,7 +225,7 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
                              + (p[2] - goal[2]) ** 2)
             speed = math.sqrt(state[3] ** 2 + state[4] ** 2 + state[5] ** 2)
             flight = progress_update(mstate, rule, t, dist, speed)
-            if flight == 2 or tick == n_ticks:
+            if flight == REACHED or tick == n_ticks:
                 break
             if robust:
                 v_sp = robust_command(apf_prm, rstate, rpath, t, p, goal, rows_t, vertices_t)
@@ -268,7 +242,7 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
         path += math.sqrt((cur[0] - prev[0]) ** 2 + (cur[1] - prev[1]) ** 2
                           + (cur[2] - prev[2]) ** 2)
         prev[:] = cur
-    out = np.empty(RESULT_SIZE)
+    out = np.empty(RES_SIZE)
     _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t,
                   rstate, robust)
     return out
@@ -295,8 +269,8 @@ def _control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt, cos_tilt):  # type
     the rotor limits as ``rk4_steps`` clips them, into rows ``BK_CMD``; new yaw references.
     Vectorised over the lanes (``control_law`` is plain arithmetic)."""
     L = LANES
-    lo = veh_prm[P_MIN_ROTOR_SPEED]
-    hi = veh_prm[P_MAX_ROTOR_SPEED]
+    lo = veh_prm[V_MIN_ROTOR_SPEED]
+    hi = veh_prm[V_MAX_ROTOR_SPEED]
     for j in range(n):
         w1, w2, w3, w4, ref = control_law(
             ctrl_prm, veh_prm, blk[IVX * L + j], blk[IVY * L + j], blk[IVZ * L + j],
@@ -318,7 +292,7 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
               control_per_plan, time_limits, radius_m, record_every, traj,
               out):  # type: ignore[no-untyped-def]
     """Flights ``0 .. B-1`` (``B <= LANES``) flown together in lockstep; writes their result
-    vectors into ``out`` (B, RESULT_SIZE) and the trajectory of flight 0 into ``traj``.
+    vectors into ``out`` (B, RES_SIZE) and the trajectory of flight 0 into ``traj``.
 
     The same closed loop as :func:`fly_kernel`, tick for tick, with the vehicles in one block
     of lanes (structure of arrays, :mod:`quad_sim.core.dynamics`) so that the controller and the
@@ -389,7 +363,7 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     prev = states0[:, 0:3].copy()
     min_clear = np.full(nb, np.inf)
     collided = np.zeros(nb, dtype=np.bool_)
-    flight = np.ones(nb, dtype=np.int64)
+    flight = np.full(nb, TRACKING, dtype=np.int64)
     clear_then = np.full(nb, -np.inf)  # clearance last computed, and the path and time then
     path_then = np.zeros(nb)
     t_then = np.zeros(nb)
@@ -460,7 +434,7 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                                      + (p[2] - goals[b, 2]) ** 2)
                     speed = math.sqrt(vx ** 2 + vy ** 2 + vz ** 2)
                     flight[b] = progress_update(mstate[b], rule, t, dist, speed)
-                    if flight[b] == 2 or tick == n_ticks[b]:
+                    if flight[b] == REACHED or tick == n_ticks[b]:
                         done = True
                         t_end = t
             if done:
@@ -570,42 +544,37 @@ def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, go
 @numba.njit(cache=True)
 def _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t_end,
                   rstate, robust):  # type: ignore[no-untyped-def]
-    """Fill ``out`` (RESULT_SIZE,) with the result vector of a finished flight (both
+    """Fill ``out`` (RES_SIZE,) with the result vector of a finished flight (both
     :func:`fly_kernel` and :func:`fly_block` end with it)."""
-    if flight == 2:
-        out[R_OUTCOME] = 2.0 if collided else 0.0
-    elif collided:
-        out[R_OUTCOME] = 2.0
-    else:
-        out[R_OUTCOME] = 1.0 if flight == 3 else 3.0
-    out[R_TIME_TO_GOAL] = mstate[M_REACHED]
-    out[R_FINAL_DIST] = math.sqrt((state[0] - goal[0]) ** 2 + (state[1] - goal[1]) ** 2
+    out[RES_OUTCOME] = outcome_code(flight, collided)
+    out[RES_TIME_TO_GOAL] = mstate[M_REACHED]
+    out[RES_FINAL_DIST] = math.sqrt((state[0] - goal[0]) ** 2 + (state[1] - goal[1]) ** 2
                                   + (state[2] - goal[2]) ** 2)
-    out[R_PATH] = path
-    out[R_MIN_CLEAR] = min_clear
-    out[R_COLLIDED] = 1.0 if collided else 0.0
-    out[R_RECORDS] = records
-    out[R_T_END] = t_end
-    out[R_X] = state[0]
-    out[R_Y] = state[1]
-    out[R_Z] = state[2]
-    out[R_ESCAPES] = rstate[R_PLANS] if robust else 0.0
+    out[RES_PATH] = path
+    out[RES_MIN_CLEAR] = min_clear
+    out[RES_COLLIDED] = 1.0 if collided else 0.0
+    out[RES_RECORDS] = records
+    out[RES_T_END] = t_end
+    out[RES_X] = state[0]
+    out[RES_Y] = state[1]
+    out[RES_Z] = state[2]
+    out[RES_ESCAPES] = rstate[R_PLANS] if robust else 0.0
 
 
 def _result(vec: np.ndarray, traj: np.ndarray) -> FlightResult:
-    t_goal = float(vec[R_TIME_TO_GOAL])
+    t_goal = float(vec[RES_TIME_TO_GOAL])
     return FlightResult(
-        outcome=_OUTCOME_CODES[int(vec[R_OUTCOME])],
+        outcome=OUTCOMES[int(vec[RES_OUTCOME])],
         reached=not math.isnan(t_goal),
-        collided=bool(vec[R_COLLIDED]),
+        collided=bool(vec[RES_COLLIDED]),
         time_to_goal_s=None if math.isnan(t_goal) else t_goal,
-        final_distance_m=float(vec[R_FINAL_DIST]),
-        path_length_m=float(vec[R_PATH]),
-        min_clearance_m=float(vec[R_MIN_CLEAR]),
-        final_position=vec[R_X:R_Z + 1].copy(),
-        trajectory=traj[:int(vec[R_RECORDS])].copy(),
-        sim_time_s=float(vec[R_T_END]),
-        escape_plans=int(vec[R_ESCAPES]),
+        final_distance_m=float(vec[RES_FINAL_DIST]),
+        path_length_m=float(vec[RES_PATH]),
+        min_clearance_m=float(vec[RES_MIN_CLEAR]),
+        final_position=vec[RES_X:RES_Z + 1].copy(),
+        trajectory=traj[:int(vec[RES_RECORDS])].copy(),
+        sim_time_s=float(vec[RES_T_END]),
+        escape_plans=int(vec[RES_ESCAPES]),
     )
 
 
@@ -638,7 +607,7 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
     every = _record_every(setup)
     n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
     traj = np.zeros((n, 7))
-    out = np.empty((1, RESULT_SIZE))
+    out = np.empty((1, RES_SIZE))
     fly_block(state0[None, :], goal3[None, :], np.array([method]), point, apf, ctrl, veh,
               np.ascontiguousarray(obstacles.rows), np.array([0, len(obstacles)]),
               np.ascontiguousarray(obstacles.vertices),
@@ -675,7 +644,7 @@ def _fly_many(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
               control_per_plan, time_limits, radius_m):  # type: ignore[no-untyped-def]
     """:func:`fly_block` over blocks of ``LANES`` flights, the blocks spread over the cores."""
     n = states0.shape[0]
-    out = np.empty((n, RESULT_SIZE))
+    out = np.empty((n, RES_SIZE))
     traj = np.empty((0, 7))
     for k in numba.prange((n + LANES - 1) // LANES):
         lo = k * LANES

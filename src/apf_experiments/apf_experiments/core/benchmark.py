@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 SUCCESS = 'REACHED'
-"""The outcome of a successful flight (``quad_sim.core.runner.Outcome.REACHED``)."""
+"""The outcome of a successful flight (``apf_experiments.core.runner.Outcome.REACHED``)."""
 
 FAILURE_KINDS: tuple[str, ...] = ('collision', 'stopped short of the goal', 'saddle',
                                   'local minimum', 'timeout')

@@ -1,0 +1,182 @@
+"""The layers run one way: every import under ``src/`` and ``scripts/`` points down.
+
+From the floor up (docs/architecture.md):
+
+0. ``apf_msgs_py.core``: shared geometry, the vehicle and state layouts, the progress rule, the
+   loop rates (numpy + numba). Imports nothing of the project but itself.
+1. ``apf_msgs_py``: the interface contract (names, QoS, frames, conversions, node plumbing).
+   Imports only itself.
+2. ``apf_planner``, ``quad_controller``, ``quad_sim``: the algorithms and their thin nodes. Each
+   imports the contract and itself, never one of the other two. Their ``core`` subpackages import
+   only ``apf_msgs_py.core`` and their own core.
+3. ``apf_experiments``: what composes them (in-process loop, random worlds, reports, the
+   launcher's flight monitor). Its ``core`` imports only cores.
+4. ``scripts/``: programs over all of the above.
+
+Every import counts, function-local ones included. ``core`` modules also import no ROS at all.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Iterable, Iterator
+import os
+from pathlib import Path
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PROJECT = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim', 'apf_experiments')
+ALGORITHMS = ('apf_planner', 'quad_controller', 'quad_sim')
+ROS_ROOTS = frozenset({'rclpy', 'rcl_interfaces', 'rosidl_runtime_py', 'builtin_interfaces',
+                       'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs',
+                       'visualization_msgs', 'diagnostic_msgs', 'rosgraph_msgs'})
+
+
+def imports_of(source: str) -> Iterator[str]:
+    """Every absolute module an import statement in ``source`` names (at any depth)."""
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield alias.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                raise ValueError(f'relative import of {node.module!r}: write it absolute')
+            if node.module:
+                yield node.module
+                # 'from pkg import module' names the module too.
+                for alias in node.names:
+                    yield f'{node.module}.{alias.name}'
+
+
+def _is_under(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + '.')
+
+
+def allowed(importer: str, imported: str) -> bool:
+    """Whether module ``importer`` may import ``imported`` (dotted names; ``importer`` is
+    ``scripts.NAME`` for a script)."""
+    if imported.split('.')[0] not in PROJECT:
+        return not (_is_core(importer) and imported.split('.')[0] in ROS_ROOTS)
+    if importer.startswith('scripts.'):
+        return True
+    top = importer.split('.')[0]
+    if top == 'apf_experiments':
+        return not _is_core(importer) or _is_core(imported)
+    if top == 'apf_msgs_py':
+        if _is_under(importer, 'apf_msgs_py.core'):
+            return _is_under(imported, 'apf_msgs_py.core')
+        return _is_under(imported, 'apf_msgs_py')
+    if top in ALGORITHMS:
+        if _is_core(importer):
+            return _is_under(imported, 'apf_msgs_py.core') or _is_under(imported, f'{top}.core')
+        return _is_under(imported, 'apf_msgs_py') or _is_under(imported, top)
+    raise AssertionError(f'module {importer} is in no layer')
+
+
+def _is_core(module: str) -> bool:
+    parts = module.split('.')
+    return len(parts) >= 2 and parts[0] in PROJECT and parts[1] == 'core'
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT)
+    if rel.parts[0] == 'scripts':
+        return 'scripts.' + path.stem
+    # src/<package>/<package>/... -> <package>....
+    parts = list(rel.parts[2:])
+    parts[-1] = parts[-1][:-3]
+    if parts[-1] == '__init__':
+        parts.pop()
+    return '.'.join(parts)
+
+
+def project_sources() -> list[Path]:
+    files = sorted((ROOT / 'src').glob('*/*/**/*.py')) + sorted((ROOT / 'scripts').glob('*.py'))
+    return [f for f in files if 'setup.py' != f.name and f.parent.name != 'test']
+
+
+def violations(files: Iterable[Path]) -> list[str]:
+    found = []
+    for path in files:
+        importer = module_name(path)
+        for imported in imports_of(path.read_text()):
+            if not allowed(importer, imported):
+                found.append(f'{path.relative_to(ROOT)}: {importer} imports {imported}')
+    return sorted(set(found))
+
+
+def test_every_import_points_down() -> None:
+    files = project_sources()
+    assert len(files) > 40  # the walk found the tree
+    assert violations(files) == []
+
+
+@pytest.mark.parametrize(('importer', 'imported'), [
+    ('apf_msgs_py.core.obstacles', 'apf_msgs_py.conversions'),   # floor -> contract
+    ('apf_msgs_py.conversions', 'apf_planner.core.fields'),     # contract -> planner
+    ('apf_planner.node', 'quad_controller.core.params'),        # planner -> controller
+    ('quad_sim.node', 'apf_planner.core.grid'),                 # simulator -> planner
+    ('quad_sim.core.dynamics', 'quad_controller.core.mixer'),   # sideways, in the cores
+    ('quad_controller.core.controller', 'apf_msgs_py.conversions'),  # core -> node layer
+    ('apf_planner.core.fields', 'apf_experiments.core.runner'),  # up to the top
+    ('apf_msgs_py.launching', 'apf_planner.node'),              # the old cycle
+    ('apf_experiments.core.runner', 'apf_planner.node'),        # top core -> a node
+    ('quad_sim.core.scenario', 'rclpy'),                        # a core importing ROS
+    ('apf_planner.core.robust', 'visualization_msgs.msg'),
+])
+def test_the_checker_refuses_an_upward_or_sideways_edge(importer: str, imported: str) -> None:
+    assert not allowed(importer, imported)
+
+
+@pytest.mark.parametrize(('importer', 'imported'), [
+    ('apf_planner.core.fields', 'apf_msgs_py.core.obstacles'),
+    ('apf_planner.node', 'apf_msgs_py.hot_path'),
+    ('quad_sim.node', 'quad_sim.core.dynamics'),
+    ('apf_experiments.core.runner', 'quad_controller.core.controller'),
+    ('apf_experiments.flight_monitor', 'apf_planner.obstacle_registry'),
+    ('scripts.launch', 'quad_sim.node'),
+    ('apf_msgs_py.core.progress', 'numba'),
+])
+def test_the_checker_accepts_a_downward_edge(importer: str, imported: str) -> None:
+    assert allowed(importer, imported)
+
+
+def test_imports_of_sees_function_local_imports() -> None:
+    source = 'def f():\n    from apf_planner.core import fields\n    import quad_sim.node\n'
+    assert set(imports_of(source)) >= {'apf_planner.core', 'apf_planner.core.fields',
+                                       'quad_sim.node'}
+
+
+def _declared_dependencies(package: str) -> set[str]:
+    root = ET.parse(ROOT / 'src' / package / 'package.xml').getroot()
+    return {e.text or '' for e in root if e.tag.endswith('depend')} & set(PROJECT)
+
+
+@pytest.mark.parametrize('package', PROJECT)
+def test_package_xml_declares_the_project_packages_it_imports(package: str) -> None:
+    used = set()
+    for path in (ROOT / 'src' / package / package).glob('**/*.py'):
+        used |= {m.split('.')[0] for m in imports_of(path.read_text())} & set(PROJECT)
+    used.discard(package)
+    assert used == _declared_dependencies(package)
+
+
+def test_importing_every_core_loads_no_ros() -> None:
+    # The static check above sees each import; this one sees what importing really loads.
+    cores = sorted(module_name(f) for f in project_sources() if _is_core(module_name(f)))
+    assert len(cores) >= 15
+    code = ('import importlib, sys\n'
+            f'for name in {cores!r}:\n'
+            '    importlib.import_module(name)\n'
+            "ros = ('rclpy', 'rcl', 'rosidl')\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ros)\n"
+            'assert not bad, bad\n')
+    paths = os.pathsep.join(str(ROOT / 'src' / p) for p in PROJECT)
+    env = dict(os.environ, PYTHONPATH=paths)
+    result = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True,
+                            text=True, timeout=300, check=False)
+    assert result.returncode == 0, result.stderr
