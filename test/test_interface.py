@@ -20,6 +20,7 @@ from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos
 from apf_msgs_py import obstacle_markers as om
 from apf_msgs_py.core import obstacles as geo
+from apf_msgs_py.core import vehicle
 from apf_msgs_py.launching import param_arg, ros_environment
 from apf_msgs_py.runtime import dataclass_update
 from apf_planner import obstacle_registry
@@ -46,7 +47,7 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 
 
 def random_state(rng: np.random.Generator) -> np.ndarray:
-    state = np.zeros(conv.STATE_SIZE)
+    state = np.zeros(vehicle.STATE_SIZE)
     state[0:3] = rng.uniform(-POSITION_RANGE_M, POSITION_RANGE_M, 3)
     state[3:6] = rng.uniform(-SPEED_RANGE_M_S, SPEED_RANGE_M_S, 3)
     state[6:8] = rng.uniform(-TILT_LIMIT_RAD, TILT_LIMIT_RAD, 2)
@@ -57,7 +58,7 @@ def random_state(rng: np.random.Generator) -> np.ndarray:
 
 
 def hover_odometry() -> Odometry:
-    state = np.zeros(conv.STATE_SIZE)
+    state = np.zeros(vehicle.STATE_SIZE)
     state[2] = FLIGHT_ALTITUDE_M
     return conv.odometry_from_state(state, STAMP)
 
@@ -79,7 +80,7 @@ def test_odometry_round_trip_random_states():
         assert msg.child_frame_id == names.BODY_FRAME == 'base_link'
         assert conv.stamp_to_s(msg.header.stamp) == conv.stamp_to_s(STAMP)
         back = conv.state_from_odometry(msg)
-        assert back.shape == (conv.STATE_SIZE,)
+        assert back.shape == (vehicle.STATE_SIZE,)
         np.testing.assert_allclose(back[0:6], state[0:6], atol=ROUND_TRIP_TOL)
         np.testing.assert_allclose(back[6:8], state[6:8], atol=ROUND_TRIP_TOL)
         assert abs(wrap_angle(back[8] - state[8])) < ROUND_TRIP_TOL
@@ -90,7 +91,7 @@ def test_odometry_round_trip_random_states():
 def test_odometry_twist_is_in_body_frame():
     yaw = np.deg2rad(30.0)
     speed = 2.0
-    state = np.zeros(conv.STATE_SIZE)
+    state = np.zeros(vehicle.STATE_SIZE)
     state[3] = speed  # moving east (ENU x)
     state[8] = yaw
     lin = conv.odometry_from_state(state, STAMP).twist.twist.linear
@@ -113,7 +114,7 @@ def test_odometry_twist_matches_rotation_transpose():
 
 def test_odometry_fills_a_given_message():
     msg = Odometry()
-    out = conv.odometry_from_state(np.zeros(conv.STATE_SIZE), STAMP, msg)
+    out = conv.odometry_from_state(np.zeros(vehicle.STATE_SIZE), STAMP, msg)
     assert out is msg
 
 

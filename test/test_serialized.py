@@ -18,6 +18,7 @@ from sensor_msgs.msg import JointState
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names
 from apf_msgs_py import serialized as ser
+from apf_msgs_py.core import vehicle
 
 SEED = 20261214
 N_RANDOM = 100
@@ -26,7 +27,7 @@ STAMP_MAX_NS = 10**13
 
 
 def random_state(rng: np.random.Generator) -> np.ndarray:
-    state = np.zeros(conv.STATE_SIZE)
+    state = np.zeros(vehicle.STATE_SIZE)
     state[0:3] = rng.uniform(-50.0, 50.0, 3)
     state[3:6] = rng.uniform(-5.0, 5.0, 3)
     state[6:8] = rng.uniform(-TILT_LIMIT_RAD, TILT_LIMIT_RAD, 2)
@@ -128,7 +129,7 @@ def test_read_odometry_refuses_what_the_conversion_refuses(edit, reason):
 
 @pytest.mark.parametrize('cut', [0, 3, 30, 200, 700])
 def test_read_odometry_refuses_truncated_bytes(cut):
-    data = serialize_message(odometry(np.zeros(conv.STATE_SIZE), 1))
+    data = serialize_message(odometry(np.zeros(vehicle.STATE_SIZE), 1))
     with pytest.raises(ValueError, match='not a serialized Odometry'):
         ser.read_odometry(data[:2] + data[2:cut] if cut > 2 else data[:2] + b'\x00\x00')
 

@@ -20,6 +20,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from apf_msgs_py import names
+from apf_msgs_py.core.vehicle import ODOM_STATE_SIZE, STATE_SIZE
 
 # Tolerance on |q| for an orientation to count as a rotation.
 QUATERNION_NORM_TOLERANCE = 1e-3
@@ -112,10 +113,9 @@ def rotation_body_to_world(roll: float, pitch: float, yaw: float) -> np.ndarray:
 
 # --- odometry --------------------------------------------------------------------------------
 
-# The vehicle state vector of the cores (quad_sim.core.dynamics): position ENU, velocity ENU,
-# ZYX Euler angles, FLU body rates, rotor speeds. Odometry carries the first twelve.
-STATE_SIZE = 16
-ODOM_STATE_SIZE = 12
+# The core state vector is apf_msgs_py.core.vehicle's (STATE_SIZE entries: position ENU, velocity
+# ENU, ZYX Euler angles, FLU body rates, rotor speeds); odometry carries its first
+# ODOM_STATE_SIZE.
 
 
 def odometry_from_state(state: np.ndarray, stamp: Time, msg: Odometry | None = None) -> Odometry:
