@@ -1,0 +1,432 @@
+"""Start the three-node graph (simulator, planner, controller), fly it and judge the flight.
+
+The library behind ``scripts/launch.py``: :class:`Launcher` runs one :class:`Graph` and a
+:class:`~apf_experiments.flight_monitor.FlightMonitor` on its domain, prints the progress line,
+and at the end the flight summary (:func:`flight_summary`, written as ``summary.json``) and a top
+view (:func:`plot_trajectory`, ``trajectory.png``). The summary's outcome is
+:func:`apf_msgs_py.core.progress.classify_outcome` of the monitor's flight state and the collision
+verdict, the same rule as the planner's status and the in-process runner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from apf_msgs_py.core.progress import FlightState, classify_outcome
+from apf_msgs_py.core.vehicle import QuadrotorParams
+
+if TYPE_CHECKING:
+    from apf_experiments.flight_monitor import FlightMonitor
+    from quad_sim.core.scenario import Scenario
+
+STARTUP_TIMEOUT_S = 180.0
+"""Wall time the graph gets to connect. The nodes compile their Numba kernels before they join
+(the planner's escape search among them): seconds from a warm cache, but on a fresh clone the
+first run compiles from scratch, 30-60 s on a 2-core machine."""
+SLOW_STARTUP_NOTE_S = 10.0
+TAKE_RACE = 'Unable to convert call argument'
+"""What rclpy's take_message says when a signal shuts the context down under it."""
+PROGRESS_PERIOD_S = 1.0
+SPIN_PERIOD_S = 0.05
+
+EXIT_REACHED = 0
+"""Exit code: the goal was reached (or, with no goal, the launcher was stopped)."""
+EXIT_NOT_REACHED = 1
+EXIT_GRAPH_FAILED = 2
+"""Exit code: the graph could not start, or a node died."""
+EXIT_INTERRUPTED = 130
+"""Exit code: Ctrl-C (or SIGTERM) during a flight toward a goal."""
+
+
+class LaunchError(Exception):
+    """The launch cannot go ahead; ``exit_code`` is what the program exits with."""
+
+    def __init__(self, message: str, exit_code: int = 1) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+@dataclass(frozen=True)
+class LaunchOptions:
+    """What to fly and how (``scripts/launch.py``'s flags)."""
+
+    scenario: str = 'demo'
+    """Built-in scenario name or a YAML file."""
+    test_id: int = 0
+    goal: tuple[float, float, float] | None = None
+    """Goal in odom (ENU, m); None: wait for goals on goal_pose."""
+    method: str | None = None
+    """Planner method (None: the scenario's)."""
+    fast: bool = False
+    """Lockstep: as fast as the graph can exchange messages."""
+    real_time_factor: float = 1.0
+    timeout_s: float | None = None
+    """Wall seconds after which the launcher stops."""
+    time_limit_s: float | None = None
+    """Simulated seconds a flight may take (None: the scenario's)."""
+    exit_on_reached: bool = False
+    domain_id: int = 0
+    out: Path | None = None
+    """Folder for summary.json, trajectory.png and the node logs."""
+    record: Path | None = None
+    """rosbag2 folder to record every topic to."""
+    params: tuple[str, ...] = ()
+    """Extra ``NODE:NAME=VALUE`` parameters."""
+
+
+def extra_params(items: tuple[str, ...] | list[str]) -> dict[str, dict[str, object]]:
+    """``NODE:NAME=VALUE`` strings to per-node parameter dicts (values parsed as YAML).
+
+    Raises:
+        LaunchError: an item is not of that form.
+    """
+    import yaml
+
+    out: dict[str, dict[str, object]] = {}
+    for item in items:
+        node, sep, rest = item.partition(':')
+        name, eq, value = rest.partition('=')
+        if not sep or not eq or not name:
+            raise LaunchError(f'--param {item!r}: expected NODE:NAME=VALUE')
+        out.setdefault(node, {})[name] = yaml.safe_load(value)
+    return out
+
+
+@dataclass(frozen=True)
+class FlightFacts:
+    """What the monitor knows of a flight when it is judged (positions ENU m, times sim s)."""
+
+    state: FlightState
+    goal: tuple[float, float, float] | None
+    position: tuple[float, float, float] | None
+    """The last odometry position, or None before the first."""
+    time_to_goal_s: float | None
+    min_clearance_m: float
+    path_length_m: float
+    t_s: float
+    """Simulated time of the last odometry."""
+
+    @classmethod
+    def of(cls, monitor: FlightMonitor) -> FlightFacts:
+        p, g = monitor.position, monitor.goal
+        return cls(monitor.state, None if g is None else _vec3(g),
+                   None if p is None else _vec3(p), monitor.time_to_goal_s,
+                   float(monitor.min_clearance_m), float(monitor.path_length_m),
+                   float(monitor.t_s))
+
+
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def flight_summary(facts: FlightFacts, scenario: str, method: str, wall_time_s: float,
+                   flight_sim_s: float, flight_wall_s: float,
+                   vehicle_radius_m: float | None = None) -> dict[str, object]:
+    """The flight's ``summary.json``: outcome, goal, clearance, path, times.
+
+    A flight whose clearance ever fell below ``vehicle_radius_m`` (default: Corke's quadrotor's)
+    collided; :func:`classify_outcome` then says COLLIDED even if it reached the goal
+    (``reached`` still says whether it did).
+    """
+    radius = QuadrotorParams().vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m
+    reached = facts.state is FlightState.REACHED
+    collided = facts.min_clearance_m < radius
+    outcome = classify_outcome(facts.state, collided)
+    final = None if facts.position is None else np.array(facts.position)
+    goal = None if facts.goal is None else np.array(facts.goal)
+    return {
+        'scenario': scenario,
+        'method': method,
+        'goal': None if goal is None else [float(v) for v in goal],
+        'outcome': outcome.value,
+        'reached': reached,
+        'collided': bool(collided),
+        'time_to_goal_s': facts.time_to_goal_s,
+        'final_distance_m': None if final is None or goal is None else
+        float(np.linalg.norm(final - goal)),
+        'final_position': None if final is None else [float(v) for v in final],
+        'min_clearance_m': float(facts.min_clearance_m),
+        'path_length_m': float(facts.path_length_m),
+        'sim_time_s': float(facts.t_s),
+        'wall_time_s': wall_time_s,
+        # The flight alone (from the goal or the connected graph on to its end, not to the end
+        # of stopping the nodes), for the RTF figure.
+        'flight_sim_s': float(flight_sim_s),
+        'flight_wall_s': flight_wall_s,
+    }
+
+
+def summary_line(s: dict[str, object]) -> str:
+    """The one-line verdict printed at the end of a flight, from :func:`flight_summary`."""
+    ttg = s['time_to_goal_s']
+    final = s['final_distance_m']
+    return (f"{s['outcome']}: {s['scenario']} with {s['method']}, "
+            f"time to goal {'-' if ttg is None else f'{ttg:.2f} s'}, final distance "
+            f"{final if final is None else round(final, 3)} m, "  # type: ignore[call-overload]
+            f"min clearance {s['min_clearance_m']:.3f} m, path {s['path_length_m']:.2f} m, "
+            f"{s['sim_time_s']:.1f} simulated s in {s['wall_time_s']:.1f} wall s")
+
+
+def progress_line(t_s: float, state: str, distance_m: float, clearance_m: float) -> str:
+    """The progress line printed every :data:`PROGRESS_PERIOD_S` during a flight."""
+    return (f't={t_s:7.2f} s  {state or "?":8s}  to goal {distance_m:7.3f} m  '
+            f'clearance {clearance_m:6.2f} m')
+
+
+class Launcher:
+    """Runs one graph and its flight monitor."""
+
+    def __init__(self, options: LaunchOptions) -> None:
+        """Resolve the scenario and the nodes' parameters.
+
+        Raises:
+            LaunchError: an unknown node in ``params``, or a recording that cannot be written.
+        """
+        from apf_msgs_py import names
+        from apf_msgs_py.launching import Graph
+        from quad_sim.node import resolve_scenario
+
+        self.options = opt = options
+        self.scenario = resolve_scenario(opt.scenario)
+        self.method = opt.method or self.scenario.method
+        self.time_limit_s = opt.time_limit_s or self.scenario.time_limit_s
+        params = extra_params(opt.params)
+        unknown = set(params) - {names.SIM_NODE, names.PLANNER_NODE, names.CONTROLLER_NODE}
+        if unknown:
+            raise LaunchError(f'--param: unknown node(s) {sorted(unknown)}')
+        sim = {'scenario': str(self.scenario.source or opt.scenario), 'test_id': opt.test_id,
+               'lockstep': bool(opt.fast), 'real_time_factor': float(opt.real_time_factor),
+               **params.get(names.SIM_NODE, {})}
+        planner = {'method': self.method, **params.get(names.PLANNER_NODE, {})}
+        log_dir = opt.out / 'logs' if opt.out else None
+        if opt.record is not None:
+            self._prepare_recording(opt.record)
+        self.graph = Graph(opt.domain_id, sim, planner, params.get(names.CONTROLLER_NODE, {}),
+                           log_dir=log_dir, record_dir=opt.record)
+        self.monitor: FlightMonitor | None = None
+        self.wall0 = time.monotonic()
+        self.flight_wall0: float | None = None
+        self.flight_sim0 = 0.0
+        self.flight_wall_end: float | None = None
+
+    @staticmethod
+    def _prepare_recording(bag: Path) -> None:
+        """Fail before flying if ``bag`` cannot be written; replace an earlier recording."""
+        from apf_msgs_py.recorder import prepare_bag_path
+
+        try:
+            done = prepare_bag_path(bag)
+        except ValueError as exc:
+            raise LaunchError(f'--record {bag}: {exc}', EXIT_GRAPH_FAILED) from None
+        if done:
+            print(done, flush=True)
+
+    def run(self) -> int:
+        """Start the graph, send the goal, watch the flight, stop and report; the exit code."""
+        import rclpy
+        from rclpy.executors import ExternalShutdownException
+
+        from apf_experiments.flight_monitor import FlightMonitor
+
+        os.environ.update(self.graph.env)
+        # SIGTERM stops the launcher as Ctrl-C does (the graph stopped, a recording closed):
+        # rclpy's own SIGTERM handler only shuts the context down, and the next spin then fails
+        # with an RCLError; installed first, this handler is the one rclpy's hands on to.
+        signal.signal(signal.SIGTERM, _interrupt)
+        rclpy.init()
+        self.graph.start()
+        monitor = FlightMonitor('launch_monitor')
+        self.monitor = monitor
+        self.wall0 = time.monotonic()
+        code = EXIT_GRAPH_FAILED
+        goal = self.options.goal
+        try:
+            if not self._wait_connected(monitor):
+                return EXIT_GRAPH_FAILED
+            self.flight_wall0, self.flight_sim0 = time.monotonic(), monitor.t_s
+            if goal is not None:
+                monitor.send_goal(np.array(goal))
+                print(f'goal {list(goal)} sent ({self.method})', flush=True)
+            else:
+                print('waiting for goals on goal_pose (Ctrl-C to stop)', flush=True)
+            code = self._fly(monitor)
+            self.flight_wall_end = time.monotonic()  # before the graph stops
+        except (KeyboardInterrupt, ExternalShutdownException, RuntimeError) as exc:
+            # A message being taken when the signal shuts the context down fails inside rclpy
+            # with a RuntimeError: then it is the interruption, not a fault (as in run_node).
+            # The context may not be shut down yet when that take fails (the signal's handlers
+            # run in turn), so the take failure itself counts as the interruption too.
+            if isinstance(exc, RuntimeError) and rclpy.ok() and TAKE_RACE not in str(exc):
+                raise
+            print('\ninterrupted', flush=True)
+            code = EXIT_INTERRUPTED if goal is not None else EXIT_REACHED
+        finally:
+            self.graph.stop()
+            self._report()
+            monitor.destroy_node()
+            rclpy.try_shutdown()
+        return code
+
+    def _dead(self) -> bool:
+        dead = self.graph.dead()
+        if dead:
+            for name, rc in dead.items():
+                log = self.graph.nodes[name].log_path
+                where = f' (log: {log})' if log else ''
+                print(f'node {name} died with exit code {rc}{where}', file=sys.stderr, flush=True)
+        return bool(dead)
+
+    def _wait_connected(self, m: FlightMonitor) -> bool:
+        from apf_msgs_py import names
+
+        checks = {
+            'odometry from quad_sim': lambda: m.odom_count > 0,
+            'status from apf_planner': lambda: bool(m.status.state),
+            'apf_planner on goal_pose': lambda: m.count_subscribers(names.GOAL_POSE) >= 1,
+            'quad_controller on cmd_vel': lambda: m.count_subscribers(names.CMD_VEL) >= 1,
+            'rotor commands from quad_controller':
+                lambda: m.count_publishers(names.CMD_ROTOR_SPEEDS) >= 1,
+        }
+        if self.options.record is not None:
+            checks['graph_recorder on odom'] = lambda: any(
+                info.node_name == names.RECORDER_NODE
+                for info in m.get_subscriptions_info_by_topic(names.ODOM))
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        noted = False
+        missing = list(checks)
+        while time.monotonic() < deadline:
+            m.spin_once(SPIN_PERIOD_S)
+            if self._dead():
+                return False
+            missing = [k for k, ok in checks.items() if not ok()]
+            if missing and not noted and time.monotonic() - self.wall0 > SLOW_STARTUP_NOTE_S:
+                noted = True
+                print(f'still waiting for {", ".join(missing)} (the first run after a change '
+                      'compiles the Numba kernels; up to a minute)', flush=True)
+            if not missing:
+                print(f'graph connected in {time.monotonic() - self.wall0:.1f} s '
+                      f'(domain {self.options.domain_id})', flush=True)
+                return True
+        print(f'graph did not connect within {STARTUP_TIMEOUT_S:g} s; missing: '
+              f'{", ".join(missing)}', file=sys.stderr, flush=True)
+        return False
+
+    def _fly(self, m: FlightMonitor) -> int:
+        opt = self.options
+        t_start = m.t_s
+        next_print = time.monotonic()
+        while True:
+            m.spin_once(SPIN_PERIOD_S)
+            now = time.monotonic()
+            if self._dead():
+                return EXIT_GRAPH_FAILED
+            if now >= next_print:
+                next_print = now + PROGRESS_PERIOD_S
+                self._progress(m)
+            if opt.timeout_s is not None and now - self.wall0 > opt.timeout_s:
+                print(f'\n--timeout {opt.timeout_s:g} s reached', flush=True)
+                return EXIT_REACHED if m.goal is None else _reached_code(m.state)
+            if m.goal is None:
+                continue
+            if m.state is FlightState.REACHED and opt.exit_on_reached:
+                self._progress(m)
+                return EXIT_REACHED
+            if opt.goal is not None and m.t_s - t_start > self.time_limit_s:
+                self._progress(m)
+                print(f'\ntime limit of {self.time_limit_s:g} simulated s reached', flush=True)
+                return _reached_code(m.state)
+
+    @staticmethod
+    def _progress(m: FlightMonitor) -> None:
+        d = math.nan if m.goal is None or m.position is None else \
+            float(np.linalg.norm(m.position - m.goal))
+        line = progress_line(m.t_s, m.status.state, d, m.status.clearance_m)
+        tty = sys.stdout.isatty()
+        print(('\r' + line) if tty else line, end='' if tty else '\n', flush=True)
+
+    def summary(self) -> dict[str, object]:
+        """The flight's summary so far (:func:`flight_summary` of the monitor's facts)."""
+        if self.monitor is None:
+            raise RuntimeError('Launcher.summary: the graph was not run')
+        m = self.monitor
+        now = time.monotonic()
+        end = self.flight_wall_end if self.flight_wall_end is not None else now
+        start = self.flight_wall0 if self.flight_wall0 is not None else self.wall0
+        return flight_summary(FlightFacts.of(m), self.scenario.name, self.method,
+                              wall_time_s=now - self.wall0,
+                              flight_sim_s=m.t_s - self.flight_sim0, flight_wall_s=end - start)
+
+    def _report(self) -> None:
+        out, record = self.options.out, self.options.record
+        if record is not None:
+            closed = (record / 'metadata.yaml').exists()
+            print(f'recording {record} ' + ('written' if closed else
+                  'NOT closed (no metadata.yaml; see the graph_recorder log)'),
+                  file=sys.stdout if closed else sys.stderr, flush=True)
+        if self.monitor is None or self.monitor.odom_count == 0:
+            return
+        s = self.summary()
+        print('\n' + summary_line(s), flush=True)
+        if out is None:
+            return
+        out.mkdir(parents=True, exist_ok=True)
+        (out / 'summary.json').write_text(json.dumps(s, indent=2) + '\n')
+        plot_trajectory(self.monitor.trajectory(), self.scenario, self.monitor.goal,
+                        out / 'trajectory.png', f"{s['scenario']} / {s['method']}: "
+                        f"{s['outcome']}")
+        print(f'wrote {out}/summary.json and trajectory.png', flush=True)
+
+
+def _reached_code(state: FlightState) -> int:
+    return EXIT_REACHED if state is FlightState.REACHED else EXIT_NOT_REACHED
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """A signal handler that raises KeyboardInterrupt, as Python's own does for SIGINT."""
+    raise KeyboardInterrupt
+
+
+def plot_trajectory(traj: np.ndarray, scenario: Scenario, goal: np.ndarray | None, path: Path,
+                    title: str) -> None:
+    """Top view of the flight: obstacles, their influence radius, start, goal and path."""
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from apf_msgs_py.core.obstacles import COL_CX, COL_CY, COL_RADIUS, KIND_CYLINDER, KIND_SPHERE
+    from apf_planner.core.params import ApfParams
+
+    fig, ax = plt.subplots(figsize=(6, 6))
+    r_o = ApfParams().influence_radius_m
+    for row in scenario.obstacles.rows:
+        c = (row[COL_CX], row[COL_CY])
+        if int(row[0]) in (KIND_CYLINDER, KIND_SPHERE):
+            ax.add_patch(plt.Circle(c, max(row[COL_RADIUS], 0.05), color='k'))
+            ax.add_patch(plt.Circle(c, row[COL_RADIUS] + r_o, fill=False, ls='--', color='0.6'))
+        else:
+            ax.plot(*c, 'ks')
+    if len(traj):
+        ax.plot(traj[:, 1], traj[:, 2], '-', color='tab:blue', lw=1.5, label='flown path')
+        ax.plot(traj[0, 1], traj[0, 2], 'o', color='tab:green', label='start')
+    if goal is not None:
+        ax.plot(goal[0], goal[1], '*', color='tab:red', ms=14, label='goal')
+    ax.set_aspect('equal')
+    ax.set_xlabel('x (m, east)')
+    ax.set_ylabel('y (m, north)')
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc='best')
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
