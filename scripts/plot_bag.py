@@ -15,106 +15,22 @@ the bag's time (simulated seconds, from the odometry stamps).
 The bag is read with the ``rosbags`` library and its ROS 2 Jazzy types; clearance is the planner's
 own geometry (:func:`apf_msgs_py.core.obstacles.min_clearance`) over the obstacles in force when
 each odometry sample was recorded, read from ``obstacles`` as the planner reads them
-(:class:`apf_msgs_py.obstacle_markers.ObstacleRegistry`). The influence rings are the planner's
+(:class:`apf_planner.obstacle_registry.ObstacleRegistry`). The influence rings are the planner's
 own (its last ``planner_markers``); without them, the default ``r_O`` is used.
 """
 
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass, field
-import math
 from pathlib import Path
 import sys
 
 import numpy as np
 
-ODOM = '/odom'
-CMD_VEL = '/cmd_vel'
-ROTORS = '/cmd_rotor_speeds'
-OBSTACLES = '/obstacles'
-GOAL = '/goal_pose'
-MARKERS = '/planner_markers'
+from apf_experiments.bag_flight import BagError, Flight, read_flight
+
 PLOTS = ('trajectory.png', 'speed.png', 'clearance.png', 'rotor_speeds.png')
 DPI = 110
-
-
-@dataclass
-class Flight:
-    """What the plots need from a bag; times in simulated s, lengths in m."""
-
-    t_s: list[float] = field(default_factory=list)
-    position: list[tuple[float, float, float]] = field(default_factory=list)
-    speed_m_s: list[float] = field(default_factory=list)
-    clearance_m: list[float] = field(default_factory=list)
-    cmd_t_s: list[float] = field(default_factory=list)
-    cmd_speed_m_s: list[float] = field(default_factory=list)
-    rotor_t_s: list[float] = field(default_factory=list)
-    rotor_rad_s: list[list[float]] = field(default_factory=list)
-    goals: list[tuple[float, np.ndarray]] = field(default_factory=list)
-    obstacles: object = None
-    """The last :class:`ObstacleSet` in force."""
-    rings: list[np.ndarray] = field(default_factory=list)
-    """The planner's last influence rings, (K, 2) each."""
-
-
-def stamp_s(stamp) -> float:  # noqa: ANN001 (a rosbags Time)
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
-
-
-def read_flight(bag: Path) -> Flight:
-    """Read the topics the plots need, in recording order."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    from apf_msgs_py import names
-    from apf_msgs_py.core.obstacles import min_clearance
-    from apf_planner.obstacle_registry import ObstacleRegistry
-    from apf_planner.viz import NS_INFLUENCE
-
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    registry = ObstacleRegistry()
-    flight = Flight()
-    wanted = {ODOM, CMD_VEL, ROTORS, OBSTACLES, GOAL, MARKERS}
-    with Reader(bag) as reader:
-        connections = [c for c in reader.connections if c.topic in wanted]
-        if not any(c.topic == ODOM for c in connections):
-            raise SystemExit(f'{bag}: no {ODOM} in this recording; topics: '
-                             f'{sorted(reader.topics)}')
-        for conn, _, raw in reader.messages(connections):
-            msg = typestore.deserialize_cdr(raw, conn.msgtype)
-            if conn.topic == ODOM:
-                p = msg.pose.pose.position
-                lin = msg.twist.twist.linear
-                obs = registry.obstacle_set()
-                flight.t_s.append(stamp_s(msg.header.stamp))
-                flight.position.append((p.x, p.y, p.z))
-                flight.speed_m_s.append(math.sqrt(lin.x**2 + lin.y**2 + lin.z**2))  # |v| any frame
-                flight.clearance_m.append(float(min_clearance(obs.rows, obs.vertices,
-                                                              np.array([p.x, p.y, p.z]))))
-            elif conn.topic == CMD_VEL:
-                lin = msg.twist.linear
-                flight.cmd_t_s.append(stamp_s(msg.header.stamp))
-                flight.cmd_speed_m_s.append(math.sqrt(lin.x**2 + lin.y**2 + lin.z**2))
-            elif conn.topic == ROTORS:
-                by_name = dict(zip(msg.name, msg.velocity, strict=False))
-                if all(n in by_name for n in names.ROTOR_NAMES):
-                    flight.rotor_t_s.append(stamp_s(msg.header.stamp))
-                    flight.rotor_rad_s.append([float(by_name[n]) for n in names.ROTOR_NAMES])
-            elif conn.topic == OBSTACLES:
-                # rosbags messages carry the same fields as rclpy's, which is all the registry
-                # reads; a marker it refuses here was refused by the planner too.
-                registry.apply(msg)
-            elif conn.topic == GOAL:
-                g = msg.pose.position
-                flight.goals.append((stamp_s(msg.header.stamp), np.array([g.x, g.y, g.z])))
-            elif conn.topic == MARKERS:
-                rings = [np.array([(q.x, q.y) for q in m.points]) for m in msg.markers
-                         if m.ns == NS_INFLUENCE and len(m.points)]
-                if rings:
-                    flight.rings = rings
-    flight.obstacles = registry.obstacle_set()
-    return flight
 
 
 def _time_axes(title: str, ylabel: str, flight: Flight):  # noqa: ANN202
@@ -239,7 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     import matplotlib
 
     matplotlib.use('Agg')
-    flight = read_flight(args.bag)
+    try:
+        flight = read_flight(args.bag)
+    except BagError as exc:
+        raise SystemExit(str(exc)) from None
     out = args.out or args.bag.resolve().parent / 'plots'
     out.mkdir(parents=True, exist_ok=True)
     bag = args.bag.resolve()
