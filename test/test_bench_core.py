@@ -1,0 +1,60 @@
+"""The in-process benchmarks' inputs (:mod:`apf_experiments.bench_core`): the random obstacle
+fields and the paper batch are what the figures claim; no timing is asserted."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from apf_experiments.bench_core import (
+    BATCH_START_JITTER_M,
+    BENCHMARKS,
+    EVAL_CLEARANCE_M,
+    EVAL_GOAL,
+    EVAL_POINT,
+    OBSTACLE_FIELD_HALF_WIDTH_M,
+    paper_batch,
+    random_obstacles,
+)
+from apf_experiments.bench_results import SEED
+from apf_msgs_py.core.obstacles import COL_CX, COL_CY, COL_KIND, COL_RADIUS, KIND_CYLINDER
+from quad_sim.core.scenario import paper_suite
+
+
+def test_the_benchmarks_and_their_order() -> None:
+    assert list(BENCHMARKS) == ['apf_evals_per_s', 'sim_rtf_single', 'batch_scenario_s_per_s',
+                                'batch_scenario_s_per_s_dt4ms', 'loop_profile_us_per_sim_s']
+
+
+def test_random_obstacles_keep_clear_of_the_evaluation_point_and_goal() -> None:
+    obs = random_obstacles(200, np.random.default_rng(SEED))
+    rows = obs.rows
+    assert rows.shape[0] == 200 and np.all(rows[:, COL_KIND] == KIND_CYLINDER)
+    xy = rows[:, [COL_CX, COL_CY]]
+    assert np.all(np.abs(xy - EVAL_POINT[:2]) <= OBSTACLE_FIELD_HALF_WIDTH_M)
+    for where in (EVAL_POINT, EVAL_GOAL):
+        gap = np.linalg.norm(xy - where[:2], axis=1) - rows[:, COL_RADIUS]
+        assert gap.min() >= EVAL_CLEARANCE_M
+    points = np.mean(rows[:, COL_RADIUS] == 0.0)
+    assert 0.35 < points < 0.65  # about half are the paper's points
+
+
+def test_random_obstacles_follow_the_seed() -> None:
+    a = random_obstacles(10, np.random.default_rng(SEED)).rows
+    b = random_obstacles(10, np.random.default_rng(SEED)).rows
+    c = random_obstacles(10, np.random.default_rng(SEED + 1)).rows
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_the_paper_batch_tiles_the_48_rows_with_jittered_starts() -> None:
+    rows = [(t.start, t.goal) for s in paper_suite() for t in s.tests]
+    assert len(rows) == 48
+    starts, goals, sets, methods = paper_batch(100, np.random.default_rng(SEED))
+    assert starts.shape == goals.shape == (100, 3) and len(sets) == len(methods) == 100
+    for k in (0, 47, 48, 99):
+        start, goal = rows[k % 48]
+        np.testing.assert_array_equal(goals[k], goal)
+        assert starts[k, 2] == start[2]  # the jitter is horizontal
+    jitter = starts[:, :2] - np.array([rows[k % 48][0][:2] for k in range(100)])
+    assert 0.0 < np.std(jitter) < 2 * BATCH_START_JITTER_M
+    assert sets[48] is sets[0] and methods[48] is methods[0]
