@@ -1,0 +1,207 @@
+"""How the rows of an experiment are flown: in process (the numba closed loop of
+``apf_experiments.core.runner``, on all cores) or through the three-node ROS graph
+(``scripts/launch.py`` per flight, a few graphs at a time on distinct domain ids).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+import importlib.util
+import itertools
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+from typing import Any
+
+import numba
+import numpy as np
+
+from apf_experiments.core.runner import FlightResult, FlightSetup, Model, fly, fly_batch
+from apf_experiments.progress_bar import ProgressBar
+from apf_experiments.record import ERROR, RunRecord
+from apf_experiments.suites import Row, UsageError
+from apf_planner.core.fields import Method
+
+BACKENDS = ('inprocess', 'ros')
+ROS_DOMAIN_IDS = tuple(range(60, 100))
+"""Domain ids the ROS backend gives its graphs, one fresh id per flight (cycled)."""
+ROS_STARTUP_ALLOWANCE_S = 60.0
+"""Wall time allowed for a graph to start and stop, on top of the flight's own allowance."""
+ROS_MIN_REAL_TIME_FACTOR = 0.25
+"""Slowest simulated-s per wall-s a lockstep graph may run at before a flight is abandoned."""
+FLIGHTS_PER_THREAD = 4
+"""Default flights per numba thread per ``fly_batch`` call of :func:`run_inprocess`."""
+RECORD_EVERY_S = 0.02
+"""Trajectory sample period of :func:`recorded_flight`, s."""
+
+
+@dataclass
+class ModelRun:
+    """The runs of one model on one backend, with what they cost."""
+
+    backend: str
+    model: str
+    runs: list[RunRecord]
+    wall_s: float
+    final_positions: list[np.ndarray | None]
+    """Where each flight ended (None after an ERROR), in the order of ``runs``."""
+
+
+# --- in process ------------------------------------------------------------------------------
+
+def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> ModelRun:
+    """All rows with ``fly_batch`` (numba ``prange`` over the flights, all cores), in chunks of
+    ``chunk`` flights (default ``FLIGHTS_PER_THREAD`` per thread) so the progress bar moves.
+    Larger chunks balance the threads better when flight lengths differ (``prange`` splits a
+    chunk evenly by count)."""
+    setup = FlightSetup(model=Model(model), record_every_s=0.0)
+    chunk = chunk or FLIGHTS_PER_THREAD * numba.get_num_threads()
+    bar = ProgressBar(len(rows), f'in-process {model:5s}')
+    runs: list[RunRecord] = []
+    finals: list[np.ndarray | None] = []
+    for lo in range(0, len(rows), chunk):
+        part = rows[lo:lo + chunk]
+        results = fly_batch(
+            np.array([r.test.start for r in part]), np.array([r.test.goal for r in part]),
+            [r.scenario.obstacles for r in part], setup,
+            methods=[Method.parse(r.method) for r in part],
+            time_limits_s=[r.scenario.time_limit_s for r in part])
+        for row, res in zip(part, results, strict=True):
+            runs.append(row.record(
+                reached=res.reached, outcome=res.outcome.value,
+                time_to_goal_s=res.time_to_goal_s, final_distance_m=res.final_distance_m,
+                path_length_m=res.path_length_m, min_clearance_m=res.min_clearance_m,
+                collided=res.collided, escape_plans=res.escape_plans,
+                final_position=res.final_position))
+            finals.append(res.final_position)
+        bar.advance(len(part), f'{part[-1].scenario.name}')
+    return ModelRun('inprocess', model, runs, bar.close(), finals)
+
+
+def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:
+    """6-DOF trajectories ``(K, 7)`` of every row (``fly`` records them, ``fly_batch`` not)."""
+    bar = ProgressBar(len(rows), 'trajectories  ')
+    out = []
+    for row in rows:
+        setup = FlightSetup(method=Method.parse(row.method),
+                            time_limit_s=row.scenario.time_limit_s)
+        out.append(fly(row.test.start, row.test.goal, row.scenario.obstacles, setup).trajectory)
+        bar.advance(1, row.scenario.name)
+    bar.close()
+    return out
+
+
+def recorded_flight(row: Row, model: str) -> FlightResult:
+    """The flight of ``row`` with its trajectory sampled every ``RECORD_EVERY_S``."""
+    setup = FlightSetup(method=Method.parse(row.method), model=Model(model),
+                        time_limit_s=row.scenario.time_limit_s, record_every_s=RECORD_EVERY_S)
+    return fly(row.test.start, row.test.goal, row.scenario.obstacles, setup)
+
+
+# --- ROS graph -------------------------------------------------------------------------------
+
+def check_ros_environment() -> None:
+    """UsageError unless rclpy and the project's nodes can be imported."""
+    for module in ('rclpy', 'apf_msgs_py', 'quad_sim.node'):
+        try:
+            found = importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:
+            found = False
+        if not found:
+            raise UsageError(f'--backend ros: cannot import {module}; run through the project\'s '
+                             'environment: scripts/ros_env.sh python scripts/experiments.py ...')
+
+
+class DomainIds:
+    """Hands out domain ids in turn (thread-safe), so back-to-back graphs never share one."""
+
+    def __init__(self, ids: Sequence[int]):
+        self._ids = itertools.cycle(ids)
+        self._lock = threading.Lock()
+
+    def next(self) -> int:
+        with self._lock:
+            return next(self._ids)
+
+
+def ros_flight(launch_script: Path, row: Row, out_dir: Path,
+               domain_id: int) -> tuple[dict[str, Any] | None, str]:
+    """One flight through ``launch_script`` (``scripts/launch.py``); ``(its summary.json or
+    None, the problem)``."""
+    if row.scenario.source is None:
+        return None, 'scenario has no file to hand to the simulator'
+    limit_s = row.scenario.time_limit_s
+    cmd = [sys.executable, str(launch_script), '--scenario', str(row.scenario.source),
+           '--test-id', str(row.test.id), '--method', row.method, '--fast',
+           '--goal', *(repr(float(v)) for v in row.test.goal), '--exit-on-reached',
+           '--time-limit', repr(float(limit_s)), '--out', str(out_dir),
+           '--domain-id', str(domain_id)]
+    wall_limit_s = ROS_STARTUP_ALLOWANCE_S + limit_s / ROS_MIN_REAL_TIME_FACTOR
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / 'launch.log', 'w', encoding='utf-8') as log:
+        # A session of its own, so a flight over its wall allowance is stopped with its nodes.
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            rc = proc.wait(timeout=wall_limit_s)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+            return None, f'no result within {wall_limit_s:g} wall s'
+    summary_path = out_dir / 'summary.json'
+    if rc not in (0, 1) or not summary_path.is_file():
+        return None, f'launch.py exit code {rc} (log: {out_dir / "launch.log"})'
+    summary: dict[str, Any] = json.loads(summary_path.read_text(encoding='utf-8'))
+    return summary, ''
+
+
+def run_ros(rows: Sequence[Row], jobs: int, out_root: Path,
+            launch_script: Path) -> tuple[ModelRun, list[str]]:
+    """Every row through the three-node graph of ``launch_script``, ``jobs`` graphs at a time; a
+    flight whose graph fails is retried once on a fresh domain id. Returns the runs and one line
+    per flight that could not run (its record's outcome is ``ERROR``)."""
+    ids = DomainIds(ROS_DOMAIN_IDS)
+    bar = ProgressBar(len(rows), 'ros graph 6dof')
+    problems: list[str] = []
+
+    def one(index: int) -> tuple[RunRecord, np.ndarray | None]:
+        row = rows[index]
+        folder = out_root / f'{index:03d}_{row.scenario.name}_test{row.test.id}'
+        summary, problem = None, ''
+        for attempt in range(2):
+            summary, problem = ros_flight(launch_script, row, folder / f'attempt{attempt + 1}',
+                                          ids.next())
+            if summary is not None:
+                break
+        if summary is None:
+            problems.append(f'{row.scenario.name} test {row.test.id}: {problem}')
+            bar.advance(1, f'{row.scenario.name} test {row.test.id}: {ERROR}')
+            return row.record(reached=False, outcome=ERROR, time_to_goal_s=None,
+                              final_distance_m=None, path_length_m=0.0,
+                              min_clearance_m=math.nan, collided=False), None
+        final = summary.get('final_position')
+        bar.advance(1, f'{row.scenario.name} test {row.test.id}: {summary["outcome"]}')
+        return row.record(
+            reached=summary['reached'], outcome=summary['outcome'],
+            time_to_goal_s=summary['time_to_goal_s'],
+            final_distance_m=summary['final_distance_m'], path_length_m=summary['path_length_m'],
+            min_clearance_m=summary['min_clearance_m'], collided=summary['collided'],
+            escape_plans=summary.get('escape_plans'), final_position=final,
+        ), None if final is None else np.asarray(final, dtype=np.float64)
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        results = list(pool.map(one, range(len(rows))))
+    wall = bar.close()
+    return ModelRun('ros', '6dof', [r for r, _ in results], wall,
+                    [f for _, f in results]), problems
