@@ -27,6 +27,7 @@ from apf_experiments.core.runner import FlightResult, FlightSetup, Model, fly, f
 from apf_experiments.progress_bar import ProgressBar
 from apf_experiments.record import ERROR, RunRecord
 from apf_experiments.suites import Row, UsageError
+from apf_msgs_py.launching import DomainLease
 from apf_planner.core.fields import Method
 
 BACKENDS = ('inprocess', 'ros')
@@ -120,15 +121,19 @@ def check_ros_environment() -> None:
 
 
 class DomainIds:
-    """Hands out domain ids in turn (thread-safe), so back-to-back graphs never share one."""
+    """Leases domain ids (``apf_msgs_py.launching.DomainLease``) trying them in turn from a
+    moving start (thread-safe), so back-to-back graphs never share one and no other process on
+    this machine that leases (the topic tests, the graph benchmarks) uses one at the same time."""
 
     def __init__(self, ids: Sequence[int]):
-        self._ids = itertools.cycle(ids)
+        self._ids = tuple(ids)
+        self._starts = itertools.count()
         self._lock = threading.Lock()
 
-    def next(self) -> int:
+    def lease(self) -> DomainLease:
         with self._lock:
-            return next(self._ids)
+            start = next(self._starts) % len(self._ids)
+        return DomainLease(self._ids, start=start)
 
 
 def ros_flight(launch_script: Path, row: Row, out_dir: Path,
@@ -166,12 +171,13 @@ def ros_flight(launch_script: Path, row: Row, out_dir: Path,
     return summary, ''
 
 
-def run_ros(rows: Sequence[Row], jobs: int, out_root: Path,
-            launch_script: Path) -> tuple[ModelRun, list[str]]:
-    """Every row through the three-node graph of ``launch_script``, ``jobs`` graphs at a time; a
-    flight whose graph fails is retried once on a fresh domain id. Returns the runs and one line
-    per flight that could not run (its record's outcome is ``ERROR``)."""
-    ids = DomainIds(ROS_DOMAIN_IDS)
+def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
+            domain_ids: Sequence[int] = ROS_DOMAIN_IDS) -> tuple[ModelRun, list[str]]:
+    """Every row through the three-node graph of ``launch_script``, ``jobs`` graphs at a time,
+    each on a domain id of ``domain_ids`` leased for the flight; a flight whose graph fails is
+    retried once on a fresh domain id. Returns the runs and one line per flight that could not
+    run (its record's outcome is ``ERROR``)."""
+    ids = DomainIds(domain_ids)
     bar = ProgressBar(len(rows), 'ros graph 6dof')
     problems: list[str] = []
 
@@ -180,8 +186,12 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path,
         folder = out_root / f'{index:03d}_{row.scenario.name}_test{row.test.id}'
         summary, problem = None, ''
         for attempt in range(2):
-            summary, problem = ros_flight(launch_script, row, folder / f'attempt{attempt + 1}',
-                                          ids.next())
+            lease = ids.lease()
+            try:
+                summary, problem = ros_flight(launch_script, row,
+                                              folder / f'attempt{attempt + 1}', lease.domain_id)
+            finally:
+                lease.release()
             if summary is not None:
                 break
         if summary is None:
