@@ -9,7 +9,7 @@ import numpy as np
 from apf_experiments.core.runner import FlightResult
 from apf_experiments.suites import Row
 from apf_msgs_py.core.progress import Outcome
-from quad_sim.core.scenario import load_scenario, Scenario
+from quad_sim.core.scenario import Scenario, load_scenario
 
 POLE_SCENARIO = """\
 name: table_ii

@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 
 from apf_experiments.analysis import (
+    FIELD_SCENES,
     closest_approach,
     diagnose,
     escape_from,
     explain,
-    FIELD_SCENES,
     is_saddle,
     obstacle_words,
     stationary_points,
 )
 from apf_experiments.field_figures import field_grids
-from apf_msgs_py.core.obstacles import box, cylinder, ObstacleSet, prism
+from apf_msgs_py.core.obstacles import ObstacleSet, box, cylinder, prism
 from apf_msgs_py.core.progress import Outcome
 from apf_planner.core.params import ApfParams
 

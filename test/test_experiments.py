@@ -166,3 +166,84 @@ def test_missing_file_is_refused(tmp_path: Path) -> None:
     proc = run('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
     assert proc.returncode == 2
     assert 'nope.yaml' in proc.stderr
+
+
+# --- main() in this process, and the ROS backend -------------------------------------------
+
+def _experiments_main():
+    sys.path.insert(0, str(SCRIPT.parent))
+    try:
+        import experiments  # noqa: PLC0415 (scripts/ is not a package)
+    finally:
+        sys.path.remove(str(SCRIPT.parent))
+    return experiments.main
+
+
+def test_model_both_and_compare_json(tmp_path: Path, scenario_file: Path) -> None:
+    from apf_experiments.record import RunsDocument
+
+    main = _experiments_main()
+    runs = tmp_path / 'runs.json'
+    assert main(['--scenario', str(scenario_file), '--json', str(runs)]) == 0
+    doc = RunsDocument.read(runs)
+    # Pretend another backend flew the same rows, one second later.
+    other = RunsDocument('custom', 'ros', '6dof', tuple(
+        type(r)(**{**{f: getattr(r, f) for f in r.__dataclass_fields__ if f != '_mapping'},
+                   'time_to_goal_s': None if r.time_to_goal_s is None
+                   else r.time_to_goal_s + 1.0}) for r in doc.runs))
+    other_path = tmp_path / 'ros.json'
+    other.write(other_path)
+    report = tmp_path / 'report.md'
+    assert main(['--scenario', str(scenario_file), '--model', 'both', '--markdown', str(report),
+                 '--compare-json', str(other_path)]) == 0
+    text = report.read_text()
+    assert 'backend `inprocess`, 2 rows x 2 model(s) (6-DOF, point)' in text
+    assert '| 6-DOF | **1 / 1** |' in text
+    # The point model slides along the symmetry line onto the pole's saddle and stays.
+    assert '| point | **0 / 1** |' in text
+    assert '- **point, small test 1** (paper yes, ours no): the start lies on a symmetry' in text
+    assert '## Backend `ros` against `inprocess` (6-DOF)' in text
+    assert 'Same reached flag on **2 / 2** rows.' in text
+    assert 'median +1.00 s' in text
+    assert 'counted from the simulator\'s start' in text  # the lag is explained
+
+
+def test_compare_json_that_is_not_runs_json_exits_2(tmp_path: Path, scenario_file: Path) -> None:
+    bad = tmp_path / 'bad.json'
+    bad.write_text('{"suite": "paper"}')
+    main = _experiments_main()
+    assert main(['--scenario', str(scenario_file), '--markdown', str(tmp_path / 'r.md'),
+                 '--compare-json', str(bad)]) == 2
+
+
+ROS_SCENARIO = """\
+name: short
+description: one short New APF flight past a pole
+altitude_m: 2.0
+method: new
+time_limit_s: 20
+obstacles:
+  - {type: cylinder, center: [0, 5], radius: 0.2}
+tests:
+  - {id: 1, start: [0, 0, 2], goal: [2, 0, 2], paper_reached: true}
+"""
+
+
+def test_run_ros_flies_one_row_through_launch_py(tmp_path: Path) -> None:
+    from apf_experiments.backends import run_ros
+    from apf_experiments.suites import rows_of
+    from quad_sim.core.scenario import load_scenario
+
+    pytest.importorskip('rclpy')
+    path = tmp_path / 'short.yaml'
+    path.write_text(ROS_SCENARIO)
+    rows = rows_of([load_scenario(path)])
+    run, problems = run_ros(rows, 1, tmp_path / 'ros', SCRIPT.parent / 'launch.py',
+                            domain_ids=tuple(range(100, 200)))
+    assert problems == []
+    (record,) = run.runs
+    assert (run.backend, run.model) == ('ros', '6dof')
+    assert record.outcome == 'REACHED' and record.reached and not record.collided
+    assert record.final_distance_m < 0.1 and record.time_to_goal_s is not None
+    assert record.min_clearance_m is not None and record.min_clearance_m > 4.0
+    assert run.final_positions[0] is not None

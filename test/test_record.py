@@ -9,10 +9,10 @@ from apf_experiments.record import (
     ERROR,
     PAPER_KEYS,
     RANDOM_KEYS,
-    RunRecord,
-    RunsDocument,
     SUITE_PAPER,
     SUITE_RANDOM,
+    RunRecord,
+    RunsDocument,
 )
 
 

@@ -5,11 +5,11 @@ from test_record import paper_record, random_record
 
 from apf_experiments.analysis import Diagnosis
 from apf_experiments.report_benchmark import (
+    Flights,
     _category_table,
     _robust_failure_section,
     _verdict,
     failure_item,
-    Flights,
     typical_failure,
 )
 

@@ -8,13 +8,13 @@ import pytest
 
 from apf_experiments.plotting import pyplot
 from apf_experiments.topview import (
+    MOVER_COLOUR,
+    POINT_RADIUS_M,
     cut,
     draw_obstacles,
-    MOVER_COLOUR,
     plot_top_view,
-    POINT_RADIUS_M,
 )
-from apf_msgs_py.core.obstacles import box, cylinder, ObstacleSet, prism, sphere
+from apf_msgs_py.core.obstacles import ObstacleSet, box, cylinder, prism, sphere
 
 
 @pytest.fixture
