@@ -28,6 +28,8 @@ import sys
 import numpy as np
 
 from apf_experiments.bag_flight import BagError, Flight, read_flight
+from apf_experiments.topview import plot_top_view
+from apf_planner.core.params import ApfParams
 
 PLOTS = ('trajectory.png', 'speed.png', 'clearance.png', 'rotor_speeds.png')
 DPI = 110
@@ -55,44 +57,17 @@ def _save(fig, path: Path) -> None:  # noqa: ANN001
 
 
 def plot_trajectory(flight: Flight, path: Path, title: str) -> None:
-    """Top view: obstacle footprints at the flight altitude, influence rings, path, start, goal."""
-    import matplotlib.pyplot as plt
-
-    from apf_planner.core.params import ApfParams
-    from apf_planner.viz import influence_ring
-
+    """Top view: obstacle cuts at the flight altitude, influence rings, path, start, goal."""
     pos = np.asarray(flight.position)
     z = float(np.median(pos[:, 2]))
-    obs = flight.obstacles
-    fig, ax = plt.subplots(figsize=(7, 7))
-    rings = flight.rings
-    ring_label = 'influence radius (planner)'
+    rings, ring_label, influence_m = flight.rings, 'influence radius (planner)', None
     if not rings:
-        r_o = ApfParams().influence_radius_m
-        rings = [influence_ring(obs, i, z, r_o) for i in range(len(obs))]
-        ring_label = f'influence radius (default {r_o:g} m)'
-    for k, ring in enumerate(r for r in rings if len(r)):
-        closed = np.vstack([ring, ring[:1]])
-        ax.plot(closed[:, 0], closed[:, 1], '--', color='0.6', lw=1,
-                label=ring_label if k == 0 else None)
-    for i in range(len(obs)):
-        outline = influence_ring(obs, i, z, 0.0)
-        label = 'obstacle' if i == 0 else None
-        if len(outline) and np.ptp(outline, axis=0).max() > 1e-9:
-            ax.fill(outline[:, 0], outline[:, 1], color='k', alpha=0.8, label=label)
-        elif len(outline):
-            ax.plot(outline[0, 0], outline[0, 1], 'ko', ms=5, label=label)   # a point obstacle
-    ax.plot(pos[:, 0], pos[:, 1], '-', color='tab:blue', lw=1.5, label='flown path')
-    ax.plot(pos[0, 0], pos[0, 1], 'o', color='tab:green', ms=8, label='start')
-    for k, (_, g) in enumerate(flight.goals):
-        ax.plot(g[0], g[1], '*', color='tab:red', ms=14, label='goal' if k == 0 else None)
-    ax.set_aspect('equal')
-    ax.set_xlabel('x (m, east)')
-    ax.set_ylabel('y (m, north)')
-    ax.set_title(f'{title}: top view at z = {z:.2f} m')
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='best', fontsize='small')
-    _save(fig, path)
+        rings, influence_m = None, ApfParams().influence_radius_m
+        ring_label = f'influence radius (default {influence_m:g} m)'
+    plot_top_view(path, flight.obstacles, z, path_xy=pos[:, :2], start_xy=pos[0, :2],
+                  goals_xy=[g[:2] for _, g in flight.goals],
+                  title=f'{title}: top view at z = {z:.2f} m', influence_m=influence_m,
+                  rings=rings, ring_label=ring_label, dpi=DPI)
 
 
 def plot_speed(flight: Flight, path: Path, title: str) -> None:

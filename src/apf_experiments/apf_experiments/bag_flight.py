@@ -15,9 +15,13 @@ import math
 from pathlib import Path
 
 import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 
 from apf_msgs_py import names
-from apf_msgs_py.core.obstacles import ObstacleSet
+from apf_msgs_py.core.obstacles import ObstacleSet, min_clearance
+from apf_planner.obstacle_registry import ObstacleRegistry
+from apf_planner.viz import NS_INFLUENCE
 
 # The graph's topics as a recording names them (absolute: the graph runs in no namespace).
 ODOM = '/' + names.ODOM
@@ -62,13 +66,6 @@ def read_flight(bag: Path) -> Flight:
     Raises:
         BagError: the recording has no odometry.
     """
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    from apf_msgs_py.core.obstacles import min_clearance
-    from apf_planner.obstacle_registry import ObstacleRegistry
-    from apf_planner.viz import NS_INFLUENCE
-
     typestore = get_typestore(Stores.ROS2_JAZZY)
     registry = ObstacleRegistry()
     flight = Flight()

@@ -18,16 +18,22 @@ from pathlib import Path
 import signal
 import sys
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+import yaml
 
+from apf_experiments.flight_monitor import FlightMonitor
+from apf_experiments.topview import plot_top_view
+from apf_msgs_py import names
 from apf_msgs_py.core.progress import FlightState, classify_outcome
 from apf_msgs_py.core.vehicle import QuadrotorParams
-
-if TYPE_CHECKING:
-    from apf_experiments.flight_monitor import FlightMonitor
-    from quad_sim.core.scenario import Scenario
+from apf_msgs_py.launching import Graph
+from apf_msgs_py.recorder import prepare_bag_path
+from apf_planner.core.params import ApfParams
+from quad_sim.core.scenario import Scenario
+from quad_sim.node import resolve_scenario
 
 STARTUP_TIMEOUT_S = 180.0
 """Wall time the graph gets to connect. The nodes compile their Numba kernels before they join
@@ -90,7 +96,6 @@ def extra_params(items: tuple[str, ...] | list[str]) -> dict[str, dict[str, obje
     Raises:
         LaunchError: an item is not of that form.
     """
-    import yaml
 
     out: dict[str, dict[str, object]] = {}
     for item in items:
@@ -192,9 +197,6 @@ class Launcher:
         Raises:
             LaunchError: an unknown node in ``params``, or a recording that cannot be written.
         """
-        from apf_msgs_py import names
-        from apf_msgs_py.launching import Graph
-        from quad_sim.node import resolve_scenario
 
         self.options = opt = options
         self.scenario = resolve_scenario(opt.scenario)
@@ -222,7 +224,6 @@ class Launcher:
     @staticmethod
     def _prepare_recording(bag: Path) -> None:
         """Fail before flying if ``bag`` cannot be written; replace an earlier recording."""
-        from apf_msgs_py.recorder import prepare_bag_path
 
         try:
             done = prepare_bag_path(bag)
@@ -233,10 +234,7 @@ class Launcher:
 
     def run(self) -> int:
         """Start the graph, send the goal, watch the flight, stop and report; the exit code."""
-        import rclpy
-        from rclpy.executors import ExternalShutdownException
 
-        from apf_experiments.flight_monitor import FlightMonitor
 
         os.environ.update(self.graph.env)
         # SIGTERM stops the launcher as Ctrl-C does (the graph stopped, a recording closed):
@@ -287,7 +285,6 @@ class Launcher:
         return bool(dead)
 
     def _wait_connected(self, m: FlightMonitor) -> bool:
-        from apf_msgs_py import names
 
         checks = {
             'odometry from quad_sim': lambda: m.odom_count > 0,
@@ -398,35 +395,10 @@ def _interrupt(signum: int, frame: object) -> None:
 
 def plot_trajectory(traj: np.ndarray, scenario: Scenario, goal: np.ndarray | None, path: Path,
                     title: str) -> None:
-    """Top view of the flight: obstacles, their influence radius, start, goal and path."""
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    from apf_msgs_py.core.obstacles import COL_CX, COL_CY, COL_RADIUS, KIND_CYLINDER, KIND_SPHERE
-    from apf_planner.core.params import ApfParams
-
-    fig, ax = plt.subplots(figsize=(6, 6))
-    r_o = ApfParams().influence_radius_m
-    for row in scenario.obstacles.rows:
-        c = (row[COL_CX], row[COL_CY])
-        if int(row[0]) in (KIND_CYLINDER, KIND_SPHERE):
-            ax.add_patch(plt.Circle(c, max(row[COL_RADIUS], 0.05), color='k'))
-            ax.add_patch(plt.Circle(c, row[COL_RADIUS] + r_o, fill=False, ls='--', color='0.6'))
-        else:
-            ax.plot(*c, 'ks')
-    if len(traj):
-        ax.plot(traj[:, 1], traj[:, 2], '-', color='tab:blue', lw=1.5, label='flown path')
-        ax.plot(traj[0, 1], traj[0, 2], 'o', color='tab:green', label='start')
-    if goal is not None:
-        ax.plot(goal[0], goal[1], '*', color='tab:red', ms=14, label='goal')
-    ax.set_aspect('equal')
-    ax.set_xlabel('x (m, east)')
-    ax.set_ylabel('y (m, north)')
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='best')
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """Top view of the flight (``traj`` rows: t s, position m, ...): the obstacles cut at the
+    goal's altitude (the scenario's without a goal), their influence radius, start, goal, path."""
+    z_m = float(goal[2]) if goal is not None else scenario.altitude_m
+    plot_top_view(path, scenario.obstacles, z_m, path_xy=traj[:, 1:3],
+                  start_xy=traj[0, 1:3] if len(traj) else None,
+                  goals_xy=[] if goal is None else [goal[:2]], title=title,
+                  influence_m=ApfParams().influence_radius_m, figsize_in=(6.0, 6.0))

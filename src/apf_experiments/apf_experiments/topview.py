@@ -1,7 +1,7 @@
 """Top views of a world: every obstacle cut truly by the horizontal plane of one altitude.
 
-The cut of each obstacle at altitude ``z_m`` is ``apf_planner.viz.influence_ring`` at surface
-distance 0 (the same geometry as the planner's influence rings in RViz):
+The cut of each obstacle at altitude ``z_m`` is ``apf_planner.core.rings.influence_ring`` at
+surface distance 0 (the same geometry as the planner's influence rings in RViz):
 
 - a cylinder is its circle, a capped one only where ``z_m`` lies within its z range;
 - a sphere is the circle of its cross-section at ``z_m`` (none above or below it);
@@ -41,7 +41,7 @@ from apf_msgs_py.core.obstacles import (
     KIND_SPHERE,
     ObstacleSet,
 )
-from apf_planner.viz import circle, influence_ring
+from apf_planner.core.rings import circle, influence_ring
 
 POINT_RADIUS_M = 0.05
 """Drawn radius of an obstacle whose cut has no area (a radius-0 pole), m."""
