@@ -18,22 +18,23 @@ and its escape path), reset by a new goal or a parameter change; it reads the ob
 that the registry estimates from successive marker updates, and the status adds its mode and how
 many escape paths it planned.
 
-Every gain is a declared parameter with a range; ``ros2 param set`` changes the method or a gain
-at run time, and a value the core refuses is refused with its reason.
+Every parameter is declared once, as a field of its dataclass (:data:`PARAMETERS`), with a range
+and a description; ``ros2 param set`` changes the method or a gain at run time, and a value the
+core refuses is refused with its reason. ``plan_rate_hz`` is read at start-up only.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import threading
 import time
+from typing import Any
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -41,77 +42,58 @@ from visualization_msgs.msg import MarkerArray
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
 from apf_msgs_py.core.obstacles import ObstacleSet, cylinder, min_clearance
+from apf_msgs_py.core.parameters import check_declared, param
 from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
 from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
-from apf_msgs_py.runtime import (
-    FloatRange,
-    dataclass_update,
-    declare_dataclass,
-    run_node,
-    set_result,
-)
+from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from apf_planner import viz
 from apf_planner.core import fields
 from apf_planner.core.params import ApfParams
 from apf_planner.core.robust import RobustPlanner, plan_escape
 from apf_planner.obstacle_registry import ObstacleRegistry
 
-APF_RANGES = {
-    'attractive_gain_1_s': FloatRange(0.0, 100.0, 'k_a, attraction gain, 1/s'),
-    'influence_radius_m': FloatRange(0.01, 100.0, 'r_O, obstacle influence radius, m'),
-    'max_speed_m_s': FloatRange(0.01, 20.0, 'v_max, speed limit of the command, m/s'),
-    'khatib_repulsive_gain_m4_s': FloatRange(0.0, 1e4, 'k_r of khatib/virtual, m^4/s'),
-    'virtual_gain_m3_s': FloatRange(0.0, 1e4, 'k_v of the virtual force, m^3/s'),
-    'new_repulsive_gain_m2_s': FloatRange(0.0, 1e4, 'k_r of New APF / robust, m^2/s'),
-    'min_distance_m': FloatRange(1e-6, 10.0, 'lower clamp of obstacle distance, m'),
-    'robust_safety_radius_m': FloatRange(0.01, 10.0, 'robust: clearance kept (vehicle radius '
-                                         '+ margin), m'),
-    'robust_brake_accel_m_s2': FloatRange(0.1, 50.0, 'robust: braking deceleration assumed, '
-                                          'm/s^2'),
-    'robust_response_s': FloatRange(0.0, 5.0, 'robust: velocity lag behind the setpoint, s'),
-    'robust_stuck_window_s': FloatRange(0.1, 60.0, 'robust: time without progress that means '
-                                        'stuck, s'),
-    'robust_stuck_progress_m': FloatRange(1e-3, 10.0, 'robust: progress that resets the stuck '
-                                          'window, m'),
-    'robust_stall_speed_m_s': FloatRange(1e-4, 1.0, 'robust: field speed under which it is '
-                                         'stuck at once, m/s'),
-    'robust_lookahead_m': FloatRange(0.1, 20.0, 'robust: sub-goal distance along the escape '
-                                     'path, m'),
-    'robust_grid_m': FloatRange(0.05, 5.0, 'robust: escape grid cell size, m'),
-    'robust_grid_margin_m': FloatRange(0.5, 100.0, 'robust: escape grid margin around vehicle '
-                                       'and goal, m'),
-    'robust_min_altitude_m': FloatRange(-1e3, 1e3, 'robust: lowest z of the escape grid, m'),
-}
-PROGRESS_RANGES = {
-    'goal_tolerance_m': FloatRange(1e-3, 10.0, 'distance at which the goal is reached, m'),
-    'speed_tolerance_m_s': FloatRange(1e-3, 10.0, 'speed under which the vehicle rests, m/s'),
-    'hold_s': FloatRange(0.0, 60.0, 'time both must hold to count as reached, s'),
-    'stuck_window_s': FloatRange(0.1, 600.0, 'time without progress that means stuck, s'),
-    'stuck_progress_m': FloatRange(1e-4, 10.0, 'improvement that counts as progress, m'),
-}
 APF_PREFIX = 'apf'
 PROGRESS_PREFIX = 'progress'
 DEFAULT_METHOD = 'new'
+
+
+@dataclass(frozen=True)
+class PlannerNodeParams:
+    """The planner node's own parameters (besides ``apf.*``, ``progress.*`` and ``viz.*``)."""
+
+    method: str = param(DEFAULT_METHOD, description='APF method: ' + ', '.join(
+        m.name.lower() for m in fields.Method))
+    """The APF method, by its lower-case name (changes at run time)."""
+    plan_rate_hz: float = param(
+        DEFAULT_RATES.plan_rate_hz, 0.1, 1000.0, 'planning rate on odometry time, Hz',
+        runtime=False)
+    """Planning rate, Hz of odometry time (start-up only)."""
+
+    def __post_init__(self) -> None:
+        check_declared(self)
+        fields.Method.parse(self.method)  # refuses an unknown method, naming the valid ones
+
+
+PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX, ProgressRule),
+              (viz.VIZ_PREFIX, viz.VizParams))
+"""The node's parameters: (prefix, the dataclass that declares them)."""
+
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
 STAMP_EPSILON_S = 1e-6
 
 
-class ApfPlannerNode(Node):
+class ApfPlannerNode(ParameterNode):
     """Thin ROS wrapper of :mod:`apf_planner.core.fields` and :mod:`apf_planner.core.robust`."""
 
-    def __init__(self) -> None:
-        super().__init__(names.PLANNER_NODE)
-        self._method = fields.Method.parse(self.declare_parameter(
-            'method', DEFAULT_METHOD, ParameterDescriptor(
-                description='APF method: ' + ', '.join(m.name.lower() for m in fields.Method)),
-        ).value)
-        self._apf = declare_dataclass(self, ApfParams, APF_PREFIX, APF_RANGES)
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(names.PLANNER_NODE, **node_kwargs)
+        self._own = self.declare_params(PlannerNodeParams)
+        self._method = fields.Method.parse(self._own.method)
+        self._apf = self.declare_params(ApfParams, APF_PREFIX)
         self._apf_array = self._apf.as_array()
-        rule = declare_dataclass(self, ProgressRule, PROGRESS_PREFIX, PROGRESS_RANGES)
-        rate = float(self.declare_parameter('plan_rate_hz', DEFAULT_RATES.plan_rate_hz).value)
-        if not 0.1 <= rate <= 1000.0:
-            raise ValueError(f'plan_rate_hz must lie in [0.1, 1000], got {rate}')
+        rule = self.declare_params(ProgressRule, PROGRESS_PREFIX)
+        rate = self._own.plan_rate_hz
         self._plan_period_s = 1.0 / rate
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -294,15 +276,10 @@ class ApfPlannerNode(Node):
             return self._set_parameters(params)
 
     def _set_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy result type)
-        method = self._method
-        for p in params:
-            if p.name == 'method':
-                try:
-                    method = fields.Method.parse(str(p.value))
-                except ValueError as exc:
-                    return set_result(str(exc))
-            elif p.name == 'plan_rate_hz':
-                return set_result('plan_rate_hz is read at start-up only')
+        own, reason = dataclass_update(self._own, '', params)
+        if own is None:
+            return set_result(reason)
+        method = fields.Method.parse(own.method)
         apf, reason = dataclass_update(self._apf, APF_PREFIX, params)
         if apf is None:
             return set_result(reason)
@@ -314,7 +291,8 @@ class ApfPlannerNode(Node):
                                    f'{method.name.lower()}')
         if method is not self._method or apf is not self._apf:
             self._robust.reset()
-        self._method, self._apf, self._apf_array = method, apf, apf.as_array()
+        self._own, self._method = own, method
+        self._apf, self._apf_array = apf, apf.as_array()
         if rule is not self._monitor.rule:
             self._monitor = ReachMonitor(rule)
             if self._goal is not None:

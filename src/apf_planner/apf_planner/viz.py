@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterable
-import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -36,13 +35,13 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PoseStamped, Quaternion
 from nav_msgs.msg import Path
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker, MarkerArray
 
 from apf_msgs_py import names
 from apf_msgs_py.core import obstacles as geo
+from apf_msgs_py.core.parameters import check_declared, param
+from apf_msgs_py.runtime import ParameterNode, dataclass_update
 
 # Largest angle (rad) between two points of a ring's arc: 36 points on a full circle.
 ARC_STEP_RAD = math.radians(10.0)
@@ -78,81 +77,48 @@ NS_ESCAPE = 'escape'
 ESCAPE_COLOR: Color = (0.9, 0.2, 0.9, 1.0)
 
 
+VIZ_PREFIX = 'viz'
+
+
 @dataclass(frozen=True)
 class VizParams:
-    """What the planner publishes for RViz, and how often."""
+    """What the planner publishes for RViz, and how often (each field a ``viz.*`` parameter of
+    the planner node, declared here once)."""
 
-    enabled: bool = True
+    enabled: bool = param(
+        True, description='publish path and planner_markers (RViz, fixed frame odom)')
     """Publish ``path`` and ``planner_markers`` at all."""
-    rate_hz: float = 10.0
+    rate_hz: float = param(10.0, 0.1, 100.0, 'rate of planner_markers on odometry time, Hz')
     """Rate of ``planner_markers`` on odometry (simulated) time, Hz; at most the planning rate."""
-    path_rate_hz: float = 2.0
+    path_rate_hz: float = param(2.0, 0.1, 100.0, 'rate of path on odometry time, Hz')
     """Rate of ``path``, Hz of odometry time. A path message costs about 10 us per pose to
     publish from Python, so it goes out less often than the markers."""
-    path_min_step_m: float = 0.1
+    path_min_step_m: float = param(
+        0.1, 0.0, 10.0, 'distance the vehicle moves before the path gets a new pose, m')
     """A pose joins the path when the vehicle has moved this far from the last one kept, m."""
-    path_max_poses: int = 500
+    path_max_poses: int = param(
+        500, 2, 100_000, 'poses the path keeps at most (the oldest go first)')
     """Poses the path keeps at most (the oldest go first)."""
 
     def __post_init__(self) -> None:
-        for name in ('rate_hz', 'path_rate_hz'):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and 0.1 <= value <= 100.0):
-                raise ValueError(f'viz {name} must lie in [0.1, 100], got {value!r}')
-        if not (math.isfinite(self.path_min_step_m) and 0.0 <= self.path_min_step_m <= 10.0):
-            raise ValueError(f'viz path_min_step_m must lie in [0, 10], got '
-                             f'{self.path_min_step_m!r}')
-        if not 2 <= self.path_max_poses <= 100_000:
-            raise ValueError(f'viz path_max_poses must lie in [2, 100000], got '
-                             f'{self.path_max_poses!r}')
+        check_declared(self, VIZ_PREFIX)
 
 
-VIZ_PREFIX = 'viz'
-_VIZ_DESCRIPTORS = {
-    'enabled': ParameterDescriptor(
-        description='publish path and planner_markers (RViz, fixed frame odom)'),
-    'rate_hz': ParameterDescriptor(
-        description='rate of planner_markers on odometry time, Hz',
-        floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]),
-    'path_rate_hz': ParameterDescriptor(
-        description='rate of path on odometry time, Hz',
-        floating_point_range=[FloatingPointRange(from_value=0.1, to_value=100.0, step=0.0)]),
-    'path_min_step_m': ParameterDescriptor(
-        description='distance the vehicle moves before the path gets a new pose, m',
-        floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0, step=0.0)]),
-    'path_max_poses': ParameterDescriptor(
-        description='poses the path keeps at most (the oldest go first)',
-        integer_range=[IntegerRange(from_value=2, to_value=100_000, step=1)]),
-}
-
-
-def declare_viz_params(node: Node, prefix: str = VIZ_PREFIX) -> VizParams:
+def declare_viz_params(node: ParameterNode, prefix: str = VIZ_PREFIX) -> VizParams:
     """Declare one ``viz.*`` parameter per field of :class:`VizParams` and return them.
 
     Raises:
-        ValueError: a declared value (params file, command line) is out of range, with the
+        ParameterValueError: a declared value (params file, command line) is refused, with the
             reason.
     """
-    base = VizParams()
-    values = {f.name: node.declare_parameter(f'{prefix}.{f.name}', getattr(base, f.name),
-                                             _VIZ_DESCRIPTORS[f.name]).value
-              for f in dataclasses.fields(VizParams)}
-    return VizParams(**values)
+    return node.declare_params(VizParams, prefix)
 
 
 def update_viz_params(current: VizParams, params: Iterable[Parameter],
                       prefix: str = VIZ_PREFIX) -> tuple[VizParams | None, str]:
     """Apply the ``viz.*`` parameters of one set request: ``(new, '')`` (``current`` when none
-    is in it) or ``(None, reason)``. rclpy has already checked each value's type."""
-    known = {f.name for f in dataclasses.fields(VizParams)}
-    changes = {p.name[len(prefix) + 1:]: p.value for p in params
-               if p.name.startswith(prefix + '.') and p.name[len(prefix) + 1:] in known}
-    if not changes:
-        return current, ''
-    try:
-        return dataclasses.replace(current, **changes), ''
-    except ValueError as exc:
-        return None, str(exc)
+    is in it) or ``(None, reason)``."""
+    return dataclass_update(current, prefix, params)
 
 
 @dataclass(frozen=True)

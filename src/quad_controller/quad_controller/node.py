@@ -20,83 +20,51 @@ says so once; it resumes when setpoints come back. The point it holds is where t
 to rest braking at its acceleration limit (:func:`braking_point`), so a vehicle that loses its
 planner at 2 m/s stops without overshooting and coming back. Before the first setpoint it holds
 where it starts.
+
+Parameters (:data:`PARAMETERS`, each declared once in its dataclass): ``gains.*`` and
+``vehicle.*`` change at run time; ``setpoint_timeout_s`` and ``lockstep_setpoint_period_s`` are
+read at start-up only.
 """
 
 from __future__ import annotations
 
 import time
+from typing import Any
 
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
-from apf_msgs_py.runtime import (
-    FloatRange,
-    dataclass_update,
-    declare_dataclass,
-    run_node,
-    set_result,
-)
+from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from quad_controller.core.controller import braking_point, control, hold_position_setpoint
-from quad_controller.core.params import ControllerParams, VehicleModel
+from quad_controller.core.params import ControllerNodeParams, ControllerParams, VehicleModel
 
-CONTROLLER_RANGES = {
-    'velocity_gain_1_s': FloatRange(0.01, 50.0, 'K_v, acceleration per velocity error, 1/s'),
-    'max_accel_m_s2': FloatRange(0.01, 50.0, 'horizontal acceleration limit, m/s^2'),
-    'max_vertical_accel_m_s2': FloatRange(0.01, 50.0, 'vertical acceleration limit, m/s^2'),
-    'max_tilt_rad': FloatRange(0.01, 1.5, 'tilt limit, rad'),
-    'attitude_natural_freq_rad_s': FloatRange(0.1, 200.0, 'roll/pitch loop w_n, rad/s'),
-    'attitude_damping': FloatRange(0.01, 10.0, 'roll/pitch loop damping ratio'),
-    'yaw_natural_freq_rad_s': FloatRange(0.1, 200.0, 'yaw loop w_n, rad/s'),
-    'yaw_damping': FloatRange(0.01, 10.0, 'yaw loop damping ratio'),
-    'position_gain_1_s': FloatRange(0.01, 50.0, 'position-hold gain, 1/s'),
-    'hold_max_speed_m_s': FloatRange(0.01, 20.0, 'position-hold speed limit, m/s'),
-    'min_thrust_accel_m_s2': FloatRange(0.01, 9.81, 'lowest vertical specific thrust, m/s^2'),
-    'max_angular_accel_rad_s2': FloatRange(0.1, 1000.0, 'roll/pitch angular accel limit, rad/s^2'),
-}
-VEHICLE_RANGES = {
-    'mass_kg': FloatRange(0.01, 1000.0, 'vehicle mass, kg'),
-    'inertia_xx_kg_m2': FloatRange(1e-6, 100.0, 'roll inertia, kg m^2'),
-    'inertia_yy_kg_m2': FloatRange(1e-6, 100.0, 'pitch inertia, kg m^2'),
-    'inertia_zz_kg_m2': FloatRange(1e-6, 100.0, 'yaw inertia, kg m^2'),
-    'arm_length_m': FloatRange(1e-3, 10.0, 'rotor arm length, m'),
-    'thrust_coeff_n_s2': FloatRange(1e-12, 1.0, 'thrust coefficient b, N/(rad/s)^2'),
-    'drag_torque_coeff_n_m_s2': FloatRange(1e-12, 1.0, 'drag-torque coefficient k, N m/(rad/s)^2'),
-    'max_rotor_speed_rad_s': FloatRange(1.0, 1e5, 'rotor speed limit, rad/s'),
-    'min_rotor_speed_rad_s': FloatRange(0.0, 1e5, 'lowest rotor speed, rad/s'),
-    'gravity_m_s2': FloatRange(0.0, 100.0, 'gravity, m/s^2'),
-}
-DEFAULT_SETPOINT_TIMEOUT_S = 0.5
+GAINS_PREFIX = 'gains'
+VEHICLE_PREFIX = 'vehicle'
+PARAMETERS = ((GAINS_PREFIX, ControllerParams), (VEHICLE_PREFIX, VehicleModel),
+              ('', ControllerNodeParams))
+"""The node's parameters: (prefix, the dataclass that declares them)."""
 # Lockstep: how long an odometry message waits for the setpoint of its planning instant, wall s.
 LOCKSTEP_WAIT_S = 0.1
 
 
-class QuadControllerNode(Node):
+class QuadControllerNode(ParameterNode):
     """Thin ROS wrapper of :mod:`quad_controller.core.controller`."""
 
-    def __init__(self) -> None:
-        super().__init__(names.CONTROLLER_NODE)
-        self._gains = declare_dataclass(self, ControllerParams, 'gains', CONTROLLER_RANGES)
-        self._vehicle = declare_dataclass(self, VehicleModel, 'vehicle', VEHICLE_RANGES)
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(names.CONTROLLER_NODE, **node_kwargs)
+        self._gains = self.declare_params(ControllerParams, GAINS_PREFIX)
+        self._vehicle = self.declare_params(VehicleModel, VEHICLE_PREFIX)
         self._gains_array = self._gains.as_array()
         self._vehicle_array = self._vehicle.as_array()
-        self._timeout_s = float(self.declare_parameter(
-            'setpoint_timeout_s', DEFAULT_SETPOINT_TIMEOUT_S).value)
-        if not 0.0 < self._timeout_s <= 60.0:
-            raise ValueError(f'setpoint_timeout_s must lie in (0, 60], got {self._timeout_s}')
-        self._sync_ns = round(1e9 * float(self.declare_parameter(
-            'lockstep_setpoint_period_s', 0.0, ParameterDescriptor(
-                description='lockstep: planner period whose setpoints each odometry at a '
-                'planning instant waits for, s (0: off)', read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=10.0)]),
-        ).value))
+        own = self.declare_params(ControllerNodeParams)
+        self._timeout_s = own.setpoint_timeout_s
+        self._sync_ns = round(1e9 * own.lockstep_setpoint_period_s)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._expect_ns: int | None = None   # lockstep: stamp of the setpoint awaited next
         # lockstep: the odometry held back for its setpoint (stamp, wall ns it came, bytes)
@@ -215,14 +183,12 @@ class QuadControllerNode(Node):
             self._last_error = text
 
     def _on_set_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy result type)
-        gains, reason = dataclass_update(self._gains, 'gains', params)
+        gains, reason = dataclass_update(self._gains, GAINS_PREFIX, params)
         if gains is None:
             return set_result(reason)
-        vehicle, reason = dataclass_update(self._vehicle, 'vehicle', params)
+        vehicle, reason = dataclass_update(self._vehicle, VEHICLE_PREFIX, params)
         if vehicle is None:
             return set_result(reason)
-        if any(p.name == 'setpoint_timeout_s' for p in params):
-            return set_result('setpoint_timeout_s is read at start-up only')
         self._gains, self._gains_array = gains, gains.as_array()
         self._vehicle, self._vehicle_array = vehicle, vehicle.as_array()
         return set_result('')

@@ -20,6 +20,9 @@ Two ways to run (``lockstep`` parameter):
   ``lockstep_resend_s`` wall seconds (at start, or while a controller restarts), the same
   odometry is sent again; simulated time does not move without the controller.
 
+Every parameter (:class:`quad_sim.core.params.SimParams`: declared there once, with its range and
+description) is read at start-up only; a run-time set is refused with that reason.
+
 The simulator owns simulated time, so its own stepping runs on the steady wall clock. The rotor
 commands and the stepping period are served by one loop on the main thread
 (:mod:`apf_msgs_py.hot_path`), apart from rclpy's executor, whose per-message overhead was most of
@@ -29,13 +32,12 @@ a lockstep period.
 from __future__ import annotations
 
 from collections import deque
-import math
 import sys
 import time
+from typing import Any
 
 from nav_msgs.msg import Odometry
 import numpy as np
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
@@ -51,11 +53,13 @@ from apf_msgs_py.core.obstacles import (
     ObstacleSpec,
     min_clearance,
 )
+from apf_msgs_py.core.parameters import ParameterValueError
 from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
-from apf_msgs_py.runtime import run_node
+from apf_msgs_py.runtime import ParameterNode, run_node
 from quad_sim.core.dynamics import initial_state, rk4_steps
+from quad_sim.core.params import SimParams
 from quad_sim.core.scenario import (
     Scenario,
     builtin_names,
@@ -64,7 +68,8 @@ from quad_sim.core.scenario import (
     obstacle_geometry,
 )
 
-DEFAULT_SCENARIO = 'demo'
+PARAMETERS = (('', SimParams),)
+"""The node's parameters: (prefix, the dataclass that declares them)."""
 # Latency samples kept for the report (the most recent ones).
 LATENCY_SAMPLES = 100_000
 
@@ -76,52 +81,41 @@ def resolve_scenario(name_or_path: str) -> Scenario:
     return load_scenario(name_or_path)
 
 
-class QuadSimNode(Node):
+class QuadSimNode(ParameterNode):
     """Thin ROS wrapper of :mod:`quad_sim.core.dynamics`."""
 
-    def __init__(self) -> None:
-        super().__init__(names.SIM_NODE)
-        scenario_name = str(self.declare_parameter('scenario', DEFAULT_SCENARIO).value)
-        test_id = int(self.declare_parameter('test_id', 0).value)
-        start = list(self.declare_parameter('start_position', [0.0]).value)
-        start_yaw = float(self.declare_parameter('start_yaw_rad', 0.0).value)
-        self._dt_s = float(self.declare_parameter('physics_dt_s', 0.001).value)
-        odom_rate_hz = float(self.declare_parameter('odom_rate_hz', 250.0).value)
-        rtf = float(self.declare_parameter('real_time_factor', 1.0).value)
-        self._lockstep = bool(self.declare_parameter('lockstep', False).value)
-        self._resend_s = float(self.declare_parameter('lockstep_resend_s', 0.05).value)
-        self._min_listeners = int(self.declare_parameter('lockstep_min_subscribers', 1).value)
-        if not 1 <= self._min_listeners <= 100:
-            raise ValueError(f'lockstep_min_subscribers must lie in [1, 100], got '
-                             f'{self._min_listeners}')
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(names.SIM_NODE, **node_kwargs)
+        self.params = params = self.declare_params(SimParams)
+        self._dt_s = params.physics_dt_s
+        odom_rate_hz = params.odom_rate_hz
+        rtf = params.real_time_factor
+        self._lockstep = params.lockstep
+        self._resend_s = params.lockstep_resend_s
+        self._min_listeners = params.lockstep_min_subscribers
         self._all_listening = False
-        obstacle_rate_hz = float(self.declare_parameter('obstacle_rate_hz', 10.0).value)
-        clock_rate_hz = float(self.declare_parameter('clock_rate_hz', 50.0).value)
-        motor_tau = float(self.declare_parameter('motor_time_constant_s', 0.0).value)
-        self._check_ranges(odom_rate_hz, rtf, obstacle_rate_hz)
-        if not (math.isfinite(clock_rate_hz) and 1.0 <= clock_rate_hz <= odom_rate_hz):
-            raise ValueError(f'clock_rate_hz must lie in [1, odom_rate_hz={odom_rate_hz:g}], got '
-                             f'{clock_rate_hz!r}')
+        clock_rate_hz = params.clock_rate_hz
 
-        self._scenario = resolve_scenario(scenario_name)
-        test = self._pick_test(test_id)
+        try:
+            self._scenario = resolve_scenario(params.scenario)
+        except (OSError, ValueError) as exc:
+            raise ParameterValueError(f'scenario {params.scenario!r}: {exc}') from None
+        test = self._pick_test(params.test_id)
+        start = params.start_position
         position = np.array(start, dtype=float) if len(start) == 3 else test.start
-        self._vehicle = QuadrotorParams(motor_time_constant_s=motor_tau)
+        self._vehicle = QuadrotorParams(motor_time_constant_s=params.motor_time_constant_s)
         self._vehicle_array = self._vehicle.as_array()
-        self._state = initial_state(position, start_yaw, self._vehicle)
+        self._state = initial_state(position, params.start_yaw_rad, self._vehicle)
         self._rotor_cmd = np.full(4, self._vehicle.hover_rotor_speed_rad_s)
-        self._period_s = 1.0 / odom_rate_hz
-        self._substeps = max(1, round(self._period_s / self._dt_s))
-        if abs(self._substeps * self._dt_s - self._period_s) > 1e-9:
-            raise ValueError(f'physics_dt_s {self._dt_s} must divide the odometry period '
-                             f'{self._period_s} s')
+        self._period_s = params.odom_period_s
+        self._substeps = params.substeps
         self._step_ns = round(self._period_s * 1e9)
         self._t_ns = 0
         self._geometry = obstacle_geometry(self._scenario)
         self._obstacles0 = self._scenario.obstacles
         self._moving = bool(len(self._obstacles0)) and bool(
             np.any(self._obstacles0.rows[:, COL_VX:COL_VZ + 1] != 0.0))
-        self._obstacle_every = max(1, round(1.0 / (obstacle_rate_hz * self._period_s)))
+        self._obstacle_every = max(1, round(1.0 / (params.obstacle_rate_hz * self._period_s)))
         # /clock at a lower rate than odometry: every node with use_sim_time wakes for each
         # message in rclpy's executor (about 0.5 ms of CPU each, measured in lockstep), and the
         # nodes time everything they do by odometry stamps, not by their clock. It goes with
@@ -156,18 +150,6 @@ class QuadSimNode(Node):
             f'{np.round(position, 3).tolist()}, {len(self._obstacles0)} obstacles, {mode}, '
             f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
 
-    def _check_ranges(self, odom_rate_hz: float, rtf: float, obstacle_rate_hz: float) -> None:
-        checks = (
-            ('physics_dt_s', self._dt_s, 1e-5, 0.1),
-            ('odom_rate_hz', odom_rate_hz, 1.0, 2000.0),
-            ('real_time_factor', rtf, 0.01, 100.0),
-            ('lockstep_resend_s', self._resend_s, 0.001, 10.0),
-            ('obstacle_rate_hz', obstacle_rate_hz, 0.1, 1000.0),
-        )
-        for name, value, low, high in checks:
-            if not (math.isfinite(value) and low <= value <= high):
-                raise ValueError(f'{name} must lie in [{low:g}, {high:g}], got {value!r}')
-
     def _pick_test(self, test_id: int):  # noqa: ANN202
         tests = self._scenario.tests
         if test_id == 0:
@@ -175,8 +157,8 @@ class QuadSimNode(Node):
         for t in tests:
             if t.id == test_id:
                 return t
-        raise ValueError(f'scenario {self._scenario.name!r} has no test {test_id}; '
-                         f'ids are {[t.id for t in tests]}')
+        raise ParameterValueError(f'test_id {test_id}: scenario {self._scenario.name!r} has no '
+                                  f'such test; ids are {[t.id for t in tests]}')
 
     @property
     def t_s(self) -> float:

@@ -33,6 +33,8 @@ import math
 import numba
 import numpy as np
 
+from apf_msgs_py.core.parameters import param
+
 
 class FlightState(IntEnum):
     """The planner's view of the flight."""
@@ -84,17 +86,23 @@ def classify_outcome(state: FlightState, collided: bool) -> Outcome:
 
 @dataclass(frozen=True)
 class ProgressRule:
-    """When a flight counts as reached or stuck."""
+    """When a flight counts as reached or stuck.
 
-    goal_tolerance_m: float = 0.1
+    Each field is also the planner node's ``progress.*`` parameter (declared here once).
+    """
+
+    goal_tolerance_m: float = param(0.1, 1e-3, 10.0, 'distance at which the goal is reached, m')
     """Distance to the goal under which the vehicle is at the goal, m."""
-    speed_tolerance_m_s: float = 0.1
+    speed_tolerance_m_s: float = param(
+        0.1, 1e-3, 10.0, 'speed under which the vehicle rests, m/s')
     """Speed under which the vehicle is at rest, m/s."""
-    hold_s: float = 1.0
+    hold_s: float = param(1.0, 0.0, 60.0, 'time both must hold to count as reached, s')
     """How long both must hold without a break, s."""
-    stuck_window_s: float = 5.0
+    stuck_window_s: float = param(
+        5.0, 0.1, 600.0, 'time without progress that means stuck, s')
     """Time without progress after which a flight is stuck, s."""
-    stuck_progress_m: float = 0.05
+    stuck_progress_m: float = param(
+        0.05, 1e-4, 10.0, 'improvement that counts as progress, m')
     """Improvement of the distance to the goal that counts as progress, m."""
 
     def __post_init__(self) -> None:

@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from apf_msgs_py.core.parameters import param
+
 # Indices into ApfParams.as_array(), in field order. Kernels read the gains through these.
 P_KA = 0
 P_RO = 1
@@ -36,6 +38,9 @@ PARAM_COUNT = 17
 class ApfParams:
     """Gains and limits of the APF methods (SI units, see each field).
 
+    Each field is also the planner node's ``apf.*`` parameter: default, range and description
+    are declared here once (:func:`apf_msgs_py.core.parameters.param`).
+
     Deviation from the paper: the paper's repulsive potentials are infinite on an obstacle's
     surface. Here the obstacle distance ``rho`` is clamped below at ``min_distance_m``, so a point
     on or inside a surface gets the finite, worst-case repulsion of ``rho = min_distance_m``,
@@ -43,64 +48,72 @@ class ApfParams:
     gradient of the (there constant) clamped potential.
     """
 
-    attractive_gain_1_s: float = 1.0
+    attractive_gain_1_s: float = param(1.0, 0.0, 100.0, 'k_a, attraction gain, 1/s')
     """k_a, 1/s: attraction ``v = -k_a (p - g)``."""
 
-    influence_radius_m: float = 4.0
+    influence_radius_m: float = param(4.0, 0.01, 100.0, 'r_O, obstacle influence radius, m')
     """r_O, m: obstacle terms are zero where the surface distance exceeds it."""
 
-    max_speed_m_s: float = 2.0
+    max_speed_m_s: float = param(2.0, 0.01, 20.0, 'v_max, speed limit of the command, m/s')
     """v_max, m/s: the command is saturated to this speed with its direction kept."""
 
-    khatib_repulsive_gain_m4_s: float = 15.0
+    khatib_repulsive_gain_m4_s: float = param(15.0, 0.0, 10000.0, 'k_r of khatib/virtual, m^4/s')
     """k_r of Khatib, virtual and virtual_printed, m^4/s: ``k_r (1/rho - 1/r_O) / rho^2``."""
 
-    virtual_gain_m3_s: float = 1.0
+    virtual_gain_m3_s: float = param(1.0, 0.0, 10000.0, 'k_v of the virtual force, m^3/s')
     """k_v, m^3/s: virtual potential ``k_v / rho``, velocity ``k_v / rho^2``."""
 
-    new_repulsive_gain_m2_s: float = 0.25
+    new_repulsive_gain_m2_s: float = param(0.25, 0.0, 10000.0, 'k_r of New APF / robust, m^2/s')
     """k_r of New APF (and robust), m^2/s: ``k_r (1/rho - 1/r_O) rho_G^2 / rho^2``."""
 
-    min_distance_m: float = 0.01
+    min_distance_m: float = param(0.01, 1e-06, 10.0, 'lower clamp of obstacle distance, m')
     """m, in (0, r_O): lower clamp of the obstacle distance rho (see the class docstring)."""
 
     # --- robust method only (apf_planner.core.robust) ---------------------------------------
 
-    robust_safety_radius_m: float = 0.68
+    robust_safety_radius_m: float = param(
+        0.68, 0.01, 10.0, 'robust: clearance kept (vehicle radius + margin), m')
     """m: clearance (vehicle centre to obstacle surface) the robust method keeps: Corke's
     vehicle radius 0.48 m plus a 0.2 m margin."""
 
-    robust_brake_accel_m_s2: float = 2.0
+    robust_brake_accel_m_s2: float = param(
+        2.0, 0.1, 50.0, 'robust: braking deceleration assumed, m/s^2')
     """m/s^2: braking deceleration the robust speed limit assumes (half the controller's
     4 m/s^2 acceleration limit, leaving room for tracking error)."""
 
-    robust_response_s: float = 0.8
+    robust_response_s: float = param(0.8, 0.0, 5.0, 'robust: velocity lag behind the setpoint, s')
     """s: lag of the vehicle's velocity behind the setpoint that the speed limit allows for:
     1/K_v = 0.5 s of the velocity loop, plus the attitude loop, the acceleration limit and one
     planner period. Calibrated on the paper suite: at 0.5 s the 6-DOF vehicle dipped 0.08 m into
     the safety radius, at 0.8 s it stays outside."""
 
-    robust_stuck_window_s: float = 2.0
+    robust_stuck_window_s: float = param(
+        2.0, 0.1, 60.0, 'robust: time without progress that means stuck, s')
     """s: the robust method is stuck when it has not progressed for this long."""
 
-    robust_stuck_progress_m: float = 0.1
+    robust_stuck_progress_m: float = param(
+        0.1, 0.001, 10.0, 'robust: progress that resets the stuck window, m')
     """m: progress (toward the goal, or along the escape path) that resets the stuck window."""
 
-    robust_stall_speed_m_s: float = 0.02
+    robust_stall_speed_m_s: float = param(
+        0.02, 0.0001, 1.0, 'robust: field speed under which it is stuck at once, m/s')
     """m/s: a field weaker than this away from the goal is a saddle or a minimum: stuck at
     once."""
 
-    robust_lookahead_m: float = 1.5
+    robust_lookahead_m: float = param(
+        1.5, 0.1, 20.0, 'robust: sub-goal distance along the escape path, m')
     """m: how far ahead along the escape path the virtual sub-goal runs."""
 
-    robust_grid_m: float = 0.25
+    robust_grid_m: float = param(0.25, 0.05, 5.0, 'robust: escape grid cell size, m')
     """m: cell size of the escape planner's grid (coarsened for very large worlds)."""
 
-    robust_grid_margin_m: float = 5.0
+    robust_grid_margin_m: float = param(
+        5.0, 0.5, 100.0, 'robust: escape grid margin around vehicle and goal, m')
     """m: the escape grid spans the box of vehicle and goal grown by this much horizontally
     (and by half of it vertically)."""
 
-    robust_min_altitude_m: float = 0.3
+    robust_min_altitude_m: float = param(
+        0.3, -1000.0, 1000.0, 'robust: lowest z of the escape grid, m')
     """m: lowest z of the escape grid (the simulator has no ground, the world does)."""
 
     def __post_init__(self) -> None:

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from apf_msgs_py.core.parameters import check_declared, param
 from apf_msgs_py.core.vehicle import (
     V_ARM,
     V_DRAG_TORQUE_COEFF,
@@ -55,6 +56,9 @@ CONTROLLER_SIZE = 12
 class ControllerParams:
     """Cascade gains (docs/design.md, "The vehicle").
 
+    Each field is also the controller node's ``gains.*`` parameter: default, range and
+    description are declared here once (:func:`apf_msgs_py.core.parameters.param`).
+
     Attributes:
         velocity_gain_1_s: K_v, desired acceleration per unit velocity error, 1/s.
         max_accel_m_s2: limit on the norm of the horizontal desired acceleration, m/s^2.
@@ -75,18 +79,19 @@ class ControllerParams:
             vehicle the roll/pitch headroom at hover is about 26 rad/s^2).
     """
 
-    velocity_gain_1_s: float = 2.0
-    max_accel_m_s2: float = 4.0
-    max_vertical_accel_m_s2: float = 4.0
-    max_tilt_rad: float = float(np.deg2rad(30.0))
-    attitude_natural_freq_rad_s: float = 12.0
-    attitude_damping: float = 0.8
-    yaw_natural_freq_rad_s: float = 4.0
-    yaw_damping: float = 1.0
-    position_gain_1_s: float = 2.0
-    hold_max_speed_m_s: float = 1.0
-    min_thrust_accel_m_s2: float = 1.0
-    max_angular_accel_rad_s2: float = 20.0
+    velocity_gain_1_s: float = param(2.0, 0.01, 50.0, 'K_v, acceleration per velocity error, 1/s')
+    max_accel_m_s2: float = param(4.0, 0.01, 50.0, 'horizontal acceleration limit, m/s^2')
+    max_vertical_accel_m_s2: float = param(4.0, 0.01, 50.0, 'vertical acceleration limit, m/s^2')
+    max_tilt_rad: float = param(float(np.deg2rad(30.0)), 0.01, 1.5, 'tilt limit, rad')
+    attitude_natural_freq_rad_s: float = param(12.0, 0.1, 200.0, 'roll/pitch loop w_n, rad/s')
+    attitude_damping: float = param(0.8, 0.01, 10.0, 'roll/pitch loop damping ratio')
+    yaw_natural_freq_rad_s: float = param(4.0, 0.1, 200.0, 'yaw loop w_n, rad/s')
+    yaw_damping: float = param(1.0, 0.01, 10.0, 'yaw loop damping ratio')
+    position_gain_1_s: float = param(2.0, 0.01, 50.0, 'position-hold gain, 1/s')
+    hold_max_speed_m_s: float = param(1.0, 0.01, 20.0, 'position-hold speed limit, m/s')
+    min_thrust_accel_m_s2: float = param(1.0, 0.01, 9.81, 'lowest vertical specific thrust, m/s^2')
+    max_angular_accel_rad_s2: float = param(
+        20.0, 0.1, 1000.0, 'roll/pitch angular accel limit, rad/s^2')
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
@@ -122,8 +127,9 @@ class VehicleModel:
     The defaults are the simulated vehicle's numbers, read from
     :class:`apf_msgs_py.core.vehicle.QuadrotorParams` (not restated); the controller node
     declares each as a parameter so a run can give the controller a model that differs from the
-    simulated vehicle. Fields the controller does not use (rotor radius, motor lag, drag) are not
-    part of the model and pack as 0.
+    simulated vehicle (each field is its ``vehicle.*`` parameter, declared here once). Fields the
+    controller does not use (rotor radius, motor lag, drag) are not part of the model and pack
+    as 0.
 
     Attributes:
         mass_kg: m, kg.
@@ -135,16 +141,20 @@ class VehicleModel:
         gravity_m_s2: g, m/s^2.
     """
 
-    mass_kg: float = _CORKE.mass_kg
-    inertia_xx_kg_m2: float = _CORKE.inertia_xx_kg_m2
-    inertia_yy_kg_m2: float = _CORKE.inertia_yy_kg_m2
-    inertia_zz_kg_m2: float = _CORKE.inertia_zz_kg_m2
-    arm_length_m: float = _CORKE.arm_length_m
-    thrust_coeff_n_s2: float = _CORKE.thrust_coeff_n_s2
-    drag_torque_coeff_n_m_s2: float = _CORKE.drag_torque_coeff_n_m_s2
-    max_rotor_speed_rad_s: float = _CORKE.max_rotor_speed_rad_s
-    min_rotor_speed_rad_s: float = _CORKE.min_rotor_speed_rad_s
-    gravity_m_s2: float = _CORKE.gravity_m_s2
+    mass_kg: float = param(_CORKE.mass_kg, 0.01, 1000.0, 'vehicle mass, kg')
+    inertia_xx_kg_m2: float = param(_CORKE.inertia_xx_kg_m2, 1e-06, 100.0, 'roll inertia, kg m^2')
+    inertia_yy_kg_m2: float = param(_CORKE.inertia_yy_kg_m2, 1e-06, 100.0, 'pitch inertia, kg m^2')
+    inertia_zz_kg_m2: float = param(_CORKE.inertia_zz_kg_m2, 1e-06, 100.0, 'yaw inertia, kg m^2')
+    arm_length_m: float = param(_CORKE.arm_length_m, 0.001, 10.0, 'rotor arm length, m')
+    thrust_coeff_n_s2: float = param(
+        _CORKE.thrust_coeff_n_s2, 1e-12, 1.0, 'thrust coefficient b, N/(rad/s)^2')
+    drag_torque_coeff_n_m_s2: float = param(
+        _CORKE.drag_torque_coeff_n_m_s2, 1e-12, 1.0, 'drag-torque coefficient k, N m/(rad/s)^2')
+    max_rotor_speed_rad_s: float = param(
+        _CORKE.max_rotor_speed_rad_s, 1.0, 100000.0, 'rotor speed limit, rad/s')
+    min_rotor_speed_rad_s: float = param(
+        _CORKE.min_rotor_speed_rad_s, 0.0, 100000.0, 'lowest rotor speed, rad/s')
+    gravity_m_s2: float = param(_CORKE.gravity_m_s2, 0.0, 100.0, 'gravity, m/s^2')
 
     def __post_init__(self) -> None:
         vehicle_array(self)  # validates, naming the field
@@ -163,3 +173,23 @@ class VehicleModel:
         out[V_MIN_ROTOR_SPEED] = self.min_rotor_speed_rad_s
         out[V_GRAVITY] = self.gravity_m_s2
         return out
+
+
+@dataclass(frozen=True)
+class ControllerNodeParams:
+    """The controller node's own parameters (besides its gains and its vehicle model)."""
+
+    setpoint_timeout_s: float = param(
+        0.5, 0.0, 60.0, 'hold position when no valid setpoint has come for this long, s of '
+        'odometry time (> 0)', runtime=False)
+    """Setpoint watchdog, s of odometry time, in (0, 60]."""
+    lockstep_setpoint_period_s: float = param(
+        0.0, 0.0, 10.0, 'lockstep: planner period whose setpoints each odometry at a planning '
+        'instant waits for, s (0: off)', runtime=False)
+    """Lockstep with the planner: its period, s; 0 turns it off (set by the launcher)."""
+
+    def __post_init__(self) -> None:
+        check_declared(self)
+        if not self.setpoint_timeout_s > 0.0:
+            raise ValueError(f'setpoint_timeout_s must lie in (0, 60], got '
+                             f'{self.setpoint_timeout_s!r}')
