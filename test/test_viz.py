@@ -16,7 +16,7 @@ from apf_msgs_py import conversions as conv
 from apf_msgs_py import names
 from apf_msgs_py.core import obstacles as geo
 from apf_planner import viz
-from apf_planner.core import fields
+from apf_planner.core import fields, rings
 from apf_planner.core.params import ApfParams
 
 STAMP = conv.s_to_stamp(3.25)
@@ -26,10 +26,10 @@ GOAL_TOLERANCE_M = 0.1
 RING_TOL_M = 1e-9
 # Polyline chords of an arc of radius r and step ARC_STEP_RAD sag by r (1 - cos(step / 2)); the
 # largest ring radius of the scene is 5 m.
-RING_SAG_M = 5.0 * (1.0 - math.cos(0.5 * viz.ARC_STEP_RAD))
+RING_SAG_M = 5.0 * (1.0 - math.cos(0.5 * rings.ARC_STEP_RAD))
 # Where the ring of the narrow notch bridges a fold with one segment, the segment may pass up to
 # about one arc step (r_O times the step angle) outside the true ring.
-RING_BRIDGE_M = R_O_M * viz.ARC_STEP_RAD
+RING_BRIDGE_M = R_O_M * rings.ARC_STEP_RAD
 NARROW_NOTCH = 4
 VEHICLE = np.array([0.5, 3.0, 2.0])
 GOAL = np.array([2.0, -2.0, 2.0])
