@@ -148,9 +148,13 @@ def test_planner_killed_controller_holds_and_restarted_planner_resumes(harnesses
     assert altitude_error < HOLD_ALTITUDE_TOL_M, f'altitude error {altitude_error:.3f} m'
     assert not reached(h)
 
+    # Whether the controller held once before the first setpoint ("no setpoint yet", then
+    # "setpoints resumed") depends on which node the simulator's start found first: count the
+    # resumes from here on.
+    resumed_before = len(RESUMED.findall(h.log(names.CONTROLLER_NODE)))
     h.restart(names.PLANNER_NODE)
-    h.wait_for(lambda: len(RESUMED.findall(h.log(names.CONTROLLER_NODE))) == 2, 30.0,
-               'the controller to resume')
+    h.wait_for(lambda: len(RESUMED.findall(h.log(names.CONTROLLER_NODE))) == resumed_before + 1,
+               30.0, 'the controller to resume')
     # The budget runs from the resumed setpoints (the controller's time of it: the probe's own
     # clock may lag behind), not from the restart.
     t0 = float(RESUMED.findall(h.log(names.CONTROLLER_NODE))[-1])
