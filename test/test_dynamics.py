@@ -170,13 +170,126 @@ def test_rk4_steps_equals_repeated_rk4_step():
     np.testing.assert_array_equal(a, b)
 
 
-def test_derivative_matches_finite_differences_of_rk4():
+def test_rk4_step_is_consistent_with_derivative():
+    """The central difference of ``rk4_step`` in ``dt`` tends to ``derivative()``: this holds for
+    any derivative function, so it only shows that the integrator steps along ``derivative()``;
+    the tests below check ``derivative()`` itself against motions worked out by hand."""
     s = _state(IPHI=0.1, ITHETA=-0.2, IPSI=1.0, IP=0.3, IQ=0.1, IR=-0.4, IVX=1.0)
     cmd = np.array([870.0, 850.0, 860.0, 865.0])
     h = 1e-5
     fd = (dyn.rk4_step(s, cmd, VP, h) - dyn.rk4_step(s, cmd, VP, -h)) / (2.0 * h)
     ds = dyn.derivative(s, cmd, VP)
     np.testing.assert_allclose(fd[:12], ds[:12], rtol=1e-7, atol=1e-9)
+
+
+# --- oracles independent of derivative(): closed-form motions and the integrator's order ----
+
+B = PRM.thrust_coeff_n_s2
+K = PRM.drag_torque_coeff_n_m_s2
+ARM_M = PRM.arm_length_m
+MASS_KG = PRM.mass_kg
+G_M_S2 = PRM.gravity_m_s2
+JXX, JYY, JZZ = PRM.inertia_xx_kg_m2, PRM.inertia_yy_kg_m2, PRM.inertia_zz_kg_m2
+
+
+def test_hover_speed_is_weight_over_four_thrust_coefficients():
+    # 4 b w^2 = m g, by hand; at that speed every derivative is zero.
+    assert HOVER == pytest.approx(math.sqrt(MASS_KG * G_M_S2 / (4.0 * B)), rel=1e-15)
+    s0 = dyn.initial_state([1.0, 2.0, 3.0], yaw_rad=-0.7)
+    np.testing.assert_allclose(dyn.derivative(s0, np.full(4, HOVER), VP), 0.0, atol=1e-12)
+
+
+def test_pure_yaw_torque_from_the_drag_torque_imbalance():
+    # Clockwise rotors 1 and 3 faster by dw, 2 and 4 slower by dw: no roll or pitch torque,
+    # tau_z = k ((H+dw)^2 - (H-dw)^2 + (H+dw)^2 - (H-dw)^2) = 8 k H dw, r_dot = tau_z / Jzz; the
+    # thrust exceeds the weight by 4 b dw^2, so z rises at 4 b dw^2 / m.
+    dw = 30.0
+    w = np.array([HOVER + dw, HOVER - dw, HOVER + dw, HOVER - dw])
+    tau_z = 8.0 * K * HOVER * dw
+    r_dot = tau_z / JZZ
+    a_z = 4.0 * B * dw * dw / MASS_KG
+    ds = dyn.derivative(_state(), w, VP)
+    assert ds[vehicle.IR] == pytest.approx(r_dot, rel=1e-12)
+    assert ds[vehicle.IP] == 0.0 and ds[vehicle.IQ] == 0.0
+    assert ds[vehicle.IVZ] == pytest.approx(a_z, rel=1e-9)
+    t_s = 1.5
+    s = dyn.rk4_steps(_state(), w, VP, DT_S, round(t_s / DT_S))
+    assert s[vehicle.IR] == pytest.approx(r_dot * t_s, rel=1e-12)
+    assert s[vehicle.IPSI] == pytest.approx(0.5 * r_dot * t_s ** 2, rel=1e-9)
+    assert s[vehicle.IZ] == pytest.approx(10.0 + 0.5 * a_z * t_s ** 2, rel=1e-12)
+    np.testing.assert_allclose(s[[vehicle.IPHI, vehicle.ITHETA]], 0.0, atol=1e-15)
+    np.testing.assert_allclose(s[[vehicle.IX, vehicle.IY]], 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize(('rotor', 'axis', 'sign'), [
+    (1, vehicle.IQ, -1.0),   # front rotor: -x arm, thrust up -> nose up, -pitch
+    (2, vehicle.IP, +1.0),   # left rotor: +roll
+    (3, vehicle.IQ, +1.0),   # rear rotor: +pitch (nose down in FLU)
+    (4, vehicle.IP, -1.0),   # right rotor: -roll
+])
+def test_one_rotor_faster_accelerates_about_its_arm(rotor, axis, sign):
+    # Rotor i faster by dw: tau = d b ((H+dw)^2 - H^2) about its axis, sign from r x F.
+    dw = 25.0
+    w = np.full(4, HOVER)
+    w[rotor - 1] += dw
+    extra = B * ((HOVER + dw) ** 2 - HOVER ** 2)
+    inertia = JXX if axis == vehicle.IP else JYY
+    ds = dyn.derivative(_state(), w, VP)
+    assert ds[axis] == pytest.approx(sign * ARM_M * extra / inertia, rel=1e-12)
+    other = vehicle.IQ if axis == vehicle.IP else vehicle.IP
+    assert ds[other] == 0.0
+    yaw_sign = 1.0 if rotor in (1, 3) else -1.0  # clockwise rotors push the body to +z
+    assert ds[vehicle.IR] == pytest.approx(yaw_sign * K * extra / B / JZZ, rel=1e-12)
+    assert ds[vehicle.IVZ] == pytest.approx(extra / MASS_KG, rel=1e-9)
+
+
+@pytest.mark.parametrize(('roll_rad', 'yaw_rad'), [(0.2, 0.0), (-0.35, 0.0), (0.3, 1.1)])
+def test_thrust_tilted_by_a_known_roll_accelerates_sideways(roll_rad, yaw_rad):
+    # Equal rotors (no torque), rolled by phi, yawed by psi: the body z axis in the world is
+    # Rz(psi) (0, -sin phi, cos phi); the rotors are set so that T cos phi = m g, so the vehicle
+    # keeps its height and accelerates horizontally at g tan phi along Rz(psi) (0, -1, 0).
+    w_rad_s = math.sqrt(MASS_KG * G_M_S2 / (4.0 * B * math.cos(roll_rad)))
+    a_m_s2 = G_M_S2 * math.tan(roll_rad)
+    a_xy = a_m_s2 * np.array([math.sin(yaw_rad), -math.cos(yaw_rad)])
+    s0 = _state(IPHI=roll_rad, IPSI=yaw_rad)
+    ds = dyn.derivative(s0, np.full(4, w_rad_s), VP)
+    np.testing.assert_allclose(ds[[vehicle.IVX, vehicle.IVY]], a_xy, rtol=1e-12, atol=1e-15)
+    assert ds[vehicle.IVZ] == pytest.approx(0.0, abs=1e-12)
+    t_s = 2.0
+    s = dyn.rk4_steps(s0, np.full(4, w_rad_s), VP, DT_S, round(t_s / DT_S))
+    np.testing.assert_allclose(s[[vehicle.IX, vehicle.IY]], 0.5 * a_xy * t_s ** 2, rtol=1e-9)
+    np.testing.assert_allclose(s[[vehicle.IVX, vehicle.IVY]], a_xy * t_s, rtol=1e-9)
+    assert s[vehicle.IZ] == pytest.approx(10.0, abs=1e-9)
+    np.testing.assert_allclose(s[vehicle.EULER], [roll_rad, 0.0, yaw_rad], atol=1e-14)
+
+
+def test_linear_drag_gives_the_exponential_velocity_decay():
+    # Hover thrust, no torque, drag c: m v_dot = -c v, so v(t) = v0 exp(-c t / m).
+    c = 0.8
+    vp = QuadrotorParams(linear_drag_n_s_m=c).as_array()
+    v0 = np.array([2.0, -1.0, 0.5])
+    s0 = _state(IVX=v0[0], IVY=v0[1], IVZ=v0[2])
+    t_s = 3.0
+    s = dyn.rk4_steps(s0, np.full(4, HOVER), vp, DT_S, round(t_s / DT_S))
+    decay = math.exp(-c * t_s / MASS_KG)
+    np.testing.assert_allclose(s[vehicle.VELOCITY], v0 * decay, rtol=1e-10)
+    travelled = v0 * MASS_KG / c * (1.0 - decay)
+    np.testing.assert_allclose(s[vehicle.POSITION], [0.0, 0.0, 10.0] + travelled, rtol=1e-10)
+
+
+def test_rk4_error_shrinks_as_dt_to_the_fourth():
+    """The global error of a smooth nonlinear flight (a tumble with unequal rotors and motor
+    lag) against a fine-step reference falls by 2^4 each time the step halves."""
+    vp = QuadrotorParams(motor_time_constant_s=0.05).as_array()
+    s0 = _state(IPHI=0.1, ITHETA=-0.2, IP=1.0, IQ=-0.5, IR=2.0, IVX=1.0)
+    w = np.array([HOVER + 40.0, HOVER - 30.0, HOVER + 10.0, HOVER - 20.0])
+    t_s = 1.0
+    ref = dyn.rk4_steps(s0, w, vp, t_s / 6400, 6400)
+    steps = (50, 100, 200, 400)
+    err = [np.max(np.abs(dyn.rk4_steps(s0, w, vp, t_s / n, n) - ref)[:12]) for n in steps]
+    assert err[-1] < 1e-9
+    for coarse, fine in zip(err[:-1], err[1:], strict=True):
+        assert 2.0 ** 3.7 < coarse / fine < 2.0 ** 4.3, err
 
 
 def _fly(dt_s, t_end_s=5.0, control_period_s=4e-3):
