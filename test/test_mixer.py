@@ -49,6 +49,8 @@ def test_allocation_matrix_entries_match_the_stated_layout():
 
 
 def test_round_trip_inside_the_limits_against_a_linear_solve_oracle():
+    # Only the inversion: this holds for any invertible A; the signs of A are checked against
+    # the layout by hand in the tests below.
     rng = np.random.default_rng(7)
     A = allocation_matrix(VP)
     for _ in range(200):
@@ -57,6 +59,71 @@ def test_round_trip_inside_the_limits_against_a_linear_solve_oracle():
         np.testing.assert_allclose(wrench_to_rotor_speeds(VP, wrench), w, rtol=1e-10)
         np.testing.assert_allclose(rotor_speeds_to_wrench(VP, w), wrench, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(np.sqrt(np.linalg.solve(A, wrench)), w, rtol=1e-9)
+
+
+# --- the allocation against the '+' layout, written out by hand ------------------------------
+
+# Rotor i's position in FLU (1 front, 2 left, 3 rear, 4 right) and its spin seen from above.
+ROTOR_XY_M = {1: (PRM.arm_length_m, 0.0), 2: (0.0, PRM.arm_length_m),
+              3: (-PRM.arm_length_m, 0.0), 4: (0.0, -PRM.arm_length_m)}
+CLOCKWISE = {1: True, 2: False, 3: True, 4: False}
+
+
+def _hand_wrench(rotor_speeds):
+    """[T, tau_x, tau_y, tau_z] from first principles: each rotor pushes b w^2 along body +z at
+    its arm (torque r x F), and its drag torque k w^2 turns the body against its spin (a
+    clockwise rotor turns the body counter-clockwise, +z)."""
+    wrench = np.zeros(4)
+    for i, w in enumerate(rotor_speeds, start=1):
+        f = PRM.thrust_coeff_n_s2 * w * w
+        r = np.array([*ROTOR_XY_M[i], 0.0])
+        wrench[0] += f
+        wrench[1:3] += np.cross(r, [0.0, 0.0, f])[:2]
+        wrench[3] += (1.0 if CLOCKWISE[i] else -1.0) * PRM.drag_torque_coeff_n_m_s2 * w * w
+    return wrench
+
+
+@pytest.mark.parametrize(('rotor', 'expected_signs'), [
+    (1, (1.0, 0.0, -1.0, 1.0)),   # front: nose up (-pitch), clockwise: +yaw
+    (2, (1.0, 1.0, 0.0, -1.0)),   # left: +roll, counter-clockwise: -yaw
+    (3, (1.0, 0.0, 1.0, 1.0)),    # rear: nose down (+pitch), clockwise: +yaw
+    (4, (1.0, -1.0, 0.0, -1.0)),  # right: -roll, counter-clockwise: -yaw
+])
+def test_each_rotor_alone_makes_the_wrench_of_its_place_and_spin(rotor, expected_signs):
+    w_rad_s = 700.0
+    speeds = np.zeros(4)
+    speeds[rotor - 1] = w_rad_s
+    f = PRM.thrust_coeff_n_s2 * w_rad_s ** 2
+    magnitudes = np.array([f, PRM.arm_length_m * f, PRM.arm_length_m * f,
+                           PRM.drag_torque_coeff_n_m_s2 * w_rad_s ** 2])
+    expected = np.array(expected_signs) * magnitudes
+    np.testing.assert_allclose(_hand_wrench(speeds), expected, rtol=1e-15, atol=1e-18)
+    np.testing.assert_allclose(unmix(PRM, speeds), expected, rtol=1e-14, atol=1e-18)
+    np.testing.assert_allclose(rotor_speeds_to_wrench(VP, speeds), expected, rtol=1e-14,
+                               atol=1e-18)
+
+
+@pytest.mark.parametrize('wrench', [
+    (PRM.mass_kg * PRM.gravity_m_s2, 0.0, 0.0, 0.0),
+    (45.0, 0.8, 0.0, 0.0),
+    (35.0, 0.0, -0.6, 0.0),
+    (40.0, 0.0, 0.0, 0.08),
+    (42.0, -0.5, 0.4, -0.05),
+])
+def test_mixer_speeds_give_the_wrench_through_the_hand_forward_map(wrench):
+    speeds = wrench_to_rotor_speeds(VP, np.array(wrench))
+    assert np.all((speeds > PRM.min_rotor_speed_rad_s) & (speeds < PRM.max_rotor_speed_rad_s))
+    np.testing.assert_allclose(_hand_wrench(speeds), wrench, rtol=1e-10, atol=1e-12)
+
+
+def test_hand_forward_map_agrees_with_the_mixer_on_random_speeds():
+    rng = np.random.default_rng(8)
+    for _ in range(100):
+        w = rng.uniform(0.0, PRM.max_rotor_speed_rad_s, size=4)
+        np.testing.assert_allclose(rotor_speeds_to_wrench(VP, w), _hand_wrench(w), rtol=1e-12,
+                                   atol=1e-12)
+        np.testing.assert_allclose(allocation_matrix(VP) @ w ** 2, _hand_wrench(w), rtol=1e-12,
+                                   atol=1e-12)
 
 
 def _rates_derivative(rotor_speeds):
