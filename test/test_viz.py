@@ -201,7 +201,12 @@ def test_zero_term_gets_no_arrow():
     groups = by_ns(markers_for(GOAL, terms, far))
     assert viz.NS_REPULSIVE not in groups
     assert viz.NS_ATTRACTIVE in groups and viz.NS_COMMAND in groups
-    assert viz.NS_INFLUENCE not in groups or len(groups[viz.NS_INFLUENCE]) == 1
+    # The ring is drawn however far the obstacle is (every obstacle gets its ring): the pole's
+    # footprint, a point, grown by the influence radius.
+    (ring,) = groups[viz.NS_INFLUENCE]
+    assert ring.id == 0
+    pts = np.array([[q.x, q.y, q.z] for q in ring.points])
+    np.testing.assert_allclose(np.hypot(pts[:, 0] - 50.0, pts[:, 1] - 50.0), R_O_M, rtol=1e-12)
 
 
 def test_escape_path_is_drawn_while_followed():
