@@ -18,8 +18,17 @@ from apf_experiments.core.worlds import (
     world_rng,
 )
 from apf_msgs_py.core.obstacles import (
+    COL_CX,
+    COL_CY,
+    COL_KIND,
+    COL_VCOUNT,
     COL_VX,
     COL_VZ,
+    KIND_BOX,
+    KIND_CYLINDER,
+    KIND_NAMES,
+    KIND_PRISM,
+    KIND_SPHERE,
     ObstacleSet,
     box,
     min_clearance,
@@ -281,3 +290,108 @@ def test_gap_worlds_record_the_gap_width(batch):
     assert gaps
     widths = [w.tags['gap_m'] for w in gaps]
     assert all(0.6 <= g <= 3.2 for g in widths)
+
+
+# --- tags measured against the geometry -------------------------------------------------------
+
+GAP_TOL_M = 3e-4  # the placement bisection stops within PLACE_TOLERANCE_M = 1e-4 m
+ROUND = (KIND_CYLINDER, KIND_SPHERE)
+
+
+def _closest_point(obstacles, i, p):
+    """The point of obstacle ``i``'s surface closest to ``p`` (outside it)."""
+    d, n = surface_distances(obstacles.rows, obstacles.vertices, p)
+    return p - d[i] * n[i]
+
+
+def _surface_gap(obstacles, i, j, p0):
+    """The distance between the surfaces of convex obstacles ``i`` and ``j`` and a closest pair
+    of points, by alternating projections from ``p0`` (they converge to a closest pair of two
+    convex sets)."""
+    a = _closest_point(obstacles, i, p0)
+    for _ in range(400):
+        b = _closest_point(obstacles, j, a)
+        a_next = _closest_point(obstacles, i, b)
+        if np.linalg.norm(a_next - a) < 1e-12:
+            break
+        a = a_next
+    return float(np.linalg.norm(a - b)), a, b
+
+
+def test_gap_tag_is_the_measured_gap_between_the_two_obstacles(batch):
+    """The two first obstacles of a ``gap`` world are the gap's sides: the distance between
+    their surfaces is the ``gap_m`` tag when both are round (the tag is twice the gap centre's
+    clearance, and for round sides the centre sits on their closest pair), and at most the tag
+    for boxes and prisms (their faces may lean toward each other beside the centre)."""
+    worlds = _by_category([*batch, *random_suite(SEED + 2, BATCH)], 'gap')
+    assert len(worlds) >= 10
+    round_pairs = 0
+    for world in worlds:
+        obs = world.obstacles
+        (test,) = world.tests
+        tag = world.tags['gap_m']
+        gap, a, b = _surface_gap(obs, 0, 1, 0.5 * (test.start + test.goal))
+        kinds = obs.rows[:2, COL_KIND]
+        if np.all(np.isin(kinds, ROUND)):
+            round_pairs += 1
+            assert gap == pytest.approx(tag, abs=GAP_TOL_M), world.name
+        else:
+            assert gap <= tag + GAP_TOL_M, world.name
+        assert gap > 0.5 * tag, world.name  # a gap, not two touching obstacles
+        # No other obstacle comes nearer the gap than its sides do.
+        d = surface_distances(obs.rows, obs.vertices, 0.5 * (a + b))[0]
+        assert np.all(d[2:] > 0.5 * gap + 1.0), world.name
+    assert round_pairs >= 3
+
+
+TRAP_KINDS = {'cylinder': KIND_CYLINDER, 'sphere': KIND_SPHERE, 'box': KIND_BOX,
+              'prism': KIND_PRISM, 'chevron': KIND_PRISM}
+
+
+def test_trap_tags_name_the_trap_obstacles(batch):
+    seen = set()
+    for world in batch:
+        rows = world.obstacles.rows
+        (test,) = world.tests
+        category, trap = world.tags['category'], world.tags.get('trap')
+        if category == 'symmetric':
+            seen.add(trap)
+            assert rows[0, COL_KIND] == TRAP_KINDS[trap], (world.name, KIND_NAMES[rows[0, 0]])
+            if trap == 'chevron':
+                assert rows[0, COL_VCOUNT] == 6, world.name
+            elif trap == 'prism':
+                assert 3 <= rows[0, COL_VCOUNT] <= 6, world.name
+            else:  # centred on the start-goal line
+                u = test.goal[:2] - test.start[:2]
+                rel = rows[0, COL_CX:COL_CY + 1] - test.start[:2]
+                assert abs(u[0] * rel[1] - u[1] * rel[0]) / np.linalg.norm(u) < 1e-9
+        elif category == 'u_wall':
+            seen.add(trap)
+            if trap == 'boxes':
+                np.testing.assert_array_equal(rows[:3, COL_KIND], KIND_BOX)
+            else:
+                assert trap == 'prism', world.name
+                assert rows[0, COL_KIND] == KIND_PRISM and rows[0, COL_VCOUNT] == 8, world.name
+        else:
+            assert trap is None, world.name
+    assert seen >= {'boxes', 'prism', 'cylinder', 'sphere', 'box'}
+
+
+DENSITY_SAMPLES = 40_000
+
+
+def test_density_tag_is_the_volume_fraction_inside_obstacles():
+    """Against a Monte Carlo estimate (uniform points in the world volume, inside = a negative
+    surface distance): 4 standard errors plus the grid's discretisation."""
+    rng = np.random.default_rng(5)
+    worlds = random_suite(SEED, 12)
+    lo = np.array([-PARAMS.half_width_m, -PARAMS.half_width_m, 0.0])
+    hi = np.array([PARAMS.half_width_m, PARAMS.half_width_m, PARAMS.height_m])
+    points = rng.uniform(lo, hi, (DENSITY_SAMPLES, 3))
+    for world in worlds:
+        obs = world.obstacles
+        inside = np.array([_clearance(obs, p) < 0.0 for p in points])
+        fraction = float(inside.mean())
+        tolerance = 4.0 * math.sqrt(max(fraction, 1e-3) / DENSITY_SAMPLES) + 0.005
+        assert world.tags['density'] == pytest.approx(fraction, abs=tolerance), world.name
+    assert max(w.tags['density'] for w in worlds) > 0.02
