@@ -59,8 +59,8 @@ def test_symmetric_start_saddle_is_escaped_on_the_point_model() -> None:
 
 
 def test_gap_trap_at_high_gain_is_escaped() -> None:
-    # Above k_r ~0.6 the gap of Table VI becomes a true minimum (docs/design.md §4): the 6-DOF vehicle
-    # does not drift out of it.
+    # Above k_r ~0.6 the gap of Table VI becomes a true minimum (docs/design.md §4): the 6-DOF
+    # vehicle does not drift out of it.
     apf = ApfParams(new_repulsive_gain_m2_s=0.8)
     scene = builtin_scenario('table_vi')
     test = scene.tests[3]
