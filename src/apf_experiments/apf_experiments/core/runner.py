@@ -97,7 +97,14 @@ from apf_msgs_py.core.vehicle import (
 )
 from apf_planner.core.fields import Method, command
 from apf_planner.core.params import ApfParams
-from apf_planner.core.robust import MAX_PATH, R_PLANS, R_SIZE, robust_command, robust_reset
+from apf_planner.core.robust import (
+    MAX_PATH,
+    PATH_COLS,
+    R_PLANS,
+    R_SIZE,
+    robust_command,
+    robust_reset,
+)
 from quad_controller.core.controller import control, control_law
 from quad_controller.core.params import C_MAX_TILT, ControllerParams
 from quad_sim.core.dynamics import (
@@ -148,7 +155,7 @@ class FlightResult:
     """Smallest distance from the vehicle centre to an obstacle surface, m."""
     final_position: np.ndarray
     trajectory: np.ndarray
-    """(K, 7): t s, position (3,) m, velocity (3,) m/s."""
+    """(K, TRAJ_COLS): t s, position (3,) m, velocity (3,) m/s (columns ``TRAJ_*``)."""
     sim_time_s: float
     escape_plans: int = 0
     """Escape paths the robust method planned (0 for the other methods)."""
@@ -166,6 +173,12 @@ RES_T_END = 7         # simulated time at the end, s
 RES_X, RES_Y, RES_Z = 8, 9, 10  # final position, m
 RES_ESCAPES = 11      # escape plans of the robust method
 RES_SIZE = 12
+
+# Columns of a flight's trajectory (FlightResult.trajectory and the kernels' ``traj``).
+TRAJ_T = 0            # time, s
+TRAJ_X = 1            # position x, y, z (3 columns), m
+TRAJ_VX = 4           # velocity vx, vy, vz (3 columns), m/s
+TRAJ_COLS = 7
 _ROBUST = int(Method.ROBUST)
 
 
@@ -175,15 +188,15 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
                record_every, traj):  # type: ignore[no-untyped-def]
     """One closed-loop flight; returns the result vector (RES_SIZE,), fills ``traj``.
 
-    ``record_every`` is in controller ticks (0: no recording); ``traj`` has shape (K, 7) and
-    receives at most K samples. The reference loop (:func:`fly_reference`); :func:`fly_block`
-    is the fast one.
+    ``record_every`` is in controller ticks (0: no recording); ``traj`` has shape
+    (K, TRAJ_COLS) and receives at most K samples. The reference loop (:func:`fly_reference`);
+    :func:`fly_block` is the fast one.
     """
     state = state0.copy()
     robust = method == _ROBUST
     rstate = np.empty(R_SIZE)
-    rpath = np.empty((MAX_PATH if robust else 1, 4))
-    robust_reset(rstate, 0.0, goal, state0[0:3])
+    rpath = np.empty((MAX_PATH if robust else 1, PATH_COLS))
+    robust_reset(rstate, 0.0, goal, state0[IX:IZ + 1])
     moving = False
     for i in range(rows.shape[0]):
         for k in range(COL_VX, COL_VZ + 1):
@@ -197,17 +210,17 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     plan_dt = control_dt * control_per_plan
     n_ticks = int(math.floor(time_limit_s / control_dt + 0.5))
     v_sp = np.zeros(3)
-    yaw_ref = state[8]
+    yaw_ref = state[IPSI]
     path = 0.0
     min_clear = np.inf
     collided = False
     flight = TRACKING
     records = 0
     t = 0.0
-    prev = state[0:3].copy()
+    prev = state[IX:IZ + 1].copy()
     for tick in range(n_ticks + 1):
         t = tick * control_dt
-        p = state[0:3]
+        p = state[IX:IZ + 1]
         if moving:
             moved_into(rows, vertices, t, rows_t, vertices_t)
         clear = min_clearance(rows_t, vertices_t, p)
@@ -216,14 +229,14 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
         if clear < radius_m:
             collided = True
         if record_every > 0 and tick % record_every == 0 and records < traj.shape[0]:
-            traj[records, 0] = t
-            traj[records, 1:4] = p
-            traj[records, 4:7] = state[3:6]
+            traj[records, TRAJ_T] = t
+            traj[records, TRAJ_X:TRAJ_X + 3] = p
+            traj[records, TRAJ_VX:TRAJ_VX + 3] = state[IVX:IVZ + 1]
             records += 1
         if tick % control_per_plan == 0:
             dist = math.sqrt((p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2
                              + (p[2] - goal[2]) ** 2)
-            speed = math.sqrt(state[3] ** 2 + state[4] ** 2 + state[5] ** 2)
+            speed = math.sqrt(state[IVX] ** 2 + state[IVY] ** 2 + state[IVZ] ** 2)
             flight = progress_update(mstate, rule, t, dist, speed)
             if flight == REACHED or tick == n_ticks:
                 break
@@ -233,12 +246,12 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
                 v_sp = command(method, apf_prm, p, goal, rows_t, vertices_t)
             if point_model:
                 # Kinematic model: p' = v_cmd, held over one planning period.
-                state[0:3] = p + v_sp * plan_dt
-                state[3:6] = v_sp
+                state[IX:IZ + 1] = p + v_sp * plan_dt
+                state[IVX:IVZ + 1] = v_sp
         if not point_model:
             rotor, yaw_ref = control(ctrl_prm, veh_prm, state, v_sp, 0.0, yaw_ref, control_dt)
             state = rk4_steps(state, rotor, veh_prm, dt_s, physics_per_control)
-        cur = state[0:3]
+        cur = state[IX:IZ + 1]
         path += math.sqrt((cur[0] - prev[0]) ** 2 + (cur[1] - prev[1]) ** 2
                           + (cur[2] - prev[2]) ** 2)
         prev[:] = cur
@@ -254,12 +267,12 @@ computed clearance (about 1e-15 of the coordinates), far below anything the figu
 
 
 # Rows of the lockstep block after those of rk4_lanes: what else a lane carries from tick to tick.
-_B_VSP = BK_ROWS
+BK_VSP = BK_ROWS
 """3 rows: the velocity setpoint, m/s (from the planner, held between its ticks)."""
-_B_YAW_REF = BK_ROWS + 3
+BK_YAW_REF = BK_ROWS + 3
 """1 row: the controller's yaw reference, rad."""
-_B_ROWS = BK_ROWS + 4
-_CARRIED = (*range(STATE_SIZE), _B_VSP, _B_VSP + 1, _B_VSP + 2, _B_YAW_REF)
+BK_LOOP_ROWS = BK_ROWS + 4
+_CARRIED = (*range(STATE_SIZE), BK_VSP, BK_VSP + 1, BK_VSP + 2, BK_YAW_REF)
 """Rows that move with a lane when the block is compacted (the others are refilled each tick)."""
 
 
@@ -275,15 +288,15 @@ def _control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt, cos_tilt):  # type
         w1, w2, w3, w4, ref = control_law(
             ctrl_prm, veh_prm, blk[IVX * L + j], blk[IVY * L + j], blk[IVZ * L + j],
             blk[IPHI * L + j], blk[ITHETA * L + j], blk[IPSI * L + j], blk[IP * L + j],
-            blk[IQ * L + j], blk[IR * L + j], blk[_B_VSP * L + j], blk[(_B_VSP + 1) * L + j],
-            blk[(_B_VSP + 2) * L + j], 0.0, blk[_B_YAW_REF * L + j], dt_s,
+            blk[IQ * L + j], blk[IR * L + j], blk[BK_VSP * L + j], blk[(BK_VSP + 1) * L + j],
+            blk[(BK_VSP + 2) * L + j], 0.0, blk[BK_YAW_REF * L + j], dt_s,
             blk[BK_TRIG * L + j], blk[(BK_TRIG + 1) * L + j], blk[(BK_TRIG + 3) * L + j],
             blk[(BK_TRIG + 4) * L + j], blk[(BK_TRIG + 5) * L + j], tan_tilt, cos_tilt)
         blk[BK_CMD * L + j] = lo if w1 < lo else (hi if w1 > hi else w1)
         blk[(BK_CMD + 1) * L + j] = lo if w2 < lo else (hi if w2 > hi else w2)
         blk[(BK_CMD + 2) * L + j] = lo if w3 < lo else (hi if w3 > hi else w3)
         blk[(BK_CMD + 3) * L + j] = lo if w4 < lo else (hi if w4 > hi else w4)
-        blk[_B_YAW_REF * L + j] = ref
+        blk[BK_YAW_REF * L + j] = ref
 
 
 @numba.njit(cache=True)
@@ -331,14 +344,14 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     vertices = vertices[v_lo:vertex_offsets[nb]].copy()
     rows_now = rows.copy()  # moving obstacles where they are now
     vertices_now = vertices.copy()
-    blk = np.zeros(_B_ROWS * L)
+    blk = np.zeros(BK_LOOP_ROWS * L)
     ids = np.arange(nb)  # lane -> flight; lanes 0 .. n-1 are in the air
     any_robust = False
     for b in range(nb):
         if methods[b] == _ROBUST:
             any_robust = True
     rstate = np.empty((nb, R_SIZE))
-    rpath = np.empty((nb, MAX_PATH if any_robust else 1, 4))
+    rpath = np.empty((nb, MAX_PATH if any_robust else 1, PATH_COLS))
     mstate = np.empty((nb, M_SIZE))
     # per flight: whether its obstacles move, and the fastest one's speed
     moving = np.zeros(nb, dtype=np.bool_)
@@ -355,7 +368,7 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
             obstacle_speed[b] = max(obstacle_speed[b], speed)
         for i in range(STATE_SIZE):
             blk[i * L + b] = states0[b, i]
-        blk[_B_YAW_REF * L + b] = states0[b, IPSI]
+        blk[BK_YAW_REF * L + b] = states0[b, IPSI]
         robust_reset(rstate[b], 0.0, goals[b], states0[b, 0:3])
         progress_reset(mstate[b], 0.0)
         n_ticks[b] = int(math.floor(time_limits[b] / control_dt + 0.5))
@@ -421,10 +434,10 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                         collided[b] = True
                 if b == 0 and record_every > 0 and tick % record_every == 0 \
                         and records < traj.shape[0]:
-                    traj[records, 0] = t
-                    traj[records, 1:4] = p
+                    traj[records, TRAJ_T] = t
+                    traj[records, TRAJ_X:TRAJ_X + 3] = p
                     for i in range(3):
-                        traj[records, 4 + i] = blk[(IVX + i) * L + j]
+                        traj[records, TRAJ_VX + i] = blk[(IVX + i) * L + j]
                     records += 1
                 if plan_tick:  # the progress rule (the command follows, for all lanes)
                     vx = blk[IVX * L + j]
@@ -507,7 +520,7 @@ def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, go
                 vertices, rows_now, vertices_now, moving, row_offsets,
                 vertex_offsets, plan_dt):  # type: ignore[no-untyped-def]
     """A planner tick of lanes ``0 .. n-1`` of a block (flights ``ids``): the velocity setpoint
-    into rows ``_B_VSP`` and, for the point model, the kinematic step. One call for the block
+    into rows ``BK_VSP`` and, for the point model, the kinematic step. One call for the block
     (rather than one per lane: a kernel called with arrays counts references to each)."""
     L = LANES
     r_lo = row_offsets[0]
@@ -533,7 +546,7 @@ def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, go
         else:
             v = command(methods[b], apf_prm, p, goals[b], obs, obs_v)
         for i in range(3):
-            blk[(_B_VSP + i) * L + j] = v[i]
+            blk[(BK_VSP + i) * L + j] = v[i]
         if point_model:
             # Kinematic model: p' = v_cmd, held over one planning period.
             for i in range(3):
@@ -548,16 +561,16 @@ def _block_result(out, state, goal, flight, collided, mstate, path, min_clear, r
     :func:`fly_kernel` and :func:`fly_block` end with it)."""
     out[RES_OUTCOME] = outcome_code(flight, collided)
     out[RES_TIME_TO_GOAL] = mstate[M_REACHED]
-    out[RES_FINAL_DIST] = math.sqrt((state[0] - goal[0]) ** 2 + (state[1] - goal[1]) ** 2
-                                  + (state[2] - goal[2]) ** 2)
+    out[RES_FINAL_DIST] = math.sqrt((state[IX] - goal[0]) ** 2 + (state[IY] - goal[1]) ** 2
+                                  + (state[IZ] - goal[2]) ** 2)
     out[RES_PATH] = path
     out[RES_MIN_CLEAR] = min_clear
     out[RES_COLLIDED] = 1.0 if collided else 0.0
     out[RES_RECORDS] = records
     out[RES_T_END] = t_end
-    out[RES_X] = state[0]
-    out[RES_Y] = state[1]
-    out[RES_Z] = state[2]
+    out[RES_X] = state[IX]
+    out[RES_Y] = state[IY]
+    out[RES_Z] = state[IZ]
     out[RES_ESCAPES] = rstate[R_PLANS] if robust else 0.0
 
 
@@ -606,7 +619,7 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
     method, point, apf, ctrl, veh = _inputs(setup)
     every = _record_every(setup)
     n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
-    traj = np.zeros((n, 7))
+    traj = np.zeros((n, TRAJ_COLS))
     out = np.empty((1, RES_SIZE))
     fly_block(state0[None, :], goal3[None, :], np.array([method]), point, apf, ctrl, veh,
               np.ascontiguousarray(obstacles.rows), np.array([0, len(obstacles)]),
@@ -630,7 +643,7 @@ def fly_reference(start: Sequence[float] | np.ndarray, goal: Sequence[float] | n
     method, point, apf, ctrl, veh = _inputs(setup)
     every = _record_every(setup)
     n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
-    traj = np.zeros((n, 7))
+    traj = np.zeros((n, TRAJ_COLS))
     vec = fly_kernel(state0, goal3, method, point, apf, ctrl, veh, obstacles.rows,
                      obstacles.vertices, setup.rule.as_array(), setup.rates.physics_dt_s,
                      setup.rates.physics_per_control, setup.rates.control_per_plan,
@@ -645,7 +658,7 @@ def _fly_many(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     """:func:`fly_block` over blocks of ``LANES`` flights, the blocks spread over the cores."""
     n = states0.shape[0]
     out = np.empty((n, RES_SIZE))
-    traj = np.empty((0, 7))
+    traj = np.empty((0, TRAJ_COLS))
     for k in numba.prange((n + LANES - 1) // LANES):
         lo = k * LANES
         hi = min(n, lo + LANES)
@@ -711,5 +724,5 @@ def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[Obs
                         vertices, vertex_offsets, setup.rule.as_array(),
                         setup.rates.physics_dt_s, setup.rates.physics_per_control,
                         setup.rates.control_per_plan, limits, setup.vehicle.vehicle_radius_m)
-    empty = np.zeros((0, 7))
+    empty = np.zeros((0, TRAJ_COLS))
     return [_result(v, empty) for v in out]

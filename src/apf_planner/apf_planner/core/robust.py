@@ -37,15 +37,15 @@ things on top of New APF, each deterministic (no reliance on numerical noise):
 
 Moving obstacles: rows carry each obstacle's velocity (``COL_VX..COL_VZ``); the filter uses it as
 above. The planner node estimates it from successive updates of the same marker
-(``apf_msgs_py.obstacle_markers.ObstacleRegistry``, with :func:`apf_msgs_py.core.obstacles.
+(``apf_planner.obstacle_registry.ObstacleRegistry``, with :func:`apf_msgs_py.core.obstacles.
 displacement`); the in-process runner passes the true velocity, which is what
 that estimate converges to for an obstacle at constant velocity.
 
 Deviation from the paper: the paper's New APF has none of this; ``robust`` is this project's
 extension and is labelled as such wherever results are reported.
 
-The state of a flight lives in two arrays (``state`` (R_SIZE,), ``path`` (MAX_PATH, 4)) so the
-same kernels serve the planner node and the numba runner; :class:`RobustPlanner` wraps them.
+The state of a flight lives in two arrays (``state`` (R_SIZE,), ``path`` (MAX_PATH, PATH_COLS))
+so the same kernels serve the planner node and the numba runner; :class:`RobustPlanner` wraps them.
 """
 
 from __future__ import annotations
@@ -100,8 +100,14 @@ R_STUCK = 9      # 1.0 on the planning step that found the flight stuck, else 0.
 R_SX = 10        # where the vehicle was when the goal came (3 entries)
 R_SIZE = 13
 
+# R_MODE values.
 MODE_FIELD = 0
 MODE_PATH = 1
+
+# Columns of the escape path array (MAX_PATH, PATH_COLS): a way point and its arc length.
+PATH_X = 0       # way point x, y, z (3 columns), m
+PATH_S = 3       # arc length from the first way point, m
+PATH_COLS = 4
 MAX_PATH = 1024
 """Most way points an escape path keeps (after the line-of-sight shortcut)."""
 
@@ -147,12 +153,12 @@ def _norm(x, y, z):  # type: ignore[no-untyped-def]
 @numba.njit(cache=True)
 def _segment_projection(path, k, p):  # type: ignore[no-untyped-def]
     """Projection of ``p`` on segment k of ``path``: ``(t in [0, 1], distance m)``."""
-    ax = path[k, 0]
-    ay = path[k, 1]
-    az = path[k, 2]
-    dx = path[k + 1, 0] - ax
-    dy = path[k + 1, 1] - ay
-    dz = path[k + 1, 2] - az
+    ax = path[k, PATH_X]
+    ay = path[k, PATH_X + 1]
+    az = path[k, PATH_X + 2]
+    dx = path[k + 1, PATH_X] - ax
+    dy = path[k + 1, PATH_X + 1] - ay
+    dz = path[k + 1, PATH_X + 2] - az
     length2 = dx * dx + dy * dy + dz * dz
     t = 0.0
     if length2 > 0.0:
@@ -167,12 +173,12 @@ def _point_at(path, k, s_target):  # type: ignore[no-untyped-def]
     n = path.shape[0]
     target = np.empty(3)
     j = k
-    while j < n - 2 and path[j + 1, 3] < s_target:
+    while j < n - 2 and path[j + 1, PATH_S] < s_target:
         j += 1
-    span = path[j + 1, 3] - path[j, 3]
-    f = min(max((s_target - path[j, 3]) / span, 0.0), 1.0) if span > 0.0 else 1.0
+    span = path[j + 1, PATH_S] - path[j, PATH_S]
+    f = min(max((s_target - path[j, PATH_S]) / span, 0.0), 1.0) if span > 0.0 else 1.0
     for a in range(3):
-        target[a] = path[j, a] + f * (path[j + 1, a] - path[j, a])
+        target[a] = path[j, PATH_X + a] + f * (path[j + 1, PATH_X + a] - path[j, PATH_X + a])
     return target
 
 
@@ -197,8 +203,8 @@ def _sub_goal(prm, state, path, p, rows, vertices):  # type: ignore[no-untyped-d
         t = t_next
         off = off_next
     state[R_SEG] = k
-    s = path[k, 3] + t * (path[k + 1, 3] - path[k, 3])
-    total = path[n - 1, 3]
+    s = path[k, PATH_S] + t * (path[k + 1, PATH_S] - path[k, PATH_S])
+    total = path[n - 1, PATH_S]
     view = path[:n]
     need = min(prm[P_SAFE], min_clearance(rows, vertices, p)) - SIGHT_SLACK_M
     look = prm[P_LOOKAHEAD]
@@ -259,10 +265,10 @@ def plan_escape(prm, state, path, p, goal, rows, vertices):  # type: ignore[no-u
         if i > 0:
             s += _norm(way[i, 0] - way[i - 1, 0], way[i, 1] - way[i - 1, 1],
                        way[i, 2] - way[i - 1, 2])
-        path[i, 0:3] = way[i]
-        path[i, 3] = s
+        path[i, PATH_X:PATH_X + 3] = way[i]
+        path[i, PATH_S] = s
     # A path cut at MAX_PATH ends at its last kept point; the goal is the final target anyway.
-    path[n - 1, 0:3] = goal
+    path[n - 1, PATH_X:PATH_X + 3] = goal
     state[R_COUNT] = n
     state[R_SEG] = 0.0
     state[R_MODE] = MODE_PATH
@@ -417,7 +423,7 @@ class RobustPlanner:
 
     def __init__(self) -> None:
         self.state = np.full(R_SIZE, np.nan)
-        self.path = np.zeros((MAX_PATH, 4))
+        self.path = np.zeros((MAX_PATH, PATH_COLS))
 
     def reset(self) -> None:
         """Forget the goal (the next command starts afresh)."""
@@ -450,4 +456,4 @@ class RobustPlanner:
         """The current escape path's way points (K, 3) m (empty in field mode)."""
         if self.state[R_MODE] != MODE_PATH:
             return np.zeros((0, 3))
-        return self.path[:int(self.state[R_COUNT]), 0:3].copy()
+        return self.path[:int(self.state[R_COUNT]), PATH_X:PATH_X + 3].copy()
