@@ -30,6 +30,14 @@ is a block of one). :func:`fly_kernel` is the same loop written plainly for one 
 the reference: the two differ only in how the integrator finds the sines and cosines of its stage
 angles (:func:`quad_sim.core.dynamics.rk4_lanes`), so they agree to rounding (test_runner checks
 whole flights).
+
+Why one module of about 730 lines (over the project's 600): most of it is numba kernels that
+call one another and are compiled together (``fly_block`` calls ``_control_lanes``,
+``_plan_lanes``, ``_lane_clearance`` and ``_block_result`` every tick; ``fly_kernel`` shares
+``_block_result`` and the ``RES_*``/``TRAJ_*``/``BK_*`` layouts with it), and the reference
+loop is kept beside the fast one on purpose, so that a change to one is seen next to the
+other. The Python side (:class:`FlightSetup`, :class:`FlightResult`, :func:`fly`,
+:func:`fly_batch`) is a thin wrapper over them.
 """
 
 from __future__ import annotations

@@ -8,6 +8,13 @@ frame (ENU ``odom``), metres; velocities m/s.
 The constructors :func:`cylinder`, :func:`sphere`, :func:`box` and :func:`prism` validate their
 input and return one :class:`ObstacleSpec`; :meth:`ObstacleSet.of` packs specs. The kernels
 (:func:`surface_distances`, :func:`min_clearance`) assume validated input.
+
+Why one module of about 640 lines (over the project's 600): it is the one definition of the
+packed layout (``COL_*``, ``KIND_*``) and of everything that writes or reads it, the validating
+constructors and the distance kernels, which the planner's field, the robust method, the grid
+and the runner's kernels inline (``solid_distance`` is ``inline='always'``); splitting the
+constructors from the kernels would put the layout in a third module that both halves and every
+caller import, for no gain in what any one file has to be read with.
 """
 
 from __future__ import annotations
