@@ -27,7 +27,7 @@ from apf_experiments.bench_results import (
 from apf_experiments.core.runner import FlightSetup, fly, fly_batch
 from apf_msgs_py.core.obstacles import ObstacleSet, ObstacleSpec, cylinder, min_clearance
 from apf_msgs_py.core.rates import LoopRates
-from apf_msgs_py.core.vehicle import IW1, IW4
+from apf_msgs_py.core.vehicle import IW1, IW4, POSITION
 from apf_planner.core.fields import Method, command
 from apf_planner.core.params import ApfParams
 from quad_controller.core.controller import control
@@ -237,7 +237,7 @@ def bench_loop_profile(cfg: BenchConfig) -> BenchResult:
     veh = setup.vehicle.as_array()
     ctrl = setup.controller.as_array()
     apf = setup.apf.as_array()
-    p = state[0:3].copy()
+    p = state[POSITION].copy()
     control_dt = rl.physics_dt_s * rl.physics_per_control
     n = max(1000, cfg.apf_calls)
     kernels = {

@@ -24,6 +24,7 @@ from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
 from apf_msgs_py.core.obstacles import min_clearance
 from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
+from apf_msgs_py.core.vehicle import POSITION, VELOCITY
 from apf_msgs_py.hot_path import HotPath
 from apf_planner.obstacle_registry import ObstacleRegistry
 
@@ -148,7 +149,7 @@ class FlightMonitor(Node):
             self.get_logger().error(f'odometry refused: {exc}')
             return
         t = t_ns * 1e-9
-        p, v = state[0:3], state[3:6]
+        p, v = state[POSITION], state[VELOCITY]
         if self.samples:
             last = self.samples[-1]
             self.path_length_m += math.dist(p, last[1:4])

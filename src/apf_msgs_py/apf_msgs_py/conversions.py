@@ -20,7 +20,14 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from apf_msgs_py import names
-from apf_msgs_py.core.vehicle import ODOM_STATE_SIZE, STATE_SIZE
+from apf_msgs_py.core.vehicle import (
+    BODY_RATES,
+    EULER,
+    ODOM_STATE_SIZE,
+    POSITION,
+    STATE_SIZE,
+    VELOCITY,
+)
 
 # Tolerance on |q| for an orientation to count as a rotation.
 QUATERNION_NORM_TOLERANCE = 1e-3
@@ -172,10 +179,10 @@ def state_from_fields(frame_id: str, child_frame_id: str, position: tuple[float,
     roll, pitch, yaw = euler_from_quaternion(_unit_quaternion(orientation,
                                                               'odom pose.orientation'))
     state = np.zeros(STATE_SIZE)
-    state[0:3] = position
-    state[3:6] = rotation_body_to_world(roll, pitch, yaw) @ np.array(linear, dtype=np.float64)
-    state[6:9] = (roll, pitch, yaw)
-    state[9:12] = angular
+    state[POSITION] = position
+    state[VELOCITY] = rotation_body_to_world(roll, pitch, yaw) @ np.array(linear, dtype=np.float64)
+    state[EULER] = (roll, pitch, yaw)
+    state[BODY_RATES] = angular
     return state
 
 

@@ -45,6 +45,7 @@ from apf_msgs_py.core.obstacles import ObstacleSet, cylinder, min_clearance
 from apf_msgs_py.core.parameters import check_declared, param
 from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
 from apf_msgs_py.core.rates import DEFAULT_RATES
+from apf_msgs_py.core.vehicle import EULER, POSITION, VELOCITY
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from apf_planner import viz
@@ -206,7 +207,7 @@ class ApfPlannerNode(ParameterNode):
     def _plan(self, stamp: Time, t_s: float, state: np.ndarray) -> None:
         """One planning step on the odometry state at ``stamp``: the setpoint goes out first
         (in lockstep the controller waits for it), the status after."""
-        position, velocity = state[0:3], state[3:6]
+        position, velocity = state[POSITION], state[VELOCITY]
         obs = self._obstacles.obstacle_set_at(t_s)
         if self._goal is None:
             clearance = float(min_clearance(obs.rows, obs.vertices, position))
@@ -317,8 +318,8 @@ class ApfPlannerNode(ParameterNode):
         ``viz.path_rate_hz`` and the markers at ``viz.rate_hz`` of odometry time."""
         if not self._viz.enabled:
             return
-        position = state[0:3]
-        self._viz_path.add(stamp, position, conv.quaternion_from_euler(*state[6:9]))
+        position = state[POSITION]
+        self._viz_path.add(stamp, position, conv.quaternion_from_euler(*state[EULER]))
         if t_s >= self._next_path_s - STAMP_EPSILON_S:
             self._next_path_s = t_s + 1.0 / self._viz.path_rate_hz
             self._path_pub.publish(self._viz_path.message(stamp))

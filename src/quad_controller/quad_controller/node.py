@@ -39,6 +39,7 @@ from sensor_msgs.msg import JointState
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.core.vehicle import IPSI, ROTOR_SPEEDS
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from quad_controller.core.controller import braking_point, control, hold_position_setpoint
@@ -96,7 +97,7 @@ class QuadControllerNode(ParameterNode):
         """Compile (or load from Numba's cache) the kernels before the first odometry, so the
         first rotor command in real time is not seconds late."""
         state = np.zeros(16)
-        state[12:16] = 1.0
+        state[ROTOR_SPEEDS] = 1.0
         braking_point(self._gains_array, state)
         hold_position_setpoint(self._gains_array, state, np.zeros(3))
         control(self._gains_array, self._vehicle_array, state, np.zeros(3), 0.0, 0.0, 0.004)
@@ -151,7 +152,7 @@ class QuadControllerNode(ParameterNode):
         dt_s = 0.0 if self._last_t_s is None else max(0.0, t_s - self._last_t_s)
         self._last_t_s = t_s
         if self._yaw_ref is None:
-            self._yaw_ref = float(state[8])
+            self._yaw_ref = float(state[IPSI])
         if self._setpoint_fresh:
             self._setpoint_fresh = False
             self._setpoint_t_s = t_s

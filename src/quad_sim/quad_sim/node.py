@@ -54,7 +54,7 @@ from apf_msgs_py.core.obstacles import (
     min_clearance,
 )
 from apf_msgs_py.core.parameters import ParameterValueError
-from apf_msgs_py.core.vehicle import QuadrotorParams
+from apf_msgs_py.core.vehicle import POSITION, QuadrotorParams
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.runtime import ParameterNode, run_node
@@ -242,7 +242,7 @@ class QuadSimNode(ParameterNode):
         obstacles = self._current_obstacles()
         if not len(obstacles):
             return
-        clearance = float(min_clearance(obstacles.rows, obstacles.vertices, self._state[0:3]))
+        clearance = float(min_clearance(obstacles.rows, obstacles.vertices, self._state[POSITION]))
         if clearance < self._vehicle.vehicle_radius_m and not self._collided:
             self._collided = True
             self.get_logger().error(
