@@ -25,6 +25,7 @@ from pathlib import Path
 import sys
 
 from apf_experiments.launcher import Launcher, LaunchError, LaunchOptions
+from apf_experiments.suites import UsageError
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -82,6 +83,9 @@ def main(argv: list[str] | None = None) -> int:
     except LaunchError as exc:
         print(exc, file=sys.stderr, flush=True)
         return exc.exit_code
+    except UsageError as exc:  # a scenario file with an error: experiments.py's message
+        print(f'launch.py: error: {exc}', file=sys.stderr, flush=True)
+        return 2
     return launcher.run()
 
 

@@ -59,6 +59,8 @@ class FlightMonitor(Node):
         self.rule = rule or ProgressRule()
         self._reach = ReachMonitor(self.rule)
         self.obstacles = ObstacleRegistry()
+        self.refused_markers = 0
+        """Obstacle markers (or whole arrays) the registry refused, not logged here."""
         self.goal: np.ndarray | None = None
         self.status = PlannerStatus()
         self.samples: list[tuple[float, float, float, float, float, float, float]] = []
@@ -69,7 +71,8 @@ class FlightMonitor(Node):
         self.state = FlightState.IDLE
         self._goal_pub = self.create_publisher(PoseStamped, names.GOAL_POSE, qos.LATCHED)
         self.hot_path = HotPath(self)
-        self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
+        self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED,
+                                raw=True)
         self.hot_path.subscribe(DiagnosticArray, names.PLANNER_STATUS, self._on_status,
                                 qos.STATUS)
         # Goals that others send (ros2 topic pub, send_goal.py) are judged too.
@@ -124,9 +127,17 @@ class FlightMonitor(Node):
 
     # --- callbacks ---------------------------------------------------------------------------
 
-    def _on_obstacles(self, msg: MarkerArray) -> None:
-        for rejection in self.obstacles.apply(msg):
-            self.get_logger().warning(str(rejection))
+    def _on_obstacles(self, msg: MarkerArray | bytes) -> None:
+        # The planner says why it refuses a marker (rate-limited); the monitor judges with the
+        # same registry and only counts them, so that a refusal is not shown twice. Serialized,
+        # an array beyond the marker bound is refused from its count, unread.
+        if isinstance(msg, bytes):
+            try:
+                msg = serialized.marker_array_from_serialized(msg)
+            except ValueError:
+                self.refused_markers += 1
+                return
+        self.refused_markers += len(self.obstacles.apply(msg))
 
     def _on_status(self, msg: DiagnosticArray) -> None:
         if not msg.status:

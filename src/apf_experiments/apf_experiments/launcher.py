@@ -25,6 +25,7 @@ from rclpy.executors import ExternalShutdownException
 import yaml
 
 from apf_experiments.flight_monitor import FlightMonitor
+from apf_experiments.suites import UsageError
 from apf_experiments.topview import plot_top_view
 from apf_msgs_py import names
 from apf_msgs_py.core.progress import FlightState, classify_outcome
@@ -196,10 +197,15 @@ class Launcher:
 
         Raises:
             LaunchError: an unknown node in ``params``, or a recording that cannot be written.
+            UsageError: a scenario file that cannot be read or has an error (the message is
+                the one ``experiments.py`` prints for the same file).
         """
 
         self.options = opt = options
-        self.scenario = resolve_scenario(opt.scenario)
+        try:
+            self.scenario = resolve_scenario(opt.scenario)
+        except (OSError, ValueError) as exc:
+            raise UsageError(str(exc)) from None
         self.method = opt.method or self.scenario.method
         self.time_limit_s = opt.time_limit_s or self.scenario.time_limit_s
         params = extra_params(opt.params)

@@ -32,6 +32,18 @@ from apf_msgs_py.core.vehicle import (
 # Tolerance on |q| for an orientation to count as a rotation.
 QUATERNION_NORM_TOLERANCE = 1e-3
 
+# --- bounds on commands (README, topic table) ---------------------------------------------------
+# A velocity setpoint faster than this is refused by the controller: 10x the planner's default
+# speed limit (2 m/s) and above any speed Corke's 4 kg quadrotor reaches; no planner of this
+# graph asks for it, so such a setpoint is a fault, not a command.
+MAX_SETPOINT_SPEED_M_S = 20.0
+# A yaw-rate setpoint beyond this is refused (the planner sends 0; 10 rad/s is beyond what the
+# yaw loop tracks).
+MAX_SETPOINT_YAW_RATE_RAD_S = 10.0
+# A rotor command beyond this multiple of the rotor limit (or negative) is refused by the
+# simulator; within it, it saturates at the limit as an ESC does.
+ROTOR_COMMAND_BOUND_FACTOR = 2.0
+
 
 def stamp_to_s(stamp: Time) -> float:
     """A message stamp in seconds."""
@@ -225,17 +237,30 @@ def twist_from_velocity(velocity: np.ndarray, yaw_rate: float, stamp: Time) -> T
     return msg
 
 
-def velocity_from_twist(msg: TwistStamped) -> tuple[np.ndarray, float]:
+def velocity_from_twist(msg: TwistStamped, max_speed_m_s: float = math.inf,
+                        max_yaw_rate_rad_s: float = math.inf) -> tuple[np.ndarray, float]:
     """``(velocity (3,) m/s in odom, yaw rate rad/s)`` of a cmd_vel message.
 
+    ``max_speed_m_s`` bounds the norm of the linear velocity and ``max_yaw_rate_rad_s`` the
+    magnitude of the yaw rate (the controller passes :data:`MAX_SETPOINT_SPEED_M_S` and
+    :data:`MAX_SETPOINT_YAW_RATE_RAD_S`).
+
     Raises:
-        ValueError: an unknown frame or a non-finite component.
+        ValueError: an unknown frame, a non-finite component or a value beyond its bound,
+            naming the field, the value and the bound.
     """
     check_world_frame(msg.header.frame_id, 'cmd_vel header.frame_id')
     lin = msg.twist.linear
     velocity = finite_vector((lin.x, lin.y, lin.z), 'cmd_vel twist.linear')
     ang = msg.twist.angular
     finite_vector((ang.x, ang.y, ang.z), 'cmd_vel twist.angular')
+    speed = float(np.linalg.norm(velocity))
+    if speed > max_speed_m_s:
+        raise ValueError(f'cmd_vel twist.linear speed {speed:.6g} m/s exceeds the bound '
+                         f'{max_speed_m_s:g} m/s')
+    if abs(ang.z) > max_yaw_rate_rad_s:
+        raise ValueError(f'cmd_vel twist.angular.z {ang.z:.6g} rad/s exceeds the bound '
+                         f'{max_yaw_rate_rad_s:g} rad/s')
     return velocity, float(ang.z)
 
 
@@ -277,3 +302,26 @@ def rotor_speeds_from_fields(joint_names: list[str], velocities: list[float]) ->
             f'cmd_rotor_speeds needs joints {list(names.ROTOR_NAMES)}; '
             f'missing {missing}, unknown {unknown}')
     return finite_vector([by_name[n] for n in names.ROTOR_NAMES], 'cmd_rotor_speeds velocity')
+
+
+def bounded_rotor_speeds(speeds: np.ndarray, low: float, high: float,
+                         factor: float = ROTOR_COMMAND_BOUND_FACTOR) -> tuple[np.ndarray, bool]:
+    """A rotor command as the motors take it: ``(speeds clipped to [low, high], whether any
+    was clipped)``; a command that is no command is refused.
+
+    A negative speed, or one above ``factor * high``, cannot come from a controller that knows
+    the vehicle: it is refused whole (the simulator keeps its last valid command). Within the
+    bound a speed saturates at the rotor limit, as an ESC does.
+
+    Raises:
+        ValueError: naming the rotor, the value and the bound.
+    """
+    bound = factor * high
+    for name, w in zip(names.ROTOR_NAMES, speeds, strict=True):
+        if w < 0.0:
+            raise ValueError(f'cmd_rotor_speeds {name} {w:.6g} rad/s is negative (bound >= 0)')
+        if w > bound:
+            raise ValueError(f'cmd_rotor_speeds {name} {w:.6g} rad/s exceeds the bound '
+                             f'{bound:g} rad/s ({factor:g} x the rotor limit {high:g} rad/s)')
+    clipped = np.clip(speeds, low, high)
+    return clipped, bool(np.any(clipped != speeds))

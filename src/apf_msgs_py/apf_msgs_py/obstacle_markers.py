@@ -6,7 +6,11 @@ polygon's vertices in the marker's frame, extruded over ``scale.z`` centred on
 ``pose.position.z`` (a prism). ``ns`` + ``id`` identify an obstacle; DELETE and DELETEALL remove.
 
 A marker that cannot be read as an obstacle is refused with its ``ns``/``id`` and the reason;
-the rest of the array still applies.
+the rest of the array still applies. Absurd geometry is refused too (bounds below, stated in the
+README's topic table): a centre or vertex more than :data:`MAX_CENTRE_DISTANCE_M` from the
+origin, a size above :data:`MAX_OBSTACLE_SIZE_M`, a polygon of more than
+:data:`MAX_PRISM_VERTICES` vertices. An array of more than :data:`MAX_MARKERS_PER_ARRAY` markers
+is refused whole, before any marker is read (:func:`check_marker_count`).
 """
 
 from __future__ import annotations
@@ -40,6 +44,21 @@ PRISM_LINE_WIDTH_M = 0.05
 
 OBSTACLE_COLOR = (0.8, 0.2, 0.2, 0.8)
 
+# --- bounds (chosen numbers, README topic table) ------------------------------------------------
+# An obstacle centre (or prism vertex) farther than this from the odom origin is refused: 10x the
+# planner's default workspace half-width, so anything a flight can meet is well inside it.
+MAX_CENTRE_DISTANCE_M = 10_000.0
+# An obstacle larger than this in any dimension (diameter, box side, height, polygon span) is
+# refused: the default workspace is 1 km across. The simulator publishes unbounded poles as
+# UNBOUNDED_HEIGHT_M (200 m) tall.
+MAX_OBSTACLE_SIZE_M = 1_000.0
+# A prism polygon with more vertices than this is refused (its distance is O(vertices) at every
+# planning instant).
+MAX_PRISM_VERTICES = 256
+# A MarkerArray with more markers than this is refused whole, unread: reading and checking a
+# marker costs tens of microseconds, and the planner reads obstacles on its control thread.
+MAX_MARKERS_PER_ARRAY = 1_000
+
 Key = tuple[str, int]
 
 
@@ -51,8 +70,32 @@ class Rejection:
     id: int
     reason: str
 
+    whole_array: bool = False
+    """The whole array was refused (``ns`` and ``id`` are then empty and -1)."""
+
     def __str__(self) -> str:
+        if self.whole_array:
+            return f'obstacles array refused whole: {self.reason}'
         return f'obstacle marker ns={self.ns!r} id={self.id} refused: {self.reason}'
+
+
+def check_marker_count(count: int) -> None:
+    """Refuse an array of more than :data:`MAX_MARKERS_PER_ARRAY` markers (``ValueError``)."""
+    if count > MAX_MARKERS_PER_ARRAY:
+        raise ValueError(f'obstacles markers: {count} markers exceeds the bound '
+                         f'{MAX_MARKERS_PER_ARRAY}')
+
+
+def _check_position(xyz: np.ndarray, what: str) -> None:
+    distance = float(np.linalg.norm(xyz))
+    if distance > MAX_CENTRE_DISTANCE_M:
+        raise ValueError(f'{what} {np.round(xyz, 3).tolist()} is {distance:.6g} m from the '
+                         f'origin; the bound is {MAX_CENTRE_DISTANCE_M:g} m')
+
+
+def _check_size(size: float, what: str) -> None:
+    if size > MAX_OBSTACLE_SIZE_M:
+        raise ValueError(f'{what} {size:.6g} m exceeds the bound {MAX_OBSTACLE_SIZE_M:g} m')
 
 
 def _yaw_of_upright(marker: Marker, what: str) -> float:
@@ -77,14 +120,20 @@ def spec_from_marker(marker: Marker) -> geo.ObstacleSpec:
 
     Raises:
         ValueError: an unsupported type, an unknown frame, a non-finite or negative size, a
-            tilted cylinder or box, a polygon of fewer than three vertices.
+            tilted cylinder or box, a polygon of fewer than three vertices, or geometry beyond
+            the bounds (centre, size, vertex count).
     """
     check_world_frame(marker.header.frame_id, 'marker header.frame_id')
     pos = marker.pose.position
     centre = finite_vector((pos.x, pos.y, pos.z), 'marker pose.position')
+    _check_position(centre, 'marker pose.position')
     scale = np.array((marker.scale.x, marker.scale.y, marker.scale.z), dtype=np.float64)
     if not np.all(np.isfinite(scale)) or np.any(scale < 0.0):
         raise ValueError(f'marker scale must be finite and >= 0, got {scale.tolist()}')
+    if marker.type != Marker.LINE_STRIP:  # a LINE_STRIP's scale.x is its line width
+        _check_size(float(scale.max()), 'marker scale')
+    else:
+        _check_size(float(scale[2]), 'marker scale.z')
     if marker.type == Marker.SPHERE:
         if not (scale[0] == scale[1] == scale[2]):
             raise ValueError(f'SPHERE needs equal scale.x, y, z (ellipsoids are not supported), '
@@ -103,6 +152,9 @@ def spec_from_marker(marker: Marker) -> geo.ObstacleSpec:
     if marker.type == Marker.LINE_STRIP:
         yaw = _yaw_of_upright(marker, 'LINE_STRIP prism')
         z_min, z_max = _height_bounds(marker, 'LINE_STRIP prism')
+        if len(marker.points) > MAX_PRISM_VERTICES + 1:  # + 1: a closed strip repeats one
+            raise ValueError(f'LINE_STRIP prism has {len(marker.points)} points; the bound is '
+                             f'{MAX_PRISM_VERTICES} vertices')
         local = finite_vector([(p.x, p.y) for p in marker.points], 'LINE_STRIP points') \
             if marker.points else np.zeros((0, 2))
         if len(local) >= 2 and np.allclose(local[0], local[-1]):
@@ -112,6 +164,9 @@ def spec_from_marker(marker: Marker) -> geo.ObstacleSpec:
                              f'got {len(local)}')
         c, s = math.cos(yaw), math.sin(yaw)
         world = local @ np.array([[c, s], [-s, c]]) + centre[:2]
+        far = int(np.argmax(np.linalg.norm(world, axis=1)))
+        _check_position(world[far], 'LINE_STRIP prism vertex')
+        _check_size(float(np.max(np.ptp(world, axis=0))), 'LINE_STRIP prism span')
         return geo.prism(world, z_min, z_max)
     raise ValueError(f'marker type {marker.type} is not an obstacle; use SPHERE, CYLINDER, CUBE '
                      f'or a LINE_STRIP polygon')

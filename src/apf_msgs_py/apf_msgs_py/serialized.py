@@ -28,9 +28,11 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names
+from apf_msgs_py.obstacle_markers import check_marker_count
 
 # Classic CDR encapsulations (the first two bytes): big and little endian.
 CDR_BE, CDR_LE = b'\x00\x00', b'\x00\x01'
@@ -174,6 +176,34 @@ def rotor_speeds_from_serialized(data: bytes) -> tuple[int, np.ndarray]:
         return fast
     msg = deserialize_message(data, JointState)
     return conv.stamp_to_ns(msg.header.stamp), conv.rotor_speeds_from_joint_state(msg)
+
+
+def marker_count(data: bytes) -> int | None:
+    """The number of markers in a serialized ``visualization_msgs/MarkerArray`` (its first
+    field, a sequence), read without deserializing; None if it is not classic CDR."""
+    order = _ORDER.get(bytes(data[0:2]))
+    if order is None or len(data) < BODY + 4:
+        return None
+    (count,) = _U32[order].unpack_from(data, BODY)
+    return int(count)
+
+
+def marker_array_from_serialized(data: bytes) -> MarkerArray:
+    """A serialized MarkerArray, deserialized only if its marker count is within
+    ``MAX_MARKERS_PER_ARRAY``: a flood of huge arrays costs a read of four bytes each.
+
+    Raises:
+        ValueError: more markers than the bound (the array is not read), or bytes that are not
+            a MarkerArray.
+    """
+    count = marker_count(data)
+    if count is not None:
+        check_marker_count(count)
+    try:
+        return deserialize_message(data, MarkerArray)
+    except Exception as exc:  # noqa: BLE001 (rclpy raises several types for bad bytes)
+        raise ValueError(f'obstacles: {len(data)} bytes are not a serialized MarkerArray '
+                         f'({exc})') from None
 
 
 class _Template:

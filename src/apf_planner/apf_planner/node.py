@@ -48,9 +48,10 @@ from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import EULER, POSITION, VELOCITY
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
+from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from apf_planner import viz
 from apf_planner.core import fields
-from apf_planner.core.params import ApfParams
+from apf_planner.core.params import WORKSPACE_PREFIX, ApfParams, WorkspaceParams
 from apf_planner.core.robust import RobustPlanner, plan_escape
 from apf_planner.obstacle_registry import ObstacleRegistry
 
@@ -77,7 +78,7 @@ class PlannerNodeParams:
 
 
 PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX, ProgressRule),
-              (viz.VIZ_PREFIX, viz.VizParams))
+              (viz.VIZ_PREFIX, viz.VizParams), (WORKSPACE_PREFIX, WorkspaceParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
@@ -94,6 +95,7 @@ class ApfPlannerNode(ParameterNode):
         self._apf = self.declare_params(ApfParams, APF_PREFIX)
         self._apf_array = self._apf.as_array()
         rule = self.declare_params(ProgressRule, PROGRESS_PREFIX)
+        self._workspace = self.declare_params(WorkspaceParams, WORKSPACE_PREFIX)
         rate = self._own.plan_rate_hz
         self._plan_period_s = 1.0 / rate
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -104,7 +106,10 @@ class ApfPlannerNode(ParameterNode):
         self._goal: np.ndarray | None = None
         self._goal_key: tuple | None = None
         self._next_plan_s = -np.inf
-        self._last_odom_error = ''
+        # Refusals (goals, markers, odometry): at most a line a second per source and reason,
+        # with the count of the rest (apf_msgs_py.throttled_log); counted in planner_status.
+        self._refusals = ThrottledLog(self.get_logger().error)
+        self._last_obstacles: bytes | None = None
         # Odometry, goals and obstacles are served on the main thread (HotPath); parameter sets
         # come from the executor's thread and change what planning reads: both hold this lock.
         self._lock = threading.Lock()
@@ -119,9 +124,12 @@ class ApfPlannerNode(ParameterNode):
         # beyond their stamp (apf_msgs_py.serialized).
         self.hot_path = HotPath(self)
         # One subscription of each durability feed one callback (docs/design.md §2, QoS rule).
+        # Obstacles come serialized: an array beyond the marker bound is refused from its count,
+        # unread, and the same sample through the other durability is not read twice.
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
             self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
-            self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)
+            self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, profile,
+                                    raw=True)
         self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
         self._setup_viz()
         self.get_logger().info(
@@ -157,10 +165,15 @@ class ApfPlannerNode(ParameterNode):
         if key == self._goal_key:
             return  # the same sample through the other durability's subscription
         try:
-            goal = fields.validate_goal(conv.goal_from_pose(msg), self._obstacles.obstacle_set())
+            goal = conv.goal_from_pose(msg)
+            outside = self._workspace.refusal(goal)
+            if outside:
+                raise ValueError(outside)
+            goal = fields.validate_goal(goal, self._obstacles.obstacle_set())
         except ValueError as exc:
             kept = 'no goal' if self._goal is None else f'goal {self._goal.tolist()}'
-            self.get_logger().error(f'goal refused: {exc}; keeping {kept}')
+            self._refusals.refuse(names.GOAL_POSE, reason_key(str(exc)),
+                                  f'goal refused: {exc}; keeping {kept}')
             return
         self._goal_key = key
         self._goal = goal
@@ -169,15 +182,31 @@ class ApfPlannerNode(ParameterNode):
         self._next_plan_s = -np.inf
         self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
 
-    def _on_obstacles(self, msg: MarkerArray) -> None:
+    def _on_obstacles(self, data: bytes) -> None:
+        if data == self._last_obstacles:
+            return  # the same sample through the other durability's subscription
+        self._last_obstacles = data
+        try:
+            msg = serialized.marker_array_from_serialized(data)
+        except ValueError as exc:
+            self._refusals.refuse(names.OBSTACLES, reason_key(str(exc)),
+                                  f'obstacles array refused whole: {exc}; keeping '
+                                  f'{len(self._obstacles)} obstacles')
+            return
         with self._lock:
             self._take_obstacles(msg)
 
     def _take_obstacles(self, msg: MarkerArray) -> None:
         count = len(self._obstacles)
         before = self._obstacles.version
-        for rejection in self._obstacles.apply(msg):
-            self.get_logger().error(str(rejection))
+        rejected = self._obstacles.apply(msg)
+        if rejected:
+            first = rejected[0]
+            more = f' ({len(rejected)} of {len(msg.markers)} markers of this array refused)' \
+                if len(rejected) > 1 else ''
+            self._refusals.refuse(names.OBSTACLES, reason_key(first.reason), str(first) + more)
+            # The count is of markers, not of lines or arrays.
+            self._refusals.counts[names.OBSTACLES] += len(rejected) - 1
         # Moving obstacles change the set at every update: say only what changes the count.
         if self._obstacles.version != before and (len(self._obstacles) != count or before == 0):
             self.get_logger().info(f'{len(self._obstacles)} obstacles')
@@ -189,9 +218,8 @@ class ApfPlannerNode(ParameterNode):
         try:
             t_ns, state = serialized.state_from_serialized_odometry(data)
         except ValueError as exc:
-            if str(exc) != self._last_odom_error:
-                self.get_logger().error(f'odometry refused, not planning: {exc}')
-                self._last_odom_error = str(exc)
+            self._refusals.refuse(names.ODOM, reason_key(str(exc)),
+                                  f'odometry refused, not planning: {exc}')
             return
         stamp = conv.ns_to_stamp(t_ns)
         t_s = conv.stamp_to_s(stamp)
@@ -264,6 +292,8 @@ class ApfPlannerNode(ParameterNode):
                          else f'{self._monitor.time_to_goal_s:.3f}'),
             ],
         )
+        status.values += [KeyValue(key=f'refused_{source}', value=str(count))
+                          for source, count in sorted(self._refusals.counts.items())]
         if self._method is fields.Method.ROBUST:
             status.values += [KeyValue(key='robust_mode', value=self._robust.mode),
                               KeyValue(key='escape_plans', value=str(self._robust.escape_plans))]
@@ -287,6 +317,10 @@ class ApfPlannerNode(ParameterNode):
         rule, reason = dataclass_update(self._monitor.rule, PROGRESS_PREFIX, params)
         if rule is None:
             return set_result(reason)
+        workspace, reason = dataclass_update(self._workspace, WORKSPACE_PREFIX, params)
+        if workspace is None:
+            return set_result(reason)
+        self._workspace = workspace  # a goal taken before keeps flying (it was valid then)
         if method is not self._method:
             self.get_logger().info(f'method {self._method.name.lower()} -> '
                                    f'{method.name.lower()}')

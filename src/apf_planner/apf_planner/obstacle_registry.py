@@ -13,7 +13,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from apf_msgs_py.conversions import stamp_to_s
 from apf_msgs_py.core import obstacles as geo
-from apf_msgs_py.obstacle_markers import Key, Rejection, spec_from_marker
+from apf_msgs_py.obstacle_markers import Key, Rejection, check_marker_count, spec_from_marker
 
 # Longest time (s) the registry extrapolates a moving obstacle past its last update: if updates
 # stop, the obstacle is not pushed on forever.
@@ -73,7 +73,13 @@ class ObstacleRegistry:
         return spec
 
     def apply(self, array: MarkerArray) -> list[Rejection]:
-        """Apply the markers of ``array`` in order; return the refused ones."""
+        """Apply the markers of ``array`` in order; return the refused ones. An array of more
+        than ``MAX_MARKERS_PER_ARRAY`` markers is refused whole (one rejection, nothing
+        applied)."""
+        try:
+            check_marker_count(len(array.markers))
+        except ValueError as exc:
+            return [Rejection('', -1, str(exc), whole_array=True)]
         rejected: list[Rejection] = []
         before = dict(self._specs)
         for marker in array.markers:

@@ -35,3 +35,6 @@ apf_planner:
       path_rate_hz: 2.0                # path, Hz of odometry time
       path_min_step_m: 0.1             # decimation of the path by distance
       path_max_poses: 500              # bound on the path's length
+    workspace:                         # goals outside this box are refused with the reason
+      half_width_m: 500.0              # |x|, |y| <= this around the odom origin (1 km across)
+      max_altitude_m: 120.0            # highest goal z

@@ -28,6 +28,8 @@ read at start-up only.
 
 from __future__ import annotations
 
+from collections import deque
+import sys
 import time
 from typing import Any
 
@@ -42,6 +44,7 @@ from apf_msgs_py import names, qos, serialized
 from apf_msgs_py.core.vehicle import IPSI, ROTOR_SPEEDS
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
+from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from quad_controller.core.controller import braking_point, control, hold_position_setpoint
 from quad_controller.core.params import ControllerNodeParams, ControllerParams, VehicleModel
 
@@ -52,6 +55,8 @@ PARAMETERS = ((GAINS_PREFIX, ControllerParams), (VEHICLE_PREFIX, VehicleModel),
 """The node's parameters: (prefix, the dataclass that declares them)."""
 # Lockstep: how long an odometry message waits for the setpoint of its planning instant, wall s.
 LOCKSTEP_WAIT_S = 0.1
+# Setpoint arrivals kept for the timeliness report (the most recent ones).
+SETPOINT_SAMPLES = 100_000
 
 
 class QuadControllerNode(ParameterNode):
@@ -80,6 +85,11 @@ class QuadControllerNode(ParameterNode):
         self._yaw_ref: float | None = None
         self._last_t_s: float | None = None
         self._last_error = ''
+        # Refused setpoints and odometry: a line a second per reason at most, counted.
+        self._refusals = ThrottledLog(self.get_logger().error)
+        # Each valid setpoint's (stamp ns, stamp of the odometry last answered when it came)
+        self._arrivals: deque[tuple[int, int]] = deque(maxlen=SETPOINT_SAMPLES)
+        self._last_answered_ns: int | None = None
 
         self._warm_up()
         self._rotor_writer = serialized.JointStateWriter()
@@ -104,13 +114,19 @@ class QuadControllerNode(ParameterNode):
 
     def _on_cmd_vel(self, msg: TwistStamped) -> None:
         try:
-            self._command = conv.velocity_from_twist(msg)
+            command = conv.velocity_from_twist(msg, conv.MAX_SETPOINT_SPEED_M_S,
+                                               conv.MAX_SETPOINT_YAW_RATE_RAD_S)
         except ValueError as exc:
-            self._log_error_once(f'setpoint refused: {exc}')
+            kept = np.round(self._command[0], 3).tolist()
+            self._refusals.refuse(names.CMD_VEL, reason_key(str(exc)),
+                                  f'setpoint refused: {exc}; keeping {kept} m/s')
             return
+        self._command = command
         self._setpoint_fresh = True
+        stamp_ns = conv.stamp_to_ns(msg.header.stamp)
+        self._arrivals.append((stamp_ns, -1 if self._last_answered_ns is None
+                               else self._last_answered_ns))
         if self._sync_ns:
-            stamp_ns = conv.stamp_to_ns(msg.header.stamp)
             self._expect_ns = stamp_ns + self._sync_ns
             waiting = self._waiting
             if waiting is not None and waiting[0] <= stamp_ns:
@@ -146,8 +162,10 @@ class QuadControllerNode(ParameterNode):
         try:
             t_ns, state = serialized.state_from_serialized_odometry(data)
         except ValueError as exc:
-            self._log_error_once(f'odometry refused, no rotor command sent: {exc}')
+            self._refusals.refuse(names.ODOM, reason_key(str(exc)),
+                                  f'odometry refused, no rotor command sent: {exc}')
             return
+        self._last_answered_ns = t_ns
         t_s = t_ns * 1e-9
         dt_s = 0.0 if self._last_t_s is None else max(0.0, t_s - self._last_t_s)
         self._last_t_s = t_s
@@ -182,6 +200,33 @@ class QuadControllerNode(ParameterNode):
         if text != self._last_error:
             self.get_logger().error(text)
             self._last_error = text
+
+    def setpoint_report(self) -> str:
+        """How many setpoints came in time: the share of planning instants (from the first
+        setpoint to the last, at the planner's period, the most common step between setpoint
+        stamps) whose setpoint arrived before the controller answered the odometry of the next
+        instant, i.e. within one planner period of odometry time. Refusals are counted too."""
+        refused = ', '.join(f'{k} {v}' for k, v in sorted(self._refusals.counts.items()))
+        refused = f'refused: {refused or "none"}'
+        stamps = sorted({s for s, _ in self._arrivals})
+        if len(stamps) < 2:
+            return f'setpoints: too few to judge; {refused}'
+        steps, counts = np.unique(np.diff(stamps), return_counts=True)
+        period_ns = int(steps[np.argmax(counts)])
+        instants = (stamps[-1] - stamps[0]) // period_ns + 1
+        first: dict[int, int] = {}
+        for stamp, answered in self._arrivals:
+            first.setdefault(stamp, answered)
+        on_time = sum(1 for stamp, answered in first.items() if answered < stamp + period_ns)
+        return (f'setpoints: instants={instants} on_time={on_time} '
+                f'on_time_pct={100.0 * on_time / instants:.2f} period={period_ns * 1e-6:.1f} ms; '
+                f'{refused}')
+
+    def destroy_node(self) -> None:
+        """Report the setpoints' timeliness before going (to stderr: ``/rosout`` may already be
+        gone)."""
+        print(f'[quad_controller] {self.setpoint_report()}', file=sys.stderr, flush=True)
+        super().destroy_node()
 
     def _on_set_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy result type)
         gains, reason = dataclass_update(self._gains, GAINS_PREFIX, params)

@@ -58,6 +58,7 @@ from apf_msgs_py.core.vehicle import POSITION, QuadrotorParams
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.runtime import ParameterNode, run_node
+from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from quad_sim.core.dynamics import initial_state, rk4_steps
 from quad_sim.core.params import SimParams
 from quad_sim.core.scenario import (
@@ -124,6 +125,8 @@ class QuadSimNode(ParameterNode):
         self._clock_every = max(1, round(odom_rate_hz / clock_rate_hz))
         self._collided = False
         self._last_error = ''
+        # Refused and saturated rotor commands: a line a second per reason at most, counted.
+        self._refusals = ThrottledLog(self.get_logger().error)
         self._last_publish_wall_ns = 0
         self._latencies_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
 
@@ -172,17 +175,22 @@ class QuadSimNode(ParameterNode):
         self._advance()
 
     def _on_rotor_speeds(self, data: bytes) -> None:
+        # A refused command (unreadable, negative, beyond ROTOR_COMMAND_BOUND_FACTOR x the
+        # rotor limit) changes nothing: the motors keep the last valid command. Within the
+        # bound, a speed saturates at the rotor limits, as an ESC does.
+        lo, hi = self._vehicle.min_rotor_speed_rad_s, self._vehicle.max_rotor_speed_rad_s
         try:
             answered_ns, speeds = serialized.rotor_speeds_from_serialized(data)
+            bounded, saturated = conv.bounded_rotor_speeds(speeds, lo, hi)
         except ValueError as exc:
-            self._log_error_once(f'rotor command refused, keeping the previous one: {exc}')
+            self._refusals.refuse(names.CMD_ROTOR_SPEEDS, reason_key(str(exc)),
+                                  f'rotor command refused, keeping the previous one: {exc}')
             return
-        lo, hi = self._vehicle.min_rotor_speed_rad_s, self._vehicle.max_rotor_speed_rad_s
-        if speeds.min() < lo or speeds.max() > hi:
-            self._log_error_once(f'rotor command {np.round(speeds, 1).tolist()} clipped to '
-                                 f'[{lo:g}, {hi:g}] rad/s')
-            speeds = np.clip(speeds, lo, hi)
-        self._rotor_cmd = speeds
+        if saturated:
+            self._refusals.refuse('cmd_rotor_speeds saturated', 'saturated',
+                                  f'rotor command {np.round(speeds, 1).tolist()} saturated at '
+                                  f'[{lo:g}, {hi:g}] rad/s')
+        self._rotor_cmd = bounded
         if answered_ns == self._t_ns:
             now = time.monotonic_ns()
             self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)

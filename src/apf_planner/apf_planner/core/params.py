@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from apf_msgs_py.core.parameters import param
+from apf_msgs_py.core.parameters import check_declared, param
 
 # Indices into ApfParams.as_array(), in field order. Kernels read the gains through these.
 P_KA = 0
@@ -173,3 +173,40 @@ class ApfParams:
                 f"ApfParams array must have shape ({PARAM_COUNT},), got {array.shape}"
             )
         return cls(*(float(v) for v in array))
+
+WORKSPACE_PREFIX = 'workspace'
+"""Prefix of the planner node's workspace parameters."""
+
+
+@dataclass(frozen=True)
+class WorkspaceParams:
+    """The box in which the planner takes goals: ``|x|, |y| <= half_width_m`` around the odom
+    origin and ``z <= max_altitude_m`` (the planner node's ``workspace.*`` parameters).
+
+    Chosen defaults: 1 km across and 120 m high, what a small site (and the usual 120 m ceiling
+    for small unmanned aircraft) allows. A goal outside it is refused, naming the coordinate,
+    its value and the bound; the planner keeps its last valid goal.
+    """
+
+    half_width_m: float = param(
+        500.0, 1.0, 100_000.0, 'workspace: goals within |x|, |y| <= this of the odom origin, m')
+    """m: half the side of the workspace square, centred on the odom origin."""
+
+    max_altitude_m: float = param(
+        120.0, 0.1, 100_000.0, 'workspace: highest goal z in odom, m')
+    """m: highest goal altitude (z in odom)."""
+
+    def __post_init__(self) -> None:
+        check_declared(self, WORKSPACE_PREFIX)
+
+    def refusal(self, goal: np.ndarray) -> str:
+        """Why ``goal`` (3,) m lies outside the workspace ('' when it is inside)."""
+        for axis, value in zip('xy', goal[:2], strict=True):
+            if abs(float(value)) > self.half_width_m:
+                return (f'goal {axis} {float(value):.6g} m is outside the workspace '
+                        f'[-{self.half_width_m:g}, {self.half_width_m:g}] m '
+                        f'(workspace.half_width_m)')
+        if float(goal[2]) > self.max_altitude_m:
+            return (f'goal z {float(goal[2]):.6g} m is above the workspace ceiling '
+                    f'{self.max_altitude_m:g} m (workspace.max_altitude_m)')
+        return ''
