@@ -10,9 +10,11 @@ import pytest
 from apf_experiments.bench_graph import (
     GRAPH_BENCHMARK_NAMES,
     LatencyRun,
+    SetpointRun,
     graph_benchmarks,
     median_p99_ms,
     parse_latency,
+    parse_setpoints,
 )
 
 # As quad_sim.node.QuadSimNode.latency_report writes it (three decimals).
@@ -47,5 +49,16 @@ def test_the_registry_runs_the_given_launch_script() -> None:
     benches = graph_benchmarks(script)
     assert list(benches) == list(GRAPH_BENCHMARK_NAMES) == [
         'graph_rtf_fast', 'graph_latency_p99_ms', 'graph_latency_p99_ms_viz_off',
-        'graph_latency_p99_ms_recording']
+        'graph_latency_p99_ms_recording', 'graph_hostile_on_time_pct']
     assert all(b.args == (script,) for b in benches.values())  # type: ignore[attr-defined]
+
+
+def test_parse_setpoints_reads_the_controllers_line_and_counts_holds() -> None:
+    log = ('[WARN] [quad_controller]: no setpoint yet: holding position [0.0, 8.0, 2.0]\n'
+           '[WARN] [quad_controller]: no setpoint for 0.5 s: holding position [1.0, 2.0, 2.0]\n'
+           '[quad_controller] setpoints: instants=400 on_time=398 on_time_pct=99.50 '
+           'period=20.0 ms; refused: cmd_vel 812\n')
+    run = parse_setpoints(log)
+    assert run == SetpointRun(instants=400, on_time=398, on_time_pct=99.5, holds=1)
+    with pytest.raises(RuntimeError, match='no setpoint line'):
+        parse_setpoints('[quad_controller] setpoints: too few to judge; refused: none\n')

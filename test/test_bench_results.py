@@ -22,7 +22,7 @@ from apf_experiments.bench_results import (
 )
 
 HEADLINE_KEYS = ('apf_evals_per_s', 'sim_rtf_single', 'batch_scenario_s_per_s', 'graph_rtf_fast',
-                 'graph_latency_p99_ms')
+                 'graph_latency_p99_ms', 'graph_hostile_on_time_pct')
 """Keys of out/bench.json that other tools (the README's figures) read."""
 
 
@@ -55,6 +55,8 @@ def test_format_value() -> None:
     ('apf_evals_per_s', {'2': 1e9, '10': 99_999.0}, 'target >= 100,000 at 10: BELOW'),
     ('graph_latency_p99_ms', 2.9, 'target < 3.00: ok'),
     ('graph_latency_p99_ms', 3.0, 'target < 3.00: ABOVE'),
+    ('graph_hostile_on_time_pct', 99.0, 'target >= 99.00: ok'),
+    ('graph_hostile_on_time_pct', 98.9, 'target >= 99.00: BELOW'),
     ('loop_profile_us_per_sim_s', {'control': 1.0}, ''),
     ('batch_scenario_s_per_s_dt4ms', 1.0, ''),
 ])

@@ -20,6 +20,8 @@ from typing import Any
 from apf_experiments.bench_core import DEMO_SCENARIO
 from apf_experiments.bench_results import BenchConfig, Benchmark, BenchResult, best_and_median
 from apf_experiments.core.runner import FlightSetup, fly
+from apf_experiments.hostile import RATE_HZ, start_hostile
+from apf_msgs_py.launching import ros_environment
 from apf_planner.core.fields import Method
 from quad_sim.core.scenario import builtin_scenario
 
@@ -29,6 +31,11 @@ GRAPH_LATENCY_SIM_S = 10.0
 """Simulated (= wall, at real time) seconds of the latency run."""
 LAUNCH_WALL_S = 300.0
 """Wall time one launch may take."""
+HOSTILE_FLOOD_S = 120.0
+"""Longest flood of the hostile run, wall s (it is stopped when the flight ends)."""
+SETPOINTS_LINE = re.compile(r'setpoints: instants=(\d+) on_time=(\d+) on_time_pct=([\d.]+)')
+HOLD_LINE = 'no setpoint for'
+"""What the controller logs when its hold engages after setpoints had come."""
 LATENCY_LINE = re.compile(r'latency odom->rotor command: n=(\d+) median=([\d.]+) ms '
                           r'p99=([\d.]+) ms max=([\d.]+) ms')
 
@@ -58,6 +65,35 @@ def parse_latency(sim_log: str) -> LatencyRun:
         raise RuntimeError('the simulator reported no latency line')
     n, median, p99, worst = match.groups()
     return LatencyRun(int(n), float(median), float(p99), float(worst))
+
+
+@dataclass(frozen=True)
+class SetpointRun:
+    """The controller's setpoint timeliness over one flight (its final report)."""
+
+    instants: int
+    on_time: int
+    on_time_pct: float
+    holds: int
+    """Times the controller's hold engaged after setpoints had come."""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {'instants': self.instants, 'on_time': self.on_time,
+                'on_time_pct': self.on_time_pct, 'holds': self.holds}
+
+
+def parse_setpoints(controller_log: str) -> SetpointRun:
+    """The setpoint line of a controller log (``QuadControllerNode.setpoint_report``) and its
+    holds.
+
+    Raises:
+        RuntimeError: the log has no such line.
+    """
+    match = SETPOINTS_LINE.search(controller_log)
+    if match is None:
+        raise RuntimeError('the controller reported no setpoint line')
+    instants, on_time, pct = match.groups()
+    return SetpointRun(int(instants), int(on_time), float(pct), controller_log.count(HOLD_LINE))
 
 
 def median_p99_ms(runs: list[LatencyRun]) -> float:
@@ -119,6 +155,56 @@ def _latency(launch_script: Path, cfg: BenchConfig, *flags: str) -> BenchResult:
                                                    'flags': list(flags)})
 
 
+def hostile_launch(launch_script: Path, out: Path, rate_hz: float = RATE_HZ) -> dict[str, Any]:
+    """The demo flight in real time with :mod:`apf_experiments.hostile` flooding every input
+    topic from the moment the goal is sent to the end of the flight; its summary, the
+    controller's setpoint run and what the flood sent."""
+    cmd = [sys.executable, str(launch_script), '--goal',
+           *(str(v) for v in builtin_scenario(DEMO_SCENARIO).tests[0].goal),
+           '--domain-id', str(GRAPH_DOMAIN_ID), '--out', str(out), '--exit-on-reached']
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    flood = None
+    lines = []
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:  # the launcher prints 'goal [...] sent' once it flies
+            lines.append(line)
+            if flood is None and line.startswith('goal ') and ' sent' in line:
+                flood = start_hostile(ros_environment(GRAPH_DOMAIN_ID), rate_hz,
+                                      HOSTILE_FLOOD_S)
+        proc.wait(timeout=LAUNCH_WALL_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        sent = ''
+        if flood is not None:
+            flood.terminate()  # the flood this function started, by its own handle
+            sent = flood.communicate(timeout=30.0)[0]
+    summary_path = out / 'summary.json'
+    if flood is None or not summary_path.exists():
+        raise RuntimeError(f'hostile launch did not fly (exit {proc.returncode}):\n'
+                           f'{"".join(lines)[-2000:]}')
+    summary = json.loads(summary_path.read_text())
+    summary['setpoints'] = parse_setpoints((out / 'logs' / 'quad_controller.log').read_text())
+    summary['flood'] = sent.strip()
+    return summary
+
+
+def bench_graph_hostile_on_time(launch_script: Path, cfg: BenchConfig) -> BenchResult:
+    """Share of planning instants whose setpoint reached the controller within one planner
+    period (before the controller answered the next instant's odometry) while a hostile
+    publisher floods every input topic at 200 Hz, real time: the median over
+    ``cfg.graph_runs`` demo flights, percent."""
+    runs = []
+    for _ in range(cfg.graph_runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            s = hostile_launch(launch_script, Path(tmp))
+        runs.append({**s['setpoints'].as_dict(), 'outcome': s['outcome'],
+                     'flood': s['flood']})
+    pcts = sorted(r['on_time_pct'] for r in runs)
+    return BenchResult(pcts[len(pcts) // 2], '%', {'runs': runs, 'rate_hz': RATE_HZ})
+
+
 def bench_graph_latency(launch_script: Path, cfg: BenchConfig) -> BenchResult:
     """Odometry stamp (publish) to rotor command receipt at the simulator, wall ms, p99, in
     real-time mode: the simulator measures each answered odometry. The planner publishes its
@@ -140,13 +226,13 @@ def bench_graph_latency_recording(launch_script: Path, cfg: BenchConfig) -> Benc
 
 
 GRAPH_BENCHMARK_NAMES = ('graph_rtf_fast', 'graph_latency_p99_ms', 'graph_latency_p99_ms_viz_off',
-                         'graph_latency_p99_ms_recording')
+                         'graph_latency_p99_ms_recording', 'graph_hostile_on_time_pct')
 """The graph benchmarks' JSON keys, in the order they run."""
 
 
 def graph_benchmarks(launch_script: Path) -> dict[str, Benchmark]:
     """The graph benchmarks by JSON key, each running ``launch_script`` (``scripts/launch.py``)."""
     benches = (bench_graph_rtf_fast, bench_graph_latency, bench_graph_latency_viz_off,
-               bench_graph_latency_recording)
+               bench_graph_latency_recording, bench_graph_hostile_on_time)
     return {name: functools.partial(bench, launch_script)
             for name, bench in zip(GRAPH_BENCHMARK_NAMES, benches, strict=True)}

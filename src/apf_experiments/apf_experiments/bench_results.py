@@ -31,6 +31,7 @@ TARGETS: dict[str, tuple[str | None, float]] = {
     'sim_rtf_single': (None, 50.0),
     'batch_scenario_s_per_s': (None, 20_000.0),
     'graph_rtf_fast': (None, 4.0),
+    'graph_hostile_on_time_pct': (None, 99.0),
 }
 """Target per benchmark: (entry of a keyed result or None, minimum value)."""
 MAX_TARGETS: dict[str, float] = {'graph_latency_p99_ms': 3.0}

@@ -26,6 +26,7 @@ from apf_msgs_py.core.obstacles import min_clearance
 from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
 from apf_msgs_py.core.vehicle import POSITION, VELOCITY
 from apf_msgs_py.hot_path import HotPath
+from apf_planner.core.params import WorkspaceParams
 from apf_planner.obstacle_registry import ObstacleRegistry
 
 # How often spin_once also serves the node's parameter services, wall s.
@@ -57,6 +58,9 @@ class FlightMonitor(Node):
                  **node_kwargs: object) -> None:
         super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
         self.rule = rule or ProgressRule()
+        # Goals outside the planner's default workspace are refused by the planner: the
+        # monitor does not judge the flight toward them either.
+        self.workspace = WorkspaceParams()
         self._reach = ReachMonitor(self.rule)
         self.obstacles = ObstacleRegistry()
         self.refused_markers = 0
@@ -118,9 +122,12 @@ class FlightMonitor(Node):
             return
         self._goal_key = key
         try:
-            self.goal = conv.goal_from_pose(msg)
+            goal = conv.goal_from_pose(msg)
         except ValueError:
             return  # the planner refuses it too, and keeps its last goal
+        if self.workspace.refusal(goal):
+            return  # as the planner does
+        self.goal = goal
         self._goal_t_s = 0.0 if math.isnan(self.t_s) else self.t_s
         self._reach.reset(self._goal_t_s)
         self.state = FlightState.TRACKING

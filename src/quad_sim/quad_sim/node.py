@@ -286,6 +286,8 @@ class QuadSimNode(ParameterNode):
         """Report the loop latency before going (to stderr: by now the context that carries
         ``/rosout`` may already be shut down)."""
         print(f'[quad_sim] {self.latency_report()}', file=sys.stderr, flush=True)
+        refused = ', '.join(f'{k} {v}' for k, v in sorted(self._refusals.counts.items()))
+        print(f'[quad_sim] refused: {refused or "none"}', file=sys.stderr, flush=True)
         super().destroy_node()
 
 
