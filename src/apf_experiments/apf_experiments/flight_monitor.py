@@ -26,6 +26,7 @@ from apf_msgs_py.core.obstacles import min_clearance
 from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
 from apf_msgs_py.core.vehicle import POSITION, VELOCITY
 from apf_msgs_py.hot_path import HotPath
+from apf_planner.core.params import WorkspaceParams
 from apf_planner.obstacle_registry import ObstacleRegistry
 
 # How often spin_once also serves the node's parameter services, wall s.
@@ -57,8 +58,13 @@ class FlightMonitor(Node):
                  **node_kwargs: object) -> None:
         super().__init__(node_name, **node_kwargs)  # type: ignore[arg-type]
         self.rule = rule or ProgressRule()
+        # Goals outside the planner's default workspace are refused by the planner: the
+        # monitor does not judge the flight toward them either.
+        self.workspace = WorkspaceParams()
         self._reach = ReachMonitor(self.rule)
         self.obstacles = ObstacleRegistry()
+        self.refused_markers = 0
+        """Obstacle markers (or whole arrays) the registry refused, not logged here."""
         self.goal: np.ndarray | None = None
         self.status = PlannerStatus()
         self.samples: list[tuple[float, float, float, float, float, float, float]] = []
@@ -69,7 +75,8 @@ class FlightMonitor(Node):
         self.state = FlightState.IDLE
         self._goal_pub = self.create_publisher(PoseStamped, names.GOAL_POSE, qos.LATCHED)
         self.hot_path = HotPath(self)
-        self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
+        self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED,
+                                raw=True)
         self.hot_path.subscribe(DiagnosticArray, names.PLANNER_STATUS, self._on_status,
                                 qos.STATUS)
         # Goals that others send (ros2 topic pub, send_goal.py) are judged too.
@@ -115,18 +122,29 @@ class FlightMonitor(Node):
             return
         self._goal_key = key
         try:
-            self.goal = conv.goal_from_pose(msg)
+            goal = conv.goal_from_pose(msg)
         except ValueError:
             return  # the planner refuses it too, and keeps its last goal
+        if self.workspace.refusal(goal):
+            return  # as the planner does
+        self.goal = goal
         self._goal_t_s = 0.0 if math.isnan(self.t_s) else self.t_s
         self._reach.reset(self._goal_t_s)
         self.state = FlightState.TRACKING
 
     # --- callbacks ---------------------------------------------------------------------------
 
-    def _on_obstacles(self, msg: MarkerArray) -> None:
-        for rejection in self.obstacles.apply(msg):
-            self.get_logger().warning(str(rejection))
+    def _on_obstacles(self, msg: MarkerArray | bytes) -> None:
+        # The planner says why it refuses a marker (rate-limited); the monitor judges with the
+        # same registry and only counts them, so that a refusal is not shown twice. Serialized,
+        # an array beyond the marker bound is refused from its count, unread.
+        if isinstance(msg, bytes):
+            try:
+                msg = serialized.marker_array_from_serialized(msg)
+            except ValueError:
+                self.refused_markers += 1
+                return
+        self.refused_markers += len(self.obstacles.apply(msg))
 
     def _on_status(self, msg: DiagnosticArray) -> None:
         if not msg.status:
