@@ -69,14 +69,18 @@ class FlightMonitor(Node):
         self.state = FlightState.IDLE
         self._goal_pub = self.create_publisher(PoseStamped, names.GOAL_POSE, qos.LATCHED)
         self.hot_path = HotPath(self)
-        self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
+        # Obstacles from every publisher the planner hears, latched (the simulator) and volatile
+        # (``ros2 topic pub``, RViz tools): the clearance and the collision verdict are taken
+        # against every obstacle the planner was given, as it stood at each odometry sample.
+        qos.subscribe_user_input(self.hot_path.subscribe, MarkerArray, names.OBSTACLES,
+                                 self._on_obstacles)
         self.hot_path.subscribe(DiagnosticArray, names.PLANNER_STATUS, self._on_status,
                                 qos.STATUS)
         # Goals that others send (ros2 topic pub, send_goal.py) are judged too.
         self._goal_key: tuple | None = None
         self._goal_t_s = 0.0
-        for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
-            self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
+        qos.subscribe_user_input(self.hot_path.subscribe, PoseStamped, names.GOAL_POSE,
+                                 self._on_goal)
         self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
         self._service_executor = SingleThreadedExecutor(context=self.context)
         self._service_executor.add_node(self)

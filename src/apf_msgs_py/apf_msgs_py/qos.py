@@ -5,7 +5,15 @@ publisher offers. ``ros2 topic pub`` and RViz publish reliable + volatile, so a 
 demanded transient local would never hear them. Inputs a user may publish by hand (goal,
 obstacles) are therefore subscribed twice: once volatile (matches everyone) and once transient
 local (matches latching publishers and receives their last sample after a restart).
+:func:`subscribe_user_input` makes that pair; every node that reads or judges such an input (the
+planner, the launcher's flight monitor, the test probe) subscribes through it, so none of them
+can hear fewer publishers than the planner does.
 """
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from rclpy.qos import (
     DurabilityPolicy,
@@ -39,6 +47,23 @@ USER_INPUT_VOLATILE = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 USER_INPUT_LATCHED = LATCHED
+USER_INPUT = (USER_INPUT_VOLATILE, USER_INPUT_LATCHED)
+"""The two subscriptions of a user input, volatile first (see :func:`subscribe_user_input`)."""
+
+_Sub = TypeVar('_Sub')
+
+
+def subscribe_user_input(subscribe: Callable[..., _Sub], msg_type: Any, topic: str,
+                         callback: Callable[[Any], None], **kwargs: Any) -> list[_Sub]:
+    """Subscribe ``callback`` to the user input ``topic`` once per durability (:data:`USER_INPUT`).
+
+    ``subscribe`` is ``Node.create_subscription`` or ``HotPath.subscribe`` (anything called as
+    ``subscribe(msg_type, topic, callback, qos_profile, **kwargs)``). Both subscriptions feed the
+    one ``callback``, which hears a latching publisher's sample twice and must ignore the repeat
+    (the planner and the flight monitor key goals by stamp, frame and position; the obstacle
+    registry treats a repeated marker as no change). Returns the subscriptions, volatile first.
+    """
+    return [subscribe(msg_type, topic, callback, profile, **kwargs) for profile in USER_INPUT]
 
 # Status and visualisation: reliable, shallow.
 STATUS = QoSProfile(

@@ -119,9 +119,10 @@ class ApfPlannerNode(ParameterNode):
         # beyond their stamp (apf_msgs_py.serialized).
         self.hot_path = HotPath(self)
         # One subscription of each durability feed one callback (docs/design.md §2, QoS rule).
-        for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
-            self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
-            self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)
+        qos.subscribe_user_input(self.hot_path.subscribe, PoseStamped, names.GOAL_POSE,
+                                 self._on_goal)
+        qos.subscribe_user_input(self.hot_path.subscribe, MarkerArray, names.OBSTACLES,
+                                 self._on_obstacles)
         self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
         self._setup_viz()
         self.get_logger().info(
