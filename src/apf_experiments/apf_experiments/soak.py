@@ -24,7 +24,9 @@ Choices (stated here and in the README, "Long runs"):
   escapes from it), so a goal that is stuck at its limit ends STUCK, one still moving TIMEOUT.
   The outcome is :func:`~apf_msgs_py.core.progress.classify_outcome` of the monitor's state and
   its collision verdict over that goal, the rule every backend uses.
-- The goal in flight when the soak's time is up is not judged (``cut``: it had no chance to end).
+- The goal in flight when the soak's time is up is not judged (``cut``: it had no chance to end);
+  so is the one in flight on Ctrl-C or SIGTERM, after which the run is reported as it stands
+  (``interrupted``).
 - Memory is read right after the graph connects (the nodes have compiled or loaded their
   kernels by then) and after the last goal, before the nodes are stopped.
 - Deadline misses are the controller's log lines :data:`FALLBACK_LINE` (lockstep: the planner's
@@ -40,11 +42,13 @@ import json
 import math
 import os
 from pathlib import Path
+import signal
 import time
 from typing import Any
 
 import numpy as np
 import rclpy
+from rclpy.executors import ExternalShutdownException
 
 from apf_experiments.core.world_rules import WorldParams, free_path, is_moving
 from apf_experiments.core.worlds import random_world
@@ -222,15 +226,21 @@ def run_soak(opt: SoakOptions, say: Callable[[str], None] = print) -> dict[str, 
     say(f'soak: {scenario.name} ({scenario.description}); {opt.method}; {opt.hours:g} simulated '
         f'h on domain {domain_id}')
     wall0 = time.monotonic()
+    previous = signal.signal(signal.SIGTERM, _interrupt)  # SIGTERM reports as Ctrl-C does
     try:
         graph.start()
         return _fly(opt, scenario, graph, monitor, picker, first_reachable, wall0, say)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         graph.stop()
         monitor.destroy_node()
         rclpy.try_shutdown(context=context)
         if lease is not None:
             lease.release()
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _planner_listens(monitor: FlightMonitor) -> bool:
@@ -261,26 +271,31 @@ def _fly(opt: SoakOptions, scenario: Scenario, graph: Graph, monitor: FlightMoni
     goal = scenario.tests[0].goal
     reachable, draws = first_reachable, 1
     dead: dict[str, int] = {}
+    interrupted = False
     while True:
         monitor.spin_once(0.0)  # catch up with the odometry sent while the goal was drawn
         start_p, goal_t0 = monitor.position.copy(), monitor.t_s
         monitor.min_clearance_m = math.inf  # this goal's clearance
         monitor.send_goal(goal)
         cut = False
-        while True:
-            monitor.spin_once(SPIN_S)
-            dead = graph.dead()
-            if monitor.state is FlightState.REACHED or dead:
-                break
-            if monitor.t_s - goal_t0 > limit_s:
-                break
-            if monitor.t_s >= end_s or (opt.wall_timeout_s is not None
-                                        and time.monotonic() - wall0 > opt.wall_timeout_s):
-                cut = True
-                break
-            if monitor.t_s >= next_rss_s:
-                next_rss_s += RSS_SAMPLE_PERIOD_S
-                rss_samples.append({'t_s': round(monitor.t_s - t0, 1), **_rss_all(graph)})
+        try:
+            while True:
+                monitor.spin_once(SPIN_S)
+                dead = graph.dead()
+                if monitor.state is FlightState.REACHED or dead:
+                    break
+                if monitor.t_s - goal_t0 > limit_s:
+                    break
+                if monitor.t_s >= end_s or (opt.wall_timeout_s is not None
+                                            and time.monotonic() - wall0 > opt.wall_timeout_s):
+                    cut = True
+                    break
+                if monitor.t_s >= next_rss_s:
+                    next_rss_s += RSS_SAMPLE_PERIOD_S
+                    rss_samples.append({'t_s': round(monitor.t_s - t0, 1), **_rss_all(graph)})
+        except (KeyboardInterrupt, ExternalShutdownException):
+            # Ctrl-C or SIGTERM: the goal in flight is cut and the run reported as it stands.
+            cut = interrupted = True
         collided = monitor.min_clearance_m < radius
         outcome = classify_outcome(monitor.state, collided)
         entry = {'index': len(goals), 'start': _r(start_p), 'goal': _r(goal),
@@ -329,6 +344,7 @@ def _fly(opt: SoakOptions, scenario: Scenario, graph: Graph, monitor: FlightMoni
                             'controller_holds': count_lines(ctrl_log, HOLD_LINE)},
         'log_lines': {n: count_lines(p.log_path) for n, p in graph.nodes.items()},
         'nodes_died': dead,
+        'interrupted': interrupted,
         'goals': goals,
     }
     report['criteria'] = judge(report)
