@@ -126,10 +126,10 @@ class ApfPlannerNode(ParameterNode):
         # One subscription of each durability feed one callback (docs/design.md §2, QoS rule).
         # Obstacles come serialized: an array beyond the marker bound is refused from its count,
         # unread, and the same sample through the other durability is not read twice.
-        for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
-            self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
-            self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, profile,
-                                    raw=True)
+        qos.subscribe_user_input(self.hot_path.subscribe, PoseStamped, names.GOAL_POSE,
+                                 self._on_goal)
+        qos.subscribe_user_input(self.hot_path.subscribe, MarkerArray, names.OBSTACLES,
+                                 self._on_obstacles, raw=True)
         self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
         self._setup_viz()
         self.get_logger().info(
