@@ -231,8 +231,18 @@ def test_outcome_of_every_state_and_collision_verdict(state, collided):
                     Outcome.TIMEOUT: pg.OUTCOME_TIMEOUT}[expected]
 
 
+@pytest.mark.parametrize(('state', 'collided'), list(EXPECTED_OUTCOMES))
+def test_a_crash_outranks_every_state_and_collision_verdict(state, collided):
+    assert classify_outcome(state, collided, True) is Outcome.CRASHED
+    assert outcome_code(int(state), collided, True) == pg.OUTCOME_CRASHED
+    assert pg.OUTCOMES[pg.OUTCOME_CRASHED] is Outcome.CRASHED
+    # without a crash the verdict is the one above
+    assert classify_outcome(state, collided, False) is EXPECTED_OUTCOMES[(state, collided)]
+
+
 def test_outcome_values_are_the_run_record_strings():
-    assert [o.value for o in pg.OUTCOMES] == ['REACHED', 'STUCK', 'COLLIDED', 'TIMEOUT']
+    assert [o.value for o in pg.OUTCOMES] == ['REACHED', 'STUCK', 'COLLIDED', 'TIMEOUT',
+                                              'CRASHED']
     assert len(set(pg.OUTCOMES)) == len(Outcome)
 
 

@@ -73,14 +73,15 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> 
             np.array([r.test.start for r in part]), np.array([r.test.goal for r in part]),
             [r.scenario.obstacles for r in part], setup,
             methods=[Method.parse(r.method) for r in part],
-            time_limits_s=[r.scenario.time_limit_s for r in part])
+            time_limits_s=[r.scenario.time_limit_s for r in part],
+            grounds_z_m=[r.scenario.ground_z_m for r in part])
         for row, res in zip(part, results, strict=True):
             runs.append(row.record(
                 reached=res.reached, outcome=res.outcome.value,
                 time_to_goal_s=res.time_to_goal_s, final_distance_m=res.final_distance_m,
                 path_length_m=res.path_length_m, min_clearance_m=res.min_clearance_m,
                 collided=res.collided, escape_plans=res.escape_plans,
-                final_position=res.final_position))
+                final_position=res.final_position, ground_impact_m_s=res.ground_impact_m_s))
             finals.append(res.final_position)
         bar.advance(len(part), f'{part[-1].scenario.name}')
     return ModelRun('inprocess', model, runs, bar.close(), finals)
@@ -92,7 +93,8 @@ def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:
     out = []
     for row in rows:
         setup = FlightSetup(method=Method.parse(row.method),
-                            time_limit_s=row.scenario.time_limit_s)
+                            time_limit_s=row.scenario.time_limit_s,
+                            ground_z_m=row.scenario.ground_z_m)
         out.append(fly(row.test.start, row.test.goal, row.scenario.obstacles, setup).trajectory)
         bar.advance(1, row.scenario.name)
     bar.close()
@@ -102,7 +104,8 @@ def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:
 def recorded_flight(row: Row, model: str) -> FlightResult:
     """The flight of ``row`` with its trajectory sampled every ``RECORD_EVERY_S``."""
     setup = FlightSetup(method=Method.parse(row.method), model=Model(model),
-                        time_limit_s=row.scenario.time_limit_s, record_every_s=RECORD_EVERY_S)
+                        time_limit_s=row.scenario.time_limit_s, record_every_s=RECORD_EVERY_S,
+                        ground_z_m=row.scenario.ground_z_m)
     return fly(row.test.start, row.test.goal, row.scenario.obstacles, setup)
 
 
@@ -208,6 +211,7 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
             final_distance_m=summary['final_distance_m'], path_length_m=summary['path_length_m'],
             min_clearance_m=summary['min_clearance_m'], collided=summary['collided'],
             escape_plans=summary.get('escape_plans'), final_position=final,
+            ground_impact_m_s=summary.get('ground_impact_m_s'),
         ), None if final is None else np.asarray(final, dtype=np.float64)
 
     with ThreadPoolExecutor(max_workers=jobs) as pool:

@@ -6,7 +6,10 @@
 
 and the random suite adds ``"seed": int, "count": int`` after ``runs``. Each ``RUN`` is a
 :class:`RunRecord` in :data:`PAPER_KEYS` order; a random world's run adds :data:`RANDOM_KEYS`
-after them. ``outcome`` is an :class:`apf_msgs_py.core.progress.Outcome` value, or
+after them; every run ends with :data:`CRASH_KEYS` (``ground_impact_m_s``: the vertical speed,
+m/s, of the ground impact that crashed the flight, null when it did not crash on the ground).
+Documents written before that key are read as runs without a crash.
+``outcome`` is an :class:`apf_msgs_py.core.progress.Outcome` value, or
 :data:`ERROR` when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a
 world without obstacles (where it is infinite), ``final_distance_m`` only after an ERROR.
 """
@@ -37,6 +40,8 @@ PAPER_KEYS = ('scenario', 'test', 'method', 'start', 'goal', 'paper_reached', 'r
               'outcome', 'time_to_goal_s', 'final_distance_m', 'path_length_m',
               'min_clearance_m', 'collided')
 RANDOM_KEYS = ('index', 'category', 'density', 'moving', 'escape_plans', 'final_position')
+CRASH_KEYS = ('ground_impact_m_s',)
+"""Keys after all the others in every run (added with the ground; optional when reading)."""
 
 Vec3 = tuple[float, float, float]
 
@@ -85,6 +90,9 @@ class RunRecord:
     ROS graph does not say)."""
     final_position: Vec3 | None = None
     """Random suite: where the flight ended (None after an ERROR)."""
+    ground_impact_m_s: float | None = None
+    """Vertical speed of the ground impact that crashed the flight, m/s; None when it did not
+    crash on the ground (a CRASHED run with None left the physical states instead)."""
     _mapping: Mapping[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -137,6 +145,7 @@ class RunRecord:
                 'final_position': None if self.final_position is None
                 else list(self.final_position),
             })
+        doc['ground_impact_m_s'] = self.ground_impact_m_s
         return doc
 
     @classmethod
@@ -144,13 +153,16 @@ class RunRecord:
         """The record of a JSON run object; its keys say its suite (ValueError for any other
         key set)."""
         keys = tuple(data)
+        if keys[-len(CRASH_KEYS):] == CRASH_KEYS:
+            keys = keys[:-len(CRASH_KEYS)]
         if keys == PAPER_KEYS:
             suite = SUITE_PAPER
         elif keys == PAPER_KEYS + RANDOM_KEYS:
             suite = SUITE_RANDOM
         else:
             raise ValueError(f'a run has the keys {list(PAPER_KEYS)}, with a random world\'s '
-                             f'{list(RANDOM_KEYS)} after them; got {list(keys)}')
+                             f'{list(RANDOM_KEYS)} after them, then {list(CRASH_KEYS)}; got '
+                             f'{list(data)}')
         extra: dict[str, Any] = {}
         if suite == SUITE_RANDOM:
             final = data['final_position']
@@ -168,7 +180,8 @@ class RunRecord:
             final_distance_m=finite_or_none(data['final_distance_m']),
             path_length_m=float(data['path_length_m']),
             min_clearance_m=finite_or_none(data['min_clearance_m']),
-            collided=bool(data['collided']), **extra)
+            collided=bool(data['collided']),
+            ground_impact_m_s=finite_or_none(data.get('ground_impact_m_s')), **extra)
 
 
 @dataclass(frozen=True)

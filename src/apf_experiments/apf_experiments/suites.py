@@ -88,7 +88,8 @@ class Row:
     def record(self, *, reached: bool, outcome: str, time_to_goal_s: float | None,
                final_distance_m: float | None, path_length_m: float,
                min_clearance_m: float | None, collided: bool, escape_plans: int | None = None,
-               final_position: Sequence[float] | None = None) -> RunRecord:
+               final_position: Sequence[float] | None = None,
+               ground_impact_m_s: float | None = None) -> RunRecord:
         """The run record of a flight of this row (non-finite numbers become None; a random
         world's run also gets its tags, ``escape_plans`` and ``final_position``)."""
         extra: dict[str, object] = {}
@@ -107,7 +108,8 @@ class Row:
             time_to_goal_s=finite_or_none(time_to_goal_s),
             final_distance_m=finite_or_none(final_distance_m),
             path_length_m=float(path_length_m), min_clearance_m=finite_or_none(min_clearance_m),
-            collided=bool(collided), **extra)  # type: ignore[arg-type]
+            collided=bool(collided), ground_impact_m_s=finite_or_none(ground_impact_m_s),
+            **extra)  # type: ignore[arg-type]
 
 
 def rows_of(scenarios: Sequence[Scenario], method: str | None = None) -> list[Row]:

@@ -16,6 +16,17 @@ How a flight ends (:class:`Outcome`):
   (the paper's tables count such runs as reached).
 - ``STUCK``: not reached at the time limit and no progress over the last stuck window.
 - ``TIMEOUT``: not reached at the time limit, still making progress.
+- ``CRASHED``: the vehicle hit the ground faster than ``quad_sim.core.params.CRASH_SPEED_M_S``
+  (the flight ends there, ``ground_impact_m_s`` is the impact speed), or its state left the
+  physically possible (:func:`quad_sim.core.dynamics.state_fault`: non-finite, a speed or a body
+  rate no quadrotor reaches; ``fault`` says which). It outranks the other outcomes.
+
+The ground (``FlightSetup.ground_z_m``, the scenario's ``ground_z_m``) is the simulator's contact
+plane (:mod:`quad_sim.core.dynamics`) and, for the planner, a half-space every method's command
+keeps its braking distance from (:func:`apf_planner.core.robust.ground_filter`). A start on the
+ground starts landed, rotors idle; a start below it, or a goal below the ground plus
+``robust_safety_radius_m``, is refused. The point model has no contact (the filter keeps its
+commands off the ground).
 
 Obstacles that carry a velocity move at it (the same motion ``quad_sim`` gives them), and the
 clearance and the planner see them where they are at each tick. The ``robust`` method keeps its
@@ -43,7 +54,7 @@ other. The Python side (:class:`FlightSetup`, :class:`FlightResult`, :func:`fly`
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
 import math
 
@@ -110,6 +121,7 @@ from apf_planner.core.robust import (
     PATH_COLS,
     R_PLANS,
     R_SIZE,
+    ground_filter,
     robust_command,
     robust_reset,
 )
@@ -117,13 +129,19 @@ from quad_controller.core.controller import control, control_law
 from quad_controller.core.params import C_MAX_TILT, ControllerParams
 from quad_sim.core.dynamics import (
     BK_CMD,
+    BK_GROUND,
+    BK_IMPACT,
     BK_ROWS,
     BK_TRIG,
+    FAULT_NAMES,
+    FAULT_NONE,
     LANES,
     initial_state,
     rk4_lanes,
-    rk4_steps,
+    rk4_steps_ground,
+    state_fault,
 )
+from quad_sim.core.scenario import DEFAULT_GROUND_Z_M
 
 
 class Model(Enum):
@@ -147,6 +165,8 @@ class FlightSetup:
     time_limit_s: float = 60.0
     record_every_s: float = 0.02
     """Trajectory sampling period, s (0: no trajectory)."""
+    ground_z_m: float = DEFAULT_GROUND_Z_M
+    """Height of the ground plane, m (the scenario's ``ground_z_m``)."""
 
 
 @dataclass(frozen=True)
@@ -167,6 +187,11 @@ class FlightResult:
     sim_time_s: float
     escape_plans: int = 0
     """Escape paths the robust method planned (0 for the other methods)."""
+    ground_impact_m_s: float | None = None
+    """Vertical speed of the impact that crashed the flight, m/s (None: no crash on the
+    ground)."""
+    fault: str | None = None
+    """What non-physical state ended the flight as CRASHED (``FAULT_NAMES``), None if none."""
 
 
 # Layout of the kernels' result vector (one prefix, RES_; the robust method's state is R_).
@@ -180,7 +205,9 @@ RES_RECORDS = 6       # trajectory samples written
 RES_T_END = 7         # simulated time at the end, s
 RES_X, RES_Y, RES_Z = 8, 9, 10  # final position, m
 RES_ESCAPES = 11      # escape plans of the robust method
-RES_SIZE = 12
+RES_IMPACT = 12       # impact speed of a crash on the ground, m/s (NaN: none)
+RES_FAULT = 13        # FAULT_* code of a non-physical state that ended the flight
+RES_SIZE = 14
 
 # Columns of a flight's trajectory (FlightResult.trajectory and the kernels' ``traj``).
 TRAJ_T = 0            # time, s
@@ -193,8 +220,9 @@ _ROBUST = int(Method.ROBUST)
 @numba.njit(cache=True)
 def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, rows, vertices,
                rule, dt_s, physics_per_control, control_per_plan, time_limit_s, radius_m,
-               record_every, traj):  # type: ignore[no-untyped-def]
-    """One closed-loop flight; returns the result vector (RES_SIZE,), fills ``traj``.
+               record_every, traj, ground_z):  # type: ignore[no-untyped-def]
+    """One closed-loop flight over the ground at ``ground_z``; returns the result vector
+    (RES_SIZE,), fills ``traj``.
 
     ``record_every`` is in controller ticks (0: no recording); ``traj`` has shape
     (K, TRAJ_COLS) and receives at most K samples. The reference loop (:func:`fly_reference`);
@@ -225,6 +253,8 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     flight = TRACKING
     records = 0
     t = 0.0
+    impact = math.nan
+    fault = FAULT_NONE
     prev = state[IX:IZ + 1].copy()
     for tick in range(n_ticks + 1):
         t = tick * control_dt
@@ -252,20 +282,27 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
                 v_sp = robust_command(apf_prm, rstate, rpath, t, p, goal, rows_t, vertices_t)
             else:
                 v_sp = command(method, apf_prm, p, goal, rows_t, vertices_t)
+            ground_filter(apf_prm, ground_z, p, v_sp)
             if point_model:
                 # Kinematic model: p' = v_cmd, held over one planning period.
                 state[IX:IZ + 1] = p + v_sp * plan_dt
                 state[IVX:IVZ + 1] = v_sp
         if not point_model:
             rotor, yaw_ref = control(ctrl_prm, veh_prm, state, v_sp, 0.0, yaw_ref, control_dt)
-            state = rk4_steps(state, rotor, veh_prm, dt_s, physics_per_control)
+            state, impact = rk4_steps_ground(state, rotor, veh_prm, dt_s, physics_per_control,
+                                             ground_z)
+            if math.isnan(impact):
+                fault = state_fault(state)
         cur = state[IX:IZ + 1]
         path += math.sqrt((cur[0] - prev[0]) ** 2 + (cur[1] - prev[1]) ** 2
                           + (cur[2] - prev[2]) ** 2)
         prev[:] = cur
+        if not math.isnan(impact) or fault != FAULT_NONE:  # crashed: the flight ends here
+            t = (tick + 1) * control_dt
+            break
     out = np.empty(RES_SIZE)
     _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t,
-                  rstate, robust)
+                  rstate, robust, impact, fault)
     return out
 
 
@@ -280,7 +317,7 @@ BK_VSP = BK_ROWS
 BK_YAW_REF = BK_ROWS + 3
 """1 row: the controller's yaw reference, rad."""
 BK_LOOP_ROWS = BK_ROWS + 4
-_CARRIED = (*range(STATE_SIZE), BK_VSP, BK_VSP + 1, BK_VSP + 2, BK_YAW_REF)
+_CARRIED = (*range(STATE_SIZE), BK_VSP, BK_VSP + 1, BK_VSP + 2, BK_YAW_REF, BK_GROUND)
 """Rows that move with a lane when the block is compacted (the others are refilled each tick)."""
 
 
@@ -311,9 +348,10 @@ def _control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt, cos_tilt):  # type
 def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, rows,
               row_offsets, vertices, vertex_offsets, rule, dt_s, physics_per_control,
               control_per_plan, time_limits, radius_m, record_every, traj,
-              out):  # type: ignore[no-untyped-def]
+              out, grounds):  # type: ignore[no-untyped-def]
     """Flights ``0 .. B-1`` (``B <= LANES``) flown together in lockstep; writes their result
-    vectors into ``out`` (B, RES_SIZE) and the trajectory of flight 0 into ``traj``.
+    vectors into ``out`` (B, RES_SIZE) and the trajectory of flight 0 into ``traj``. Flight
+    ``b`` flies over the ground at ``grounds[b]`` (m); a crash ends it at the next tick.
 
     The same closed loop as :func:`fly_kernel`, tick for tick, with the vehicles in one block
     of lanes (structure of arrays, :mod:`quad_sim.core.dynamics`) so that the controller and the
@@ -377,6 +415,7 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
         for i in range(STATE_SIZE):
             blk[i * L + b] = states0[b, i]
         blk[BK_YAW_REF * L + b] = states0[b, IPSI]
+        blk[BK_GROUND * L + b] = grounds[b]
         robust_reset(rstate[b], 0.0, goals[b], states0[b, 0:3])
         progress_reset(mstate[b], 0.0)
         n_ticks[b] = int(math.floor(time_limits[b] / control_dt + 0.5))
@@ -388,6 +427,9 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
     clear_then = np.full(nb, -np.inf)  # clearance last computed, and the path and time then
     path_then = np.zeros(nb)
     t_then = np.zeros(nb)
+    impact = np.full(nb, np.nan)  # crash on the ground: impact speed, m/s
+    fault = np.full(nb, FAULT_NONE, dtype=np.int64)  # non-physical state
+    crashed = np.zeros(nb, dtype=np.bool_)
     records = 0
     tan_tilt = math.tan(ctrl_prm[C_MAX_TILT])
     cos_tilt = math.cos(ctrl_prm[C_MAX_TILT])
@@ -410,8 +452,8 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                 prev[b, 0] = p[0]
                 prev[b, 1] = p[1]
                 prev[b, 2] = p[2]
-            done = tick > n_ticks[b]  # flown through its last tick
-            t_end = n_ticks[b] * control_dt
+            done = tick > n_ticks[b] or crashed[b]  # flown through its last tick, or crashed
+            t_end = t if crashed[b] else n_ticks[b] * control_dt
             if not done:
                 bound = (clear_then[b] - (path[b] - path_then[b])
                          - obstacle_speed[b] * (t - t_then[b]) - CLEARANCE_SLACK_M)
@@ -463,7 +505,7 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
                     st[i] = blk[i * L + j]
                 _block_result(out[b], st, goals[b], flight[b], collided[b], mstate[b], path[b],
                               min_clear[b], records if b == 0 else 0, t_end, rstate[b],
-                              methods[b] == _ROBUST)
+                              methods[b] == _ROBUST, impact[b], fault[b])
                 n -= 1
                 if j < n:  # the last lane in the air takes this one's place
                     for i in _CARRIED:
@@ -490,10 +532,20 @@ def fly_block(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
         if plan_tick and n > 0:
             _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, goals, rows,
                         vertices, rows_now, vertices_now, moving, row_offsets, vertex_offsets,
-                        plan_dt)
+                        plan_dt, grounds)
         if not point_model and n > 0:
             _control_lanes(blk, n, ctrl_prm, veh_prm, control_dt, tan_tilt, cos_tilt)
-            rk4_lanes(blk, n, veh_prm, dt_s, physics_per_control)
+            rk4_lanes(blk, n, veh_prm, dt_s, physics_per_control, True)
+            for j in range(n):  # crashes end their flights at the next tick
+                b = ids[j]
+                if not math.isnan(blk[BK_IMPACT * L + j]):
+                    impact[b] = blk[BK_IMPACT * L + j]
+                    crashed[b] = True
+                else:
+                    for i in range(STATE_SIZE):
+                        st[i] = blk[i * L + j]
+                    fault[b] = state_fault(st)
+                    crashed[b] = fault[b] != FAULT_NONE
         tick += 1
 
 
@@ -526,7 +578,7 @@ def _lane_clearance(rows, vertices, rows_now, vertices_now, moving, r0, r1, v0, 
 @numba.njit(cache=True)
 def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, goals, rows,
                 vertices, rows_now, vertices_now, moving, row_offsets,
-                vertex_offsets, plan_dt):  # type: ignore[no-untyped-def]
+                vertex_offsets, plan_dt, grounds):  # type: ignore[no-untyped-def]
     """A planner tick of lanes ``0 .. n-1`` of a block (flights ``ids``): the velocity setpoint
     into rows ``BK_VSP`` and, for the point model, the kinematic step. One call for the block
     (rather than one per lane: a kernel called with arrays counts references to each)."""
@@ -553,6 +605,7 @@ def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, go
             v = robust_command(apf_prm, rstate[b], rpath[b], t, p, goals[b], obs, obs_v)
         else:
             v = command(methods[b], apf_prm, p, goals[b], obs, obs_v)
+        ground_filter(apf_prm, grounds[b], p, v)
         for i in range(3):
             blk[(BK_VSP + i) * L + j] = v[i]
         if point_model:
@@ -564,10 +617,11 @@ def _plan_lanes(blk, n, ids, methods, point_model, apf_prm, rstate, rpath, t, go
 
 @numba.njit(cache=True)
 def _block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t_end,
-                  rstate, robust):  # type: ignore[no-untyped-def]
+                  rstate, robust, impact, fault):  # type: ignore[no-untyped-def]
     """Fill ``out`` (RES_SIZE,) with the result vector of a finished flight (both
     :func:`fly_kernel` and :func:`fly_block` end with it)."""
-    out[RES_OUTCOME] = outcome_code(flight, collided)
+    crashed = not math.isnan(impact) or fault != FAULT_NONE
+    out[RES_OUTCOME] = outcome_code(flight, collided, crashed)
     out[RES_TIME_TO_GOAL] = mstate[M_REACHED]
     out[RES_FINAL_DIST] = math.sqrt((state[IX] - goal[0]) ** 2 + (state[IY] - goal[1]) ** 2
                                   + (state[IZ] - goal[2]) ** 2)
@@ -580,6 +634,8 @@ def _block_result(out, state, goal, flight, collided, mstate, path, min_clear, r
     out[RES_Y] = state[IY]
     out[RES_Z] = state[IZ]
     out[RES_ESCAPES] = rstate[R_PLANS] if robust else 0.0
+    out[RES_IMPACT] = impact
+    out[RES_FAULT] = fault
 
 
 def _result(vec: np.ndarray, traj: np.ndarray) -> FlightResult:
@@ -596,6 +652,8 @@ def _result(vec: np.ndarray, traj: np.ndarray) -> FlightResult:
         trajectory=traj[:int(vec[RES_RECORDS])].copy(),
         sim_time_s=float(vec[RES_T_END]),
         escape_plans=int(vec[RES_ESCAPES]),
+        ground_impact_m_s=None if math.isnan(vec[RES_IMPACT]) else float(vec[RES_IMPACT]),
+        fault=None if int(vec[RES_FAULT]) == FAULT_NONE else FAULT_NAMES[int(vec[RES_FAULT])],
     )
 
 
@@ -604,6 +662,27 @@ def _inputs(setup: FlightSetup) -> tuple:
         raise ValueError(f'time_limit_s must be finite and > 0, got {setup.time_limit_s!r}')
     return (int(setup.method), setup.model is Model.POINT, setup.apf.as_array(),
             setup.controller.as_array(), setup.vehicle.as_array())
+
+
+def _start_state(start: Sequence[float] | np.ndarray, setup: FlightSetup) -> np.ndarray:
+    """The initial state at ``start``: landed (rotors idle) on the ground, hovering above it;
+    ValueError for a start below the ground."""
+    state = initial_state(start, 0.0, setup.vehicle)
+    ground = setup.ground_z_m
+    if not state[IZ] >= ground:
+        raise ValueError(f'start z {state[IZ]:g} m lies below the ground at ground_z_m='
+                         f'{ground:g} m')
+    return initial_state(start, 0.0, setup.vehicle, landed=True) if state[IZ] == ground \
+        else state
+
+
+def _goal(goal: Sequence[float] | np.ndarray, obstacles: ObstacleSet,
+          setup: FlightSetup, ground_z_m: float | None = None) -> np.ndarray:
+    """``validate_goal`` with the ground (``setup``'s unless given) and the safety radius."""
+    from apf_planner.core.fields import validate_goal
+
+    return validate_goal(goal, obstacles, setup.ground_z_m if ground_z_m is None else ground_z_m,
+                         setup.apf.robust_safety_radius_m)
 
 
 def _record_every(setup: FlightSetup) -> int:
@@ -619,11 +698,9 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
     Raises:
         ValueError: a non-finite start or goal, or a goal inside an obstacle.
     """
-    from apf_planner.core.fields import validate_goal
-
     setup = setup or FlightSetup()
-    state0 = initial_state(start, 0.0, setup.vehicle)
-    goal3 = validate_goal(goal, obstacles)
+    state0 = _start_state(start, setup)
+    goal3 = _goal(goal, obstacles, setup)
     method, point, apf, ctrl, veh = _inputs(setup)
     every = _record_every(setup)
     n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
@@ -635,7 +712,7 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
               np.array([0, len(obstacles.vertices)]), setup.rule.as_array(),
               setup.rates.physics_dt_s, setup.rates.physics_per_control,
               setup.rates.control_per_plan, np.array([setup.time_limit_s]),
-              setup.vehicle.vehicle_radius_m, every, traj, out)
+              setup.vehicle.vehicle_radius_m, every, traj, out, np.array([setup.ground_z_m]))
     return _result(out[0], traj)
 
 
@@ -643,11 +720,9 @@ def fly_reference(start: Sequence[float] | np.ndarray, goal: Sequence[float] | n
                   obstacles: ObstacleSet, setup: FlightSetup | None = None) -> FlightResult:
     """:func:`fly` with the plain one-flight loop :func:`fly_kernel` (``math.sin`` and
     ``math.cos`` at every RK4 stage): slower, the reference that ``fly`` is tested against."""
-    from apf_planner.core.fields import validate_goal
-
     setup = setup or FlightSetup()
-    state0 = initial_state(start, 0.0, setup.vehicle)
-    goal3 = validate_goal(goal, obstacles)
+    state0 = _start_state(start, setup)
+    goal3 = _goal(goal, obstacles, setup)
     method, point, apf, ctrl, veh = _inputs(setup)
     every = _record_every(setup)
     n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
@@ -655,14 +730,15 @@ def fly_reference(start: Sequence[float] | np.ndarray, goal: Sequence[float] | n
     vec = fly_kernel(state0, goal3, method, point, apf, ctrl, veh, obstacles.rows,
                      obstacles.vertices, setup.rule.as_array(), setup.rates.physics_dt_s,
                      setup.rates.physics_per_control, setup.rates.control_per_plan,
-                     setup.time_limit_s, setup.vehicle.vehicle_radius_m, every, traj)
+                     setup.time_limit_s, setup.vehicle.vehicle_radius_m, every, traj,
+                     setup.ground_z_m)
     return _result(vec, traj)
 
 
 @numba.njit(cache=True, parallel=True)
 def _fly_many(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, rows,
               row_offsets, vertices, vertex_offsets, rule, dt_s, physics_per_control,
-              control_per_plan, time_limits, radius_m):  # type: ignore[no-untyped-def]
+              control_per_plan, time_limits, radius_m, grounds):  # type: ignore[no-untyped-def]
     """:func:`fly_block` over blocks of ``LANES`` flights, the blocks spread over the cores."""
     n = states0.shape[0]
     out = np.empty((n, RES_SIZE))
@@ -673,7 +749,7 @@ def _fly_many(states0, goals, methods, point_model, apf_prm, ctrl_prm, veh_prm, 
         fly_block(states0[lo:hi], goals[lo:hi], methods[lo:hi], point_model, apf_prm, ctrl_prm,
                   veh_prm, rows, row_offsets[lo:hi + 1], vertices, vertex_offsets[lo:hi + 1],
                   rule, dt_s, physics_per_control, control_per_plan, time_limits[lo:hi],
-                  radius_m, 0, traj, out[lo:hi])
+                  radius_m, 0, traj, out[lo:hi], grounds[lo:hi])
     return out
 
 
@@ -696,7 +772,8 @@ def pack_obstacle_sets(sets: Sequence[ObstacleSet]) -> tuple[np.ndarray, np.ndar
 def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[ObstacleSet],
               setup: FlightSetup | None = None,
               methods: Sequence[Method] | None = None,
-              time_limits_s: Sequence[float] | None = None) -> list[FlightResult]:
+              time_limits_s: Sequence[float] | None = None,
+              grounds_z_m: Sequence[float] | None = None) -> list[FlightResult]:
     """Many flights at once on all cores (no trajectories recorded).
 
     Args:
@@ -705,9 +782,8 @@ def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[Obs
         setup: shared gains and rates (its method and time limit are the defaults).
         methods: per-flight method (default: ``setup.method`` for all).
         time_limits_s: per-flight time limit, s (default: ``setup.time_limit_s``).
+        grounds_z_m: per-flight ground height, m (default: ``setup.ground_z_m``).
     """
-    from apf_planner.core.fields import validate_goal
-
     setup = setup or FlightSetup()
     starts = np.asarray(starts, dtype=np.float64)
     goals = np.asarray(goals, dtype=np.float64)
@@ -715,10 +791,15 @@ def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[Obs
     if starts.shape != (b, 3) or goals.shape != (b, 3):
         raise ValueError(f'starts and goals must have shape ({b}, 3), got {starts.shape} and '
                          f'{goals.shape}')
-    states0 = np.stack([initial_state(s, 0.0, setup.vehicle) for s in starts]) if b else \
+    grounds = np.full(b, float(setup.ground_z_m)) if grounds_z_m is None else \
+        np.asarray(grounds_z_m, dtype=np.float64)
+    if grounds.shape != (b,) or not np.all(np.isfinite(grounds)):
+        raise ValueError(f'grounds_z_m must be {b} finite heights, got {grounds_z_m!r}')
+    states0 = np.stack([_start_state(s, replace(setup, ground_z_m=float(z)))
+                        for s, z in zip(starts, grounds, strict=True)]) if b else \
         np.zeros((0, 16))
-    for g, obs in zip(goals, obstacle_sets, strict=True):
-        validate_goal(g, obs)
+    for g, obs, z in zip(goals, obstacle_sets, grounds, strict=True):
+        _goal(g, obs, setup, float(z))
     method, point, apf, ctrl, veh = _inputs(setup)
     meth = np.full(b, method, dtype=np.int64) if methods is None else \
         np.array([int(m) for m in methods], dtype=np.int64)
@@ -731,6 +812,7 @@ def fly_batch(starts: np.ndarray, goals: np.ndarray, obstacle_sets: Sequence[Obs
         out = _fly_many(states0, goals, meth, point, apf, ctrl, veh, rows, row_offsets,
                         vertices, vertex_offsets, setup.rule.as_array(),
                         setup.rates.physics_dt_s, setup.rates.physics_per_control,
-                        setup.rates.control_per_plan, limits, setup.vehicle.vehicle_radius_m)
+                        setup.rates.control_per_plan, limits, setup.vehicle.vehicle_radius_m,
+                        grounds)
     empty = np.zeros((0, TRAJ_COLS))
     return [_result(v, empty) for v in out]

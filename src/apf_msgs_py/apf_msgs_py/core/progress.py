@@ -11,9 +11,12 @@ experiments"):
   going again (a 6-DOF vehicle drifting off a saddle), so STUCK is a state, not an end.
 
 How a flight ended (:class:`Outcome`, the ``outcome`` of every run record) follows from the
-last state and the collision verdict, by :func:`outcome_code` (one definition for the runner's
-kernels, the launcher's summary and the reports):
+last state, the crash and the collision verdicts, by :func:`outcome_code` (one definition for
+the runner's kernels, the launcher's summary and the reports), in this order of precedence:
 
+- ``CRASHED``: the flight ended on the ground after an impact faster than the simulator's crash
+  speed, or in a state no quadrotor can be in (non-finite, too fast, spinning too fast); it
+  outranks everything else, since the vehicle is lost whatever else happened;
 - ``REACHED``: reached, and no collision on the way;
 - ``COLLIDED``: the vehicle came within its radius of an obstacle surface (reached or not);
 - ``STUCK``: not reached, and stuck at the end;
@@ -59,6 +62,7 @@ class Outcome(Enum):
     STUCK = 'STUCK'
     COLLIDED = 'COLLIDED'
     TIMEOUT = 'TIMEOUT'
+    CRASHED = 'CRASHED'
 
 
 # Outcome codes of the kernels' result vectors: OUTCOMES[code] is the Outcome.
@@ -66,12 +70,16 @@ OUTCOME_REACHED = 0
 OUTCOME_STUCK = 1
 OUTCOME_COLLIDED = 2
 OUTCOME_TIMEOUT = 3
-OUTCOMES = (Outcome.REACHED, Outcome.STUCK, Outcome.COLLIDED, Outcome.TIMEOUT)
+OUTCOME_CRASHED = 4
+OUTCOMES = (Outcome.REACHED, Outcome.STUCK, Outcome.COLLIDED, Outcome.TIMEOUT, Outcome.CRASHED)
 
 
 @numba.njit(cache=True)
-def outcome_code(state: int, collided: bool) -> int:
-    """The ``OUTCOME_*`` code of a flight that ended in FlightState ``state``."""
+def outcome_code(state: int, collided: bool, crashed: bool = False) -> int:
+    """The ``OUTCOME_*`` code of a flight that ended in FlightState ``state`` (precedence:
+    crashed, collided, reached, stuck, timeout; see the module docstring)."""
+    if crashed:
+        return OUTCOME_CRASHED
     if collided:
         return OUTCOME_COLLIDED
     if state == REACHED:
@@ -79,9 +87,10 @@ def outcome_code(state: int, collided: bool) -> int:
     return OUTCOME_STUCK if state == STUCK else OUTCOME_TIMEOUT
 
 
-def classify_outcome(state: FlightState, collided: bool) -> Outcome:
-    """How a flight ended, from its last :class:`FlightState` and the collision verdict."""
-    return OUTCOMES[outcome_code(int(state), bool(collided))]
+def classify_outcome(state: FlightState, collided: bool, crashed: bool = False) -> Outcome:
+    """How a flight ended, from its last :class:`FlightState`, the collision verdict and
+    whether it crashed."""
+    return OUTCOMES[outcome_code(int(state), bool(collided), bool(crashed))]
 
 
 @dataclass(frozen=True)

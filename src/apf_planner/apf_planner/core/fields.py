@@ -266,10 +266,18 @@ def evaluate_velocity_terms(
     return terms
 
 
-def validate_goal(goal: object, obstacles: ObstacleSet) -> np.ndarray:
-    """``goal`` as a finite float64 (3,) array (m); ValueError if it is not, or if it lies inside
-    or on the surface of an obstacle."""
+def validate_goal(goal: object, obstacles: ObstacleSet, ground_z_m: float | None = None,
+                  safety_radius_m: float = 0.0) -> np.ndarray:
+    """``goal`` as a finite float64 (3,) array (m); ValueError if it is not, if it lies inside
+    or on the surface of an obstacle, or (given ``ground_z_m``) below the ground plus the
+    vehicle's safety radius ``safety_radius_m`` (the planner's ``robust_safety_radius_m``),
+    where the ground filter would never let the vehicle reach it."""
     g3 = as_finite_vector(goal, "goal")
+    if ground_z_m is not None and not g3[2] >= ground_z_m + safety_radius_m:
+        raise ValueError(
+            f"goal z {g3[2]:g} m lies below the ground at ground_z_m={ground_z_m:g} m plus the "
+            f"safety radius robust_safety_radius_m={safety_radius_m:g} m (lowest goal z "
+            f"{ground_z_m + safety_radius_m:g} m)")
     k = containing_obstacle(obstacles, g3)
     if k >= 0:
         kind = KIND_NAMES.get(int(obstacles.rows[k, COL_KIND]), "obstacle")

@@ -173,3 +173,20 @@ class ApfParams:
                 f"ApfParams array must have shape ({PARAM_COUNT},), got {array.shape}"
             )
         return cls(*(float(v) for v in array))
+
+
+@dataclass(frozen=True)
+class WorkspaceParams:
+    """Where the vehicle may fly: the planner node's ``workspace.*`` parameters (declared here
+    once). The ground is a half-space below ``ground_z_m`` that every method's command keeps
+    out of (:func:`apf_planner.core.robust.ground_filter`) and no goal may lie in."""
+
+    ground_z_m: float = param(
+        0.0, -10000.0, 10000.0, 'height of the ground plane, m (the scenario\'s ground_z_m)')
+    """m: height of the ground plane (ENU z); the launcher and the runner pass the scenario's."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.ground_z_m, (int, float)) or isinstance(self.ground_z_m, bool) \
+                or not math.isfinite(self.ground_z_m):
+            raise ValueError(f'WorkspaceParams ground_z_m must be a finite number, got '
+                             f'{self.ground_z_m!r}')

@@ -285,6 +285,36 @@ def _closing_limit(h, a, tau):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
+def ground_filter(prm, ground_z, p, v):  # type: ignore[no-untyped-def]
+    """Limit ``v`` (3,) in place so the vehicle at ``p`` (3,) can brake before the ground plane
+    ``z = ground_z`` plus ``robust_safety_radius_m``: the ground is a half-space obstacle under
+    the same braking model as the robust safety filter (``robust_brake_accel_m_s2``,
+    ``robust_response_s``, :func:`_closing_limit`), applied to every method's command. Returns
+    1 if the limit bound (``v`` changed), else 0 (``v`` untouched, bit for bit).
+
+    Below the safe height the limit is negative: the command climbs away from the ground at
+    least at ``(safe height - z) / max(robust_response_s, 0.1)`` (how a landed vehicle takes
+    off), at most at ``max_speed_m_s``; the horizontal part then gives way so the command stays
+    within ``max_speed_m_s``. The ground is not added to the APF repulsion (it would change the
+    paper's level flights)."""
+    limit = _closing_limit(p[2] - (ground_z + prm[P_SAFE]), prm[P_BRAKE], prm[P_RESPONSE])
+    if -v[2] <= limit:  # (a NaN command is left to the caller's checks)
+        return 0
+    v_max = prm[P_VMAX]
+    vz = -limit
+    if vz > v_max:
+        vz = v_max
+    v[2] = vz
+    room = v_max * v_max - vz * vz
+    horizontal = v[0] * v[0] + v[1] * v[1]
+    if horizontal > room:
+        scale = math.sqrt(max(room, 0.0) / horizontal)
+        v[0] *= scale
+        v[1] *= scale
+    return 1
+
+
+@numba.njit(cache=True)
 def _edge_distance(vertices, k, k_next, px, py):  # type: ignore[no-untyped-def]
     """Distance (m, >= 0) from (px, py) to polygon edge k -> k_next and the unit direction from
     the edge's closest point to the point (the edge's outward normal when on it)."""

@@ -36,6 +36,17 @@ pushes the body counter-clockwise (+z). Hence, with ``s_i = w_i^2``::
 The same signs are in ``quad_controller.core.mixer``; tests check that the two agree.
 Rotor gyroscopic and blade-flapping effects are not modelled (Corke's model has none either).
 
+Ground contact: the integrators take the height of a ground plane, ``ground_z_m`` (default
+``-inf``: no ground, the free rigid body above). After each RK4 step whose end point lies below
+it, the step is cut at the ground (:func:`_ground_contact`): the centre is put on the plane, the
+velocity and the body rates are zeroed and the attitude levelled (the skids hold the vehicle;
+yaw and rotor speeds are kept), so the vehicle rests there while its thrust is below its weight
+and lifts off when the thrust exceeds it. The vertical speed at the crossing (linear in the
+step) is the impact speed; above :data:`~quad_sim.core.params.CRASH_SPEED_M_S` the contact is a
+crash and the integration stops there (the vehicle lies on the ground). A step that stays above
+the ground does not enter that branch, so the arithmetic far from the ground is exactly that of
+the free body. :func:`state_fault` says whether a state left the physically possible.
+
 Kernels are ``numba.njit(cache=True)`` and assume validated input; :func:`initial_state` is the
 validating Python entry point.
 """
@@ -82,6 +93,23 @@ from apf_msgs_py.core.vehicle import (
     V_THRUST_COEFF,
     QuadrotorParams,
 )
+from quad_sim.core.params import (
+    CRASH_SPEED_M_S,
+    MAX_PHYSICAL_BODY_RATE_RAD_S,
+    MAX_PHYSICAL_SPEED_M_S,
+)
+
+NO_GROUND = -math.inf
+"""``ground_z_m`` of an integration without a ground (the integrators' default)."""
+
+# Faults of a state (state_fault): one prefix, FAULT_.
+FAULT_NONE = 0
+FAULT_NONFINITE = 1   # a non-finite value in the state
+FAULT_SPEED = 2       # speed above MAX_PHYSICAL_SPEED_M_S
+FAULT_BODY_RATE = 3   # a body rate above MAX_PHYSICAL_BODY_RATE_RAD_S
+FAULT_NAMES = ('none', 'non-finite state', 'speed above the physical bound',
+               'body rate above the physical bound')
+"""FAULT_NAMES[code] says what the fault is, for logs and status messages."""
 
 
 @numba.njit(cache=True)
@@ -204,26 +232,68 @@ def _rk4_into(s, c1, c2, c3, c4, prm, dt, work, out):
 
 
 @numba.njit(cache=True)
+def _ground_contact(s0, out, ground_z):  # type: ignore[no-untyped-def]
+    """Cut the step ``s0 -> out`` (``out[IZ] < ground_z``) at the ground, in place in ``out``;
+    returns the vertical impact speed, m/s (>= 0), interpolated at the crossing."""
+    dz = s0[IZ] - out[IZ]
+    frac = (s0[IZ] - ground_z) / dz if dz > 0.0 else 0.0
+    frac = 0.0 if frac < 0.0 else (1.0 if frac > 1.0 else frac)
+    vz = s0[IVZ] + frac * (out[IVZ] - s0[IVZ])
+    out[IZ] = ground_z
+    out[IVX] = 0.0
+    out[IVY] = 0.0
+    out[IVZ] = 0.0
+    out[IPHI] = 0.0
+    out[ITHETA] = 0.0
+    out[IP] = 0.0
+    out[IQ] = 0.0
+    out[IR] = 0.0
+    return -vz if vz < 0.0 else 0.0
+
+
+@numba.njit(cache=True)
+def _rk4_ground_steps(a, c1, c2, c3, c4, prm, dt_s, n, ground_z, work, bb):  # type: ignore[no-untyped-def]
+    """``n`` RK4 steps from ``a`` (overwritten with the result) over a ground at ``ground_z``;
+    returns the impact speed of a crash (the steps stop there), NaN when there was none."""
+    for _ in range(n):
+        _rk4_into(a, c1, c2, c3, c4, prm, dt_s, work, bb)
+        if bb[IZ] < ground_z:  # not taken above the ground: free-body arithmetic
+            impact = _ground_contact(a, bb, ground_z)
+            a[:] = bb
+            if impact > CRASH_SPEED_M_S:
+                return impact
+        else:
+            a[:] = bb
+    return math.nan
+
+
+@numba.njit(cache=True)
 def rk4_step(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray,
-             dt_s: float) -> np.ndarray:
+             dt_s: float, ground_z_m: float = NO_GROUND) -> np.ndarray:
     """Advance the state (16,) by one classical RK4 step of ``dt_s`` seconds.
 
-    ``rotor_cmd`` (4,) rad/s is held constant over the step and clipped to the rotor limits.
+    ``rotor_cmd`` (4,) rad/s is held constant over the step and clipped to the rotor limits;
+    the ground at ``ground_z_m`` (default none) stops the vehicle (module docstring).
     Returns a new array; ``state`` is not modified.
     """
-    lo = prm[V_MIN_ROTOR_SPEED]
-    hi = prm[V_MAX_ROTOR_SPEED]
-    work = np.empty((5, STATE_SIZE))
-    out = np.empty(STATE_SIZE)
-    _rk4_into(state, _clip(rotor_cmd[0], lo, hi), _clip(rotor_cmd[1], lo, hi),
-              _clip(rotor_cmd[2], lo, hi), _clip(rotor_cmd[3], lo, hi), prm, dt_s, work, out)
+    out, _ = rk4_steps_ground(state, rotor_cmd, prm, dt_s, 1, ground_z_m)
     return out
 
 
 @numba.njit(cache=True)
 def rk4_steps(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray, dt_s: float,
-              n: int) -> np.ndarray:
-    """Advance the state by ``n`` RK4 steps of ``dt_s`` with a constant rotor command (4,)."""
+              n: int, ground_z_m: float = NO_GROUND) -> np.ndarray:
+    """Advance the state by ``n`` RK4 steps of ``dt_s`` with a constant rotor command (4,),
+    over the ground at ``ground_z_m`` (default none; a crash stops the steps there)."""
+    out, _ = rk4_steps_ground(state, rotor_cmd, prm, dt_s, n, ground_z_m)
+    return out
+
+
+@numba.njit(cache=True)
+def rk4_steps_ground(state, rotor_cmd, prm, dt_s, n, ground_z_m):  # type: ignore[no-untyped-def]
+    """:func:`rk4_steps` over the ground at ``ground_z_m`` that also says whether it crashed:
+    ``(state (16,), impact)``, ``impact`` the vertical speed (m/s) of an impact faster than
+    ``CRASH_SPEED_M_S`` (the steps stop there, the vehicle on the ground), NaN when none."""
     lo = prm[V_MIN_ROTOR_SPEED]
     hi = prm[V_MAX_ROTOR_SPEED]
     c1 = _clip(rotor_cmd[0], lo, hi)
@@ -233,10 +303,23 @@ def rk4_steps(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray, dt_s: f
     work = np.empty((5, STATE_SIZE))
     a = state.copy()
     bb = np.empty(STATE_SIZE)
-    for _ in range(n):
-        _rk4_into(a, c1, c2, c3, c4, prm, dt_s, work, bb)
-        a, bb = bb, a
-    return a
+    impact = _rk4_ground_steps(a, c1, c2, c3, c4, prm, dt_s, n, ground_z_m, work, bb)
+    return a, impact
+
+
+@numba.njit(cache=True)
+def state_fault(state):  # type: ignore[no-untyped-def]
+    """The ``FAULT_*`` code of a state (16,): ``FAULT_NONE`` for one a quadrotor can be in."""
+    for i in range(STATE_SIZE):
+        if not math.isfinite(state[i]):
+            return FAULT_NONFINITE
+    if (state[IVX] * state[IVX] + state[IVY] * state[IVY] + state[IVZ] * state[IVZ]
+            > MAX_PHYSICAL_SPEED_M_S * MAX_PHYSICAL_SPEED_M_S):
+        return FAULT_SPEED
+    for i in (IP, IQ, IR):
+        if abs(state[i]) > MAX_PHYSICAL_BODY_RATE_RAD_S:
+            return FAULT_BODY_RATE
+    return FAULT_NONE
 
 
 # --------------------------------------------------------------------------------------------
@@ -259,7 +342,15 @@ BK_START = BK_TRIG + 6
 """16 rows: the state at the start of the call (scratch)."""
 BK_DELTA = BK_START + STATE_SIZE
 """1 row: the largest angle change over the call, rad (scratch)."""
-BK_ROWS = BK_DELTA + 1
+BK_GROUND = BK_DELTA + 1
+"""1 row: the height of the lane's ground, m (read when :func:`rk4_lanes` is called with
+``ground=True``; the caller fills it)."""
+BK_ZMIN = BK_GROUND + 1
+"""1 row: the lowest z at the end of a step over the call, m (scratch)."""
+BK_IMPACT = BK_ZMIN + 1
+"""1 row: out, with ``ground=True``: the impact speed of a crash in the call, m/s (the lane
+stopped there, on the ground), NaN when none."""
+BK_ROWS = BK_IMPACT + 1
 BLOCK_SIZE = BK_ROWS * LANES
 """Length of a block array."""
 
@@ -427,19 +518,22 @@ def _rk4_lanes_step(blk, n, prm, dt):  # type: ignore[no-untyped-def]
         turned = max(abs(blk[IPHI * L + j] - ph0),
                      max(abs(blk[ITHETA * L + j] - th0), abs(blk[IPSI * L + j] - ps0)))
         blk[BK_DELTA * L + j] = max(blk[BK_DELTA * L + j], turned)
+        blk[BK_ZMIN * L + j] = min(blk[BK_ZMIN * L + j], blk[IZ * L + j])
 
 
 @numba.njit(cache=True, error_model='numpy')
-def rk4_lanes(blk, n, prm, dt_s, steps):  # type: ignore[no-untyped-def]
+def rk4_lanes(blk, n, prm, dt_s, steps, ground=False):  # type: ignore[no-untyped-def]
     """Advance lanes ``0 .. n-1`` of a block (``BLOCK_SIZE``, layout ``BK_*``) by ``steps`` RK4
-    steps of ``dt_s``, each lane with its own constant rotor command (rows ``BK_CMD``).
+    steps of ``dt_s``, each lane with its own constant rotor command (rows ``BK_CMD``); with
+    ``ground`` each over its ground at row ``BK_GROUND``, crashes into row ``BK_IMPACT``.
 
     The same integration as :func:`rk4_steps` lane by lane, vectorised over the lanes. The
     only difference is how the sines and cosines of the stage angles are found: from those of
     the angles at the start of the call (rows ``BK_TRIG``) by :func:`_sincos_shifted`, since
     ``math.sin`` would stop the vectorisation. Results agree with :func:`rk4_steps` to rounding;
-    a lane whose angles move by more than ``DELTA_MAX_RAD`` over the call is integrated again
-    from its start state with :func:`rk4_steps`'s own code (exactly its result).
+    a lane whose angles move by more than ``DELTA_MAX_RAD`` over the call, or (with ``ground``)
+    that went below its ground at the end of a step, is integrated again from its start state
+    with :func:`rk4_steps_ground`'s own code (exactly its result, the contact included).
     """
     L = LANES
     for i in range(STATE_SIZE):
@@ -447,17 +541,22 @@ def rk4_lanes(blk, n, prm, dt_s, steps):  # type: ignore[no-untyped-def]
             blk[(BK_START + i) * L + j] = blk[i * L + j]
     for j in range(n):
         blk[BK_DELTA * L + j] = 0.0
+        blk[BK_ZMIN * L + j] = math.inf
     for _ in range(steps):
         _rk4_lanes_step(blk, n, prm, dt_s)
     for j in range(n):
-        if not blk[BK_DELTA * L + j] <= DELTA_MAX_RAD:  # also NaN
-            _rk4_lane_again(blk, j, prm, dt_s, steps)
+        below = False
+        if ground:
+            blk[BK_IMPACT * L + j] = math.nan
+            below = not blk[BK_ZMIN * L + j] >= blk[BK_GROUND * L + j]  # also NaN
+        if below or not blk[BK_DELTA * L + j] <= DELTA_MAX_RAD:  # also NaN
+            _rk4_lane_again(blk, j, prm, dt_s, steps, ground)
 
 
 @numba.njit(cache=True)
-def _rk4_lane_again(blk, j, prm, dt_s, steps):  # type: ignore[no-untyped-def]
+def _rk4_lane_again(blk, j, prm, dt_s, steps, ground):  # type: ignore[no-untyped-def]
     """Lane ``j`` of a block integrated again from its start state (rows ``BK_START``) with
-    :func:`rk4_steps`'s arithmetic."""
+    :func:`rk4_steps_ground`'s arithmetic (over the lane's ground if ``ground``)."""
     L = LANES
     work = np.empty((5, STATE_SIZE))
     a = np.empty(STATE_SIZE)
@@ -468,11 +567,12 @@ def _rk4_lane_again(blk, j, prm, dt_s, steps):  # type: ignore[no-untyped-def]
     c2 = blk[(BK_CMD + 1) * L + j]
     c3 = blk[(BK_CMD + 2) * L + j]
     c4 = blk[(BK_CMD + 3) * L + j]
-    for _ in range(steps):
-        _rk4_into(a, c1, c2, c3, c4, prm, dt_s, work, bb)
-        a[:] = bb
+    ground_z = blk[BK_GROUND * L + j] if ground else NO_GROUND
+    impact = _rk4_ground_steps(a, c1, c2, c3, c4, prm, dt_s, steps, ground_z, work, bb)
     for i in range(STATE_SIZE):
         blk[i * L + j] = a[i]
+    if ground:
+        blk[BK_IMPACT * L + j] = impact
 
 
 @numba.njit(cache=True)
@@ -531,9 +631,10 @@ def quaternion(state: np.ndarray) -> np.ndarray:
 
 
 def initial_state(position: ArrayLike, yaw_rad: float = 0.0,
-                  prm: QuadrotorParams | None = None) -> np.ndarray:
+                  prm: QuadrotorParams | None = None, landed: bool = False) -> np.ndarray:
     """Hovering state at ``position`` (3,) ENU m with yaw ``yaw_rad``: at rest, level, rotors at
-    the hover speed of ``prm`` (default :class:`QuadrotorParams`). Returns shape (16,).
+    the hover speed of ``prm`` (default :class:`QuadrotorParams`); ``landed``: standing on the
+    ground there, rotors idle (speed 0). Returns shape (16,).
 
     Raises:
         ValueError: naming ``position`` or ``yaw_rad`` if it is not finite or of the wrong shape.
@@ -557,5 +658,5 @@ def initial_state(position: ArrayLike, yaw_rad: float = 0.0,
     s = np.zeros(STATE_SIZE)
     s[POSITION] = p
     s[IPSI] = yaw
-    s[ROTOR_SPEEDS] = prm.hover_rotor_speed_rad_s
+    s[ROTOR_SPEEDS] = 0.0 if landed else prm.hover_rotor_speed_rad_s
     return s

@@ -16,6 +16,17 @@ from apf_msgs_py.core.rates import CLOCK_RATE_HZ, DEFAULT_RATES
 
 DEFAULT_SCENARIO = 'demo'
 
+# --- What ends a flight as CRASHED (stated bounds; quad_sim.core.dynamics applies them) -------
+
+CRASH_SPEED_M_S = 1.0
+"""Vertical speed, m/s, above which touching the ground is a crash rather than a landing (a
+skid landing gear takes about this much; the issue's figure)."""
+MAX_PHYSICAL_SPEED_M_S = 100.0
+"""Speed, m/s, that no small quadrotor reaches (Corke's vehicle tops out near 20 m/s): above it
+the state is not physical and the flight ends as CRASHED."""
+MAX_PHYSICAL_BODY_RATE_RAD_S = 50.0
+"""Body rate, rad/s (about 8 turns per second), above which the state is not physical."""
+
 
 @dataclass(frozen=True)
 class SimParams:

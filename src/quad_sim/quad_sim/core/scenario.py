@@ -16,12 +16,17 @@ A scenario file is YAML in ENU metres (world frame ``odom``)::
       - {id: 1, start: [0, 8], goal: [2, -2], paper_reached: true}
       - {id: 2, start: [-8, 8, 2.0], goal: [2, -2, 3.0]}
     tags: {category: gap, density: 0.031}   # optional: what generated the world
+    ground_z_m: 0.0              # optional: height of the ground plane (default 0)
 
 Every obstacle may carry ``velocity: [vx, vy, vz]`` (m/s, constant; default static). Box ``size``
 holds full edge lengths (m), box ``yaw`` is in radians. A 2-D ``start``/``goal`` flies at
 ``altitude_m``. Unknown keys at any level are an error: every problem raises ``ValueError`` that
 names the file, the path into the document and the reason, e.g.
 ``table_i.yaml: obstacles[1].radius: must be finite and >= 0``.
+
+``ground_z_m`` (optional, default 0.0) is the height of the ground plane the simulator stops the
+vehicle on (:mod:`quad_sim.core.dynamics`) and the planner keeps its safety radius above. No test
+point may lie below it; a ``start`` exactly on it starts landed, rotors idle.
 
 ``tags`` (optional) is a flat mapping of names to strings, numbers or booleans that the planner
 ignores: the random world generator (:mod:`apf_experiments.core.worlds`) records a world's seed,
@@ -66,7 +71,9 @@ PAPER_TABLES: tuple[str, ...] = (
 """Built-in scenarios reproducing Tables I-VIII of the paper, in order."""
 
 _TOP_REQUIRED = ('name', 'altitude_m', 'method', 'time_limit_s', 'obstacles', 'tests')
-_TOP_OPTIONAL = ('description', 'tags')
+_TOP_OPTIONAL = ('description', 'tags', 'ground_z_m')
+DEFAULT_GROUND_Z_M = 0.0
+"""Height of the ground plane of a scenario that does not set ``ground_z_m``, m."""
 _TEST_REQUIRED = ('id', 'start', 'goal')
 _TEST_OPTIONAL = ('paper_reached',)
 # Obstacle fields per type: (required, optional); 'type' and 'velocity' are common to all.
@@ -112,6 +119,7 @@ class Scenario:
         tests: The start/goal tests in file order.
         source: The file the scenario was read from, or None.
         tags: Free labels from the file's ``tags`` (read-only; empty when it has none).
+        ground_z_m: Height of the ground plane, ENU m (``DEFAULT_GROUND_Z_M`` unless set).
     """
 
     name: str
@@ -125,6 +133,11 @@ class Scenario:
     source: Path | None = None
     tags: Mapping[str, str | int | float | bool] = field(
         default_factory=lambda: MappingProxyType({}))
+    ground_z_m: float = DEFAULT_GROUND_Z_M
+
+    def starts_landed(self, start: np.ndarray) -> bool:
+        """Whether a vehicle at ``start`` (3,) stands on this scenario's ground."""
+        return bool(start[2] <= self.ground_z_m)
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
@@ -226,6 +239,7 @@ def parse_scenario(mapping: Any, source: str | Path = '<string>') -> Scenario:
     time_limit_s = chk.number(doc['time_limit_s'], 'time_limit_s')
     if time_limit_s <= 0.0:
         raise chk.fail('time_limit_s', f'must be > 0, got {time_limit_s:g}')
+    ground_z_m = chk.number(doc.get('ground_z_m', DEFAULT_GROUND_Z_M), 'ground_z_m')
 
     raw_obstacles = doc['obstacles']
     if isinstance(raw_obstacles, (str, bytes)) or not isinstance(raw_obstacles, Sequence):
@@ -242,7 +256,7 @@ def parse_scenario(mapping: Any, source: str | Path = '<string>') -> Scenario:
     tests = []
     seen_ids: dict[int, int] = {}
     for i, entry in enumerate(raw_tests):
-        test = _parse_test(chk, entry, f'tests[{i}]', altitude_m, obstacles)
+        test = _parse_test(chk, entry, f'tests[{i}]', altitude_m, obstacles, ground_z_m)
         if test.id in seen_ids:
             raise chk.fail(f'tests[{i}].id',
                            f'duplicate test id {test.id} (also tests[{seen_ids[test.id]}])')
@@ -262,6 +276,7 @@ def parse_scenario(mapping: Any, source: str | Path = '<string>') -> Scenario:
         tests=tuple(tests),
         source=source if isinstance(source, Path) else None,
         tags=tags,
+        ground_z_m=ground_z_m,
     )
 
 
@@ -358,7 +373,7 @@ def _pack(chk: _Checker, specs: Sequence[Mapping[str, Any]]) -> ObstacleSet:
 
 
 def _parse_test(chk: _Checker, entry: Any, path: str, altitude_m: float,
-                obstacles: ObstacleSet) -> ScenarioTest:
+                obstacles: ObstacleSet, ground_z_m: float) -> ScenarioTest:
     chk.mapping(entry, path, _TEST_REQUIRED, _TEST_OPTIONAL)
     test_id = chk.integer(entry['id'], _join(path, 'id'))
     points = {}
@@ -368,6 +383,9 @@ def _parse_test(chk: _Checker, entry: Any, path: str, altitude_m: float,
             xyz = (*xyz, altitude_m)
         point = np.array(xyz, dtype=np.float64)
         point.setflags(write=False)
+        if point[2] < ground_z_m:
+            raise chk.fail(_join(path, key), f'z {point[2]:g} m lies below the ground at '
+                           f'ground_z_m={ground_z_m:g} m')
         _check_free(chk, point, _join(path, key), obstacles)
         points[key] = point
     reached = entry.get('paper_reached')
@@ -476,6 +494,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     }
     if scenario.tags:
         doc['tags'] = dict(scenario.tags)
+    if scenario.ground_z_m != DEFAULT_GROUND_Z_M:  # (documents of a default ground unchanged)
+        doc['ground_z_m'] = scenario.ground_z_m
     return doc
 
 
