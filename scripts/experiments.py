@@ -32,10 +32,11 @@ The JSON holds one model's runs::
      "runs": [{"scenario": str, "test": int, "method": str, "start": [x, y, z],
                "goal": [x, y, z], "paper_reached": bool or null, "reached": bool,
                "outcome": str, "time_to_goal_s": float or null, "final_distance_m": float,
-               "path_length_m": float, "min_clearance_m": float, "collided": bool}]}
+               "path_length_m": float, "min_clearance_m": float, "collided": bool,
+               "ground_impact_m_s": float or null}]}
 
 ``outcome`` is an ``apf_msgs_py.core.progress.Outcome`` value (REACHED, STUCK, COLLIDED,
-TIMEOUT), or ERROR when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a
+TIMEOUT, CRASHED), or ERROR when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a
 world without obstacles (where it is infinite), and ``final_distance_m`` only after an ERROR.
 
 The random suite adds ``"seed": int, "count": int`` after ``runs`` at the top level, and to each
@@ -46,6 +47,10 @@ run, after the keys above, the world's tags and what the flight left behind::
 
 (``density`` is the fraction of the world volume inside obstacles; ``escape_plans`` counts the
 robust method's grid searches, 0 for the other methods, null when the ROS graph does not say).
+
+``ground_impact_m_s`` stays the last key of every run (after the random suite's): the vertical
+speed, m/s, of the ground impact that crashed the flight, null when it did not crash on the
+ground (a CRASHED run with null left the physically possible states instead).
 
 Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run, 2 on
 a usage or scenario error.

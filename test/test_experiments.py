@@ -34,7 +34,8 @@ RUN_KEYS = {
     'time_to_goal_s': (float, type(None)), 'final_distance_m': float,
     'path_length_m': float, 'min_clearance_m': float, 'collided': bool,
 }
-OUTCOMES = {'REACHED', 'STUCK', 'COLLIDED', 'TIMEOUT'}
+CRASH_KEYS = {'ground_impact_m_s': (float, type(None))}
+OUTCOMES = {'REACHED', 'STUCK', 'COLLIDED', 'TIMEOUT', 'CRASHED'}
 
 
 def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -65,8 +66,8 @@ def test_json_schema_is_exact(tmp_path: Path, scenario_file: Path) -> None:
     assert doc['model'] == '6dof'
     assert [r['test'] for r in doc['runs']] == [1, 2]
     for r in doc['runs']:
-        assert list(r) == list(RUN_KEYS)
-        for key, kind in RUN_KEYS.items():
+        assert list(r) == list(RUN_KEYS) + list(CRASH_KEYS)
+        for key, kind in {**RUN_KEYS, **CRASH_KEYS}.items():
             assert isinstance(r[key], kind), (key, r[key])
         for key in ('start', 'goal'):
             assert len(r[key]) == 3 and all(isinstance(v, float) for v in r[key])
@@ -135,8 +136,8 @@ def test_random_suite_json_schema(tmp_path: Path) -> None:
     assert (doc['seed'], doc['count']) == (1, 6)
     assert [r['index'] for r in doc['runs']] == list(range(6))
     for r in doc['runs']:
-        assert list(r) == list(RUN_KEYS) + list(RANDOM_KEYS)
-        for key, kind in {**RUN_KEYS, **RANDOM_KEYS}.items():
+        assert list(r) == list(RUN_KEYS) + list(RANDOM_KEYS) + list(CRASH_KEYS)
+        for key, kind in {**RUN_KEYS, **RANDOM_KEYS, **CRASH_KEYS}.items():
             assert isinstance(r[key], kind), (key, r[key])
         assert r['scenario'] == f'random_1_{r["index"]:04d}'
         assert r['method'] == 'robust'  # the generated scenarios' own method

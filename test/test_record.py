@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from apf_experiments.record import (
+    CRASH_KEYS,
     ERROR,
     PAPER_KEYS,
     RANDOM_KEYS,
@@ -39,7 +40,8 @@ def random_record(**kw) -> RunRecord:
 def test_paper_record_round_trips_with_the_schema_keys_in_order() -> None:
     r = paper_record()
     doc = r.to_json()
-    assert tuple(doc) == PAPER_KEYS
+    assert tuple(doc) == PAPER_KEYS + CRASH_KEYS
+    assert doc['ground_impact_m_s'] is None
     assert doc['start'] == [-3.0, 3.0, 2.0]
     assert RunRecord.from_json(doc) == r
     assert RunRecord.from_json(json.loads(json.dumps(doc))) == r
@@ -48,7 +50,7 @@ def test_paper_record_round_trips_with_the_schema_keys_in_order() -> None:
 def test_random_record_adds_the_world_keys_after_the_paper_keys() -> None:
     r = random_record()
     doc = r.to_json()
-    assert tuple(doc) == PAPER_KEYS + RANDOM_KEYS
+    assert tuple(doc) == PAPER_KEYS + RANDOM_KEYS + CRASH_KEYS
     assert doc['final_position'] == [6.0, 0.1, 2.0]
     assert RunRecord.from_json(doc) == r
     assert r.as_mapping()['category'] == 'gap'
@@ -61,6 +63,23 @@ def test_error_record_of_a_ros_flight() -> None:
     doc = r.to_json()
     assert doc['final_position'] is None and doc['escape_plans'] is None
     assert RunRecord.from_json(doc) == r
+
+
+def test_crashed_record_carries_the_impact_speed_after_every_other_key() -> None:
+    assert CRASH_KEYS == ('ground_impact_m_s',)
+    for make in (paper_record, random_record):
+        r = make(outcome='CRASHED', reached=False, ground_impact_m_s=6.26)
+        doc = r.to_json()
+        assert list(doc)[-1] == 'ground_impact_m_s' and doc['ground_impact_m_s'] == 6.26
+        assert RunRecord.from_json(json.loads(json.dumps(doc))) == r
+        assert not r.succeeded
+
+
+def test_a_run_written_before_the_ground_reads_as_one_without_a_crash() -> None:
+    for make in (paper_record, random_record):
+        doc = make().to_json()
+        del doc['ground_impact_m_s']
+        assert RunRecord.from_json(doc) == make()
 
 
 @pytest.mark.parametrize('bad', [
