@@ -36,8 +36,9 @@ The JSON holds one model's runs::
                "ground_impact_m_s": float or null}]}
 
 ``outcome`` is an ``apf_msgs_py.core.progress.Outcome`` value (REACHED, STUCK, COLLIDED,
-TIMEOUT, CRASHED), or ERROR when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a
-world without obstacles (where it is infinite), and ``final_distance_m`` only after an ERROR.
+TIMEOUT, CRASHED), or ERROR when a ROS graph could not fly the test. ``min_clearance_m`` is null
+only in a world without obstacles (where it is infinite), and ``final_distance_m`` only after an
+ERROR.
 
 The random suite adds ``"seed": int, "count": int`` after ``runs`` at the top level, and to each
 run, after the keys above, the world's tags and what the flight left behind::
