@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'scripts' / 'launch.py'
 SUMMARY_KEYS = ['scenario', 'method', 'goal', 'outcome', 'reached', 'collided', 'time_to_goal_s',
                 'final_distance_m', 'final_position', 'min_clearance_m', 'path_length_m',
-                'sim_time_s', 'wall_time_s', 'flight_sim_s', 'flight_wall_s']
+                'sim_time_s', 'wall_time_s', 'flight_sim_s', 'flight_wall_s', 'ground_impact_m_s']
 """summary.json's keys, in order (``scripts/bench.py`` and users' tools read them)."""
 VEHICLE_RADIUS_M = 0.48
 DEMO_GOAL = (2.0, -2.0, 2.0)
@@ -98,6 +98,17 @@ def test_an_unfinished_flight_is_a_timeout_and_a_stuck_one_stuck() -> None:
     assert summary_of(facts(FlightState.STUCK, time_to_goal_s=None))['outcome'] == 'STUCK'
     hit = summary_of(facts(FlightState.STUCK, clearance_m=0.1, time_to_goal_s=None))
     assert (hit['outcome'], hit['reached'], hit['collided']) == ('COLLIDED', False, True)
+
+
+def test_a_crash_outranks_every_other_verdict_and_names_its_impact_speed() -> None:
+    for state, clearance in ((FlightState.REACHED, 1.0), (FlightState.STUCK, 0.1),
+                             (FlightState.TRACKING, 1.0)):
+        f = facts(state, clearance_m=clearance)
+        crashed = FlightFacts(**{**f.__dict__, 'crashed': True, 'ground_impact_m_s': 3.2})
+        s = summary_of(crashed)
+        assert list(s) == SUMMARY_KEYS
+        assert s['outcome'] == 'CRASHED' and s['ground_impact_m_s'] == 3.2
+    assert summary_of(facts())['ground_impact_m_s'] is None
 
 
 def test_the_vehicle_radius_can_be_given() -> None:

@@ -45,6 +45,22 @@ class PlannerStatus:
     clearance_m: float = math.nan
 
 
+@dataclass
+class SimStatus:
+    """The last ``sim_status`` message of the simulator, parsed."""
+
+    state: str = ''
+    """``FLYING``, ``LANDED`` or ``CRASHED`` ('' before the first message)."""
+    ground_impact_m_s: float | None = None
+    """Vertical speed of the impact that crashed the vehicle, m/s (None: no ground crash)."""
+    reason: str = ''
+    """Why it crashed ('' unless CRASHED)."""
+
+    @property
+    def crashed(self) -> bool:
+        return self.state == 'CRASHED'
+
+
 class FlightMonitor(Node):
     """Subscribes odometry, obstacles and the planner's status; publishes latched goals.
 
@@ -61,6 +77,7 @@ class FlightMonitor(Node):
         self.obstacles = ObstacleRegistry()
         self.goal: np.ndarray | None = None
         self.status = PlannerStatus()
+        self.sim_status = SimStatus()
         self.samples: list[tuple[float, float, float, float, float, float, float]] = []
         self.odom_count = 0
         self.t_s = math.nan
@@ -72,6 +89,9 @@ class FlightMonitor(Node):
         self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, qos.LATCHED)
         self.hot_path.subscribe(DiagnosticArray, names.PLANNER_STATUS, self._on_status,
                                 qos.STATUS)
+        for profile in (qos.USER_INPUT_VOLATILE, qos.LATCHED):  # latched, like obstacles
+            self.hot_path.subscribe(DiagnosticArray, names.SIM_STATUS, self._on_sim_status,
+                                    profile)
         # Goals that others send (ros2 topic pub, send_goal.py) are judged too.
         self._goal_key: tuple | None = None
         self._goal_t_s = 0.0
@@ -141,6 +161,18 @@ class FlightMonitor(Node):
 
         self.status = PlannerStatus(values.get('state', ''), values.get('method', ''),
                                     number('distance_to_goal_m'), number('clearance_m'))
+
+    def _on_sim_status(self, msg: DiagnosticArray) -> None:
+        if not msg.status or self.sim_status.crashed:  # a crash is the end of the flight
+            return
+        values = {kv.key: kv.value for kv in msg.status[0].values}
+        try:
+            impact: float | None = float(values.get('ground_impact_m_s', ''))
+        except ValueError:
+            impact = None
+        self.sim_status = SimStatus(values.get('state', ''), impact, values.get('reason', ''))
+        if self.sim_status.crashed:
+            self.get_logger().error(f'the simulator says CRASHED: {self.sim_status.reason}')
 
     def _on_odom(self, data: bytes) -> None:
         try:

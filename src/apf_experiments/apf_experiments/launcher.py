@@ -120,6 +120,10 @@ class FlightFacts:
     path_length_m: float
     t_s: float
     """Simulated time of the last odometry."""
+    crashed: bool = False
+    """Whether the simulator said CRASHED (``sim_status``)."""
+    ground_impact_m_s: float | None = None
+    """The impact speed of a ground crash, m/s (None: none)."""
 
     @classmethod
     def of(cls, monitor: FlightMonitor) -> FlightFacts:
@@ -127,7 +131,8 @@ class FlightFacts:
         return cls(monitor.state, None if g is None else _vec3(g),
                    None if p is None else _vec3(p), monitor.time_to_goal_s,
                    float(monitor.min_clearance_m), float(monitor.path_length_m),
-                   float(monitor.t_s))
+                   float(monitor.t_s), monitor.sim_status.crashed,
+                   monitor.sim_status.ground_impact_m_s)
 
 
 def _vec3(v: np.ndarray) -> tuple[float, float, float]:
@@ -141,12 +146,14 @@ def flight_summary(facts: FlightFacts, scenario: str, method: str, wall_time_s: 
 
     A flight whose clearance ever fell below ``vehicle_radius_m`` (default: Corke's quadrotor's)
     collided; :func:`classify_outcome` then says COLLIDED even if it reached the goal
-    (``reached`` still says whether it did).
+    (``reached`` still says whether it did). A flight the simulator ended (``sim_status``
+    CRASHED) is CRASHED, whatever else; ``ground_impact_m_s`` (the last key) is its impact speed,
+    None when it did not crash on the ground.
     """
     radius = QuadrotorParams().vehicle_radius_m if vehicle_radius_m is None else vehicle_radius_m
     reached = facts.state is FlightState.REACHED
     collided = facts.min_clearance_m < radius
-    outcome = classify_outcome(facts.state, collided)
+    outcome = classify_outcome(facts.state, collided, facts.crashed)
     final = None if facts.position is None else np.array(facts.position)
     goal = None if facts.goal is None else np.array(facts.goal)
     return {
@@ -168,6 +175,7 @@ def flight_summary(facts: FlightFacts, scenario: str, method: str, wall_time_s: 
         # of stopping the nodes), for the RTF figure.
         'flight_sim_s': float(flight_sim_s),
         'flight_wall_s': flight_wall_s,
+        'ground_impact_m_s': facts.ground_impact_m_s,
     }
 
 
@@ -209,7 +217,9 @@ class Launcher:
         sim = {'scenario': str(self.scenario.source or opt.scenario), 'test_id': opt.test_id,
                'lockstep': bool(opt.fast), 'real_time_factor': float(opt.real_time_factor),
                **params.get(names.SIM_NODE, {})}
-        planner = {'method': self.method, **params.get(names.PLANNER_NODE, {})}
+        # The planner keeps its safety radius above the scenario's ground (its ground filter).
+        planner = {'method': self.method, 'workspace.ground_z_m': self.scenario.ground_z_m,
+                   **params.get(names.PLANNER_NODE, {})}
         log_dir = opt.out / 'logs' if opt.out else None
         if opt.record is not None:
             self._prepare_recording(opt.record)
@@ -333,6 +343,10 @@ class Launcher:
             if opt.timeout_s is not None and now - self.wall0 > opt.timeout_s:
                 print(f'\n--timeout {opt.timeout_s:g} s reached', flush=True)
                 return EXIT_REACHED if m.goal is None else _reached_code(m.state)
+            if m.sim_status.crashed:  # the simulator has stopped: the flight is over
+                self._progress(m)
+                print(f'\nCRASHED: {m.sim_status.reason}', flush=True)
+                return EXIT_NOT_REACHED
             if m.goal is None:
                 continue
             if m.state is FlightState.REACHED and opt.exit_on_reached:

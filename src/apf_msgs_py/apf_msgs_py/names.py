@@ -15,6 +15,7 @@ CLOCK = '/clock'
 PLANNER_STATUS = 'planner_status'
 PATH = 'path'
 PLANNER_MARKERS = 'planner_markers'
+SIM_STATUS = 'sim_status'  # the simulator's vehicle state: FLYING, LANDED or CRASHED (latched)
 
 # Frames (REP-103): world ENU and body FLU.
 WORLD_FRAME = 'odom'

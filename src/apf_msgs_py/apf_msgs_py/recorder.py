@@ -101,6 +101,7 @@ GRAPH_TOPICS = (
     GraphTopic(names.CMD_VEL, TwistStamped, qos.COMMAND, sim_stamped=True),
     GraphTopic(names.CMD_ROTOR_SPEEDS, JointState, qos.COMMAND, sim_stamped=True),
     GraphTopic(names.PLANNER_STATUS, DiagnosticArray, qos.STATUS, sim_stamped=True),
+    GraphTopic(names.SIM_STATUS, DiagnosticArray, qos.LATCHED, BOTH, sim_stamped=True),
     GraphTopic(names.PATH, PathMsg, qos.STATUS, sim_stamped=True),
     GraphTopic(names.PLANNER_MARKERS, MarkerArray, qos.STATUS),
     GraphTopic(names.OBSTACLES, MarkerArray, qos.LATCHED, BOTH),

@@ -50,12 +50,13 @@ from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from apf_planner import viz
 from apf_planner.core import fields
-from apf_planner.core.params import ApfParams
-from apf_planner.core.robust import RobustPlanner, plan_escape
+from apf_planner.core.params import ApfParams, WorkspaceParams
+from apf_planner.core.robust import RobustPlanner, ground_filter, plan_escape
 from apf_planner.obstacle_registry import ObstacleRegistry
 
 APF_PREFIX = 'apf'
 PROGRESS_PREFIX = 'progress'
+WORKSPACE_PREFIX = 'workspace'
 DEFAULT_METHOD = 'new'
 
 
@@ -77,7 +78,7 @@ class PlannerNodeParams:
 
 
 PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX, ProgressRule),
-              (viz.VIZ_PREFIX, viz.VizParams))
+              (viz.VIZ_PREFIX, viz.VizParams), (WORKSPACE_PREFIX, WorkspaceParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
@@ -94,6 +95,7 @@ class ApfPlannerNode(ParameterNode):
         self._apf = self.declare_params(ApfParams, APF_PREFIX)
         self._apf_array = self._apf.as_array()
         rule = self.declare_params(ProgressRule, PROGRESS_PREFIX)
+        self._workspace = self.declare_params(WorkspaceParams, WORKSPACE_PREFIX)
         rate = self._own.plan_rate_hz
         self._plan_period_s = 1.0 / rate
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -157,7 +159,9 @@ class ApfPlannerNode(ParameterNode):
         if key == self._goal_key:
             return  # the same sample through the other durability's subscription
         try:
-            goal = fields.validate_goal(conv.goal_from_pose(msg), self._obstacles.obstacle_set())
+            goal = fields.validate_goal(conv.goal_from_pose(msg), self._obstacles.obstacle_set(),
+                                        self._workspace.ground_z_m,
+                                        self._apf.robust_safety_radius_m)
         except ValueError as exc:
             kept = 'no goal' if self._goal is None else f'goal {self._goal.tolist()}'
             self.get_logger().error(f'goal refused: {exc}; keeping {kept}')
@@ -221,6 +225,8 @@ class ApfPlannerNode(ParameterNode):
         else:
             command = fields.command(int(self._method), self._apf_array, position, self._goal,
                                      obs.rows, obs.vertices)
+        # The ground is a half-space obstacle for every method (apf_planner.core.robust).
+        ground_filter(self._apf_array, self._workspace.ground_z_m, position, command)
         if not np.all(np.isfinite(command)):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return
@@ -287,6 +293,10 @@ class ApfPlannerNode(ParameterNode):
         rule, reason = dataclass_update(self._monitor.rule, PROGRESS_PREFIX, params)
         if rule is None:
             return set_result(reason)
+        workspace, reason = dataclass_update(self._workspace, WORKSPACE_PREFIX, params)
+        if workspace is None:
+            return set_result(reason)
+        self._workspace = workspace
         if method is not self._method:
             self.get_logger().info(f'method {self._method.name.lower()} -> '
                                    f'{method.name.lower()}')

@@ -29,6 +29,8 @@ apf_planner:
       hold_s: 1.0
       stuck_window_s: 5.0
       stuck_progress_m: 0.05
+    workspace:
+      ground_z_m: 0.0                  # ground plane (the scenario's ground_z_m; launch.py sets it)
     viz:                               # path and planner_markers for RViz (frame odom)
       enabled: true
       rate_hz: 10.0                    # planner_markers, Hz of odometry time (<= plan_rate_hz)

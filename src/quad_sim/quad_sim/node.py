@@ -5,6 +5,13 @@ Publishes ``odom`` (nav_msgs/Odometry) at ``odom_rate_hz``, the world's ``obstac
 ``/clock`` (rosgraph_msgs/Clock, the simulation time every other node can follow with
 ``use_sim_time``). Subscribes ``cmd_rotor_speeds`` (sensor_msgs/JointState).
 
+The ground (the scenario's ``ground_z_m``) stops the vehicle (:mod:`quad_sim.core.dynamics`); a
+start on it starts landed with idle rotors. ``sim_status`` (diagnostic_msgs/DiagnosticArray,
+latched) says the vehicle's state, ``FLYING``, ``LANDED`` or ``CRASHED``, once at start and at
+every change: an impact faster than ``CRASH_SPEED_M_S`` (``ground_impact_m_s``) or a state no
+quadrotor can be in (``reason``) is a crash, logged once; the simulator then stops integrating
+(the vehicle lies where it ended) and keeps publishing that state, so the graph still runs.
+
 Two ways to run (``lockstep`` parameter):
 
 - real time (default): a wall-clock timer advances the physics by one odometry period every
@@ -36,10 +43,12 @@ import sys
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
@@ -54,12 +63,18 @@ from apf_msgs_py.core.obstacles import (
     min_clearance,
 )
 from apf_msgs_py.core.parameters import ParameterValueError
-from apf_msgs_py.core.vehicle import POSITION, QuadrotorParams
+from apf_msgs_py.core.vehicle import IZ, POSITION, QuadrotorParams
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.runtime import ParameterNode, run_node
-from quad_sim.core.dynamics import initial_state, rk4_steps
-from quad_sim.core.params import SimParams
+from quad_sim.core.dynamics import (
+    FAULT_NAMES,
+    FAULT_NONE,
+    initial_state,
+    rk4_steps_ground,
+    state_fault,
+)
+from quad_sim.core.params import CRASH_SPEED_M_S, SimParams
 from quad_sim.core.scenario import (
     Scenario,
     builtin_names,
@@ -72,6 +87,11 @@ PARAMETERS = (('', SimParams),)
 """The node's parameters: (prefix, the dataclass that declares them)."""
 # Latency samples kept for the report (the most recent ones).
 LATENCY_SAMPLES = 100_000
+
+# Vehicle states of sim_status.
+FLYING = 'FLYING'
+LANDED = 'LANDED'
+CRASHED = 'CRASHED'
 
 
 def resolve_scenario(name_or_path: str) -> Scenario:
@@ -105,8 +125,18 @@ class QuadSimNode(ParameterNode):
         position = np.array(start, dtype=float) if len(start) == 3 else test.start
         self._vehicle = QuadrotorParams(motor_time_constant_s=params.motor_time_constant_s)
         self._vehicle_array = self._vehicle.as_array()
-        self._state = initial_state(position, params.start_yaw_rad, self._vehicle)
-        self._rotor_cmd = np.full(4, self._vehicle.hover_rotor_speed_rad_s)
+        self._ground_z_m = self._scenario.ground_z_m
+        if not position[2] >= self._ground_z_m:
+            raise ParameterValueError(
+                f'start_position z {position[2]:g} m lies below the scenario\'s ground at '
+                f'ground_z_m={self._ground_z_m:g} m')
+        landed = self._scenario.starts_landed(position)
+        self._state = initial_state(position, params.start_yaw_rad, self._vehicle, landed)
+        self._rotor_cmd = np.zeros(4) if landed else np.full(
+            4, self._vehicle.hover_rotor_speed_rad_s)
+        self._vehicle_state = ''
+        self._impact_m_s: float | None = None
+        self._crash_reason = ''
         self._period_s = params.odom_period_s
         self._substeps = params.substeps
         self._step_ns = round(self._period_s * 1e9)
@@ -130,6 +160,7 @@ class QuadSimNode(ParameterNode):
         self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
         self._obstacle_pub = self.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
+        self._status_pub = self.create_publisher(DiagnosticArray, names.SIM_STATUS, qos.LATCHED)
         # Odometry out and rotor commands in travel as serialized bytes (apf_msgs_py.serialized):
         # the message objects cost most of a lockstep period.
         self._odom_writer = serialized.OdometryWriter()
@@ -143,11 +174,13 @@ class QuadSimNode(ParameterNode):
         self.hot_path.subscribe(JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds,
                                 qos.COMMAND, raw=True)
         self._publish_obstacles()
+        self._update_vehicle_state()
         self._publish_state()
         mode = 'lockstep' if self._lockstep else f'real time x{rtf:g}'
         self.get_logger().info(
             f'scenario {self._scenario.name!r} test {test.id}: start '
-            f'{np.round(position, 3).tolist()}, {len(self._obstacles0)} obstacles, {mode}, '
+            f'{np.round(position, 3).tolist()}{" (landed)" if landed else ""}, ground z '
+            f'{self._ground_z_m:g} m, {len(self._obstacles0)} obstacles, {mode}, '
             f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
 
     def _pick_test(self, test_id: int):  # noqa: ANN202
@@ -205,17 +238,63 @@ class QuadSimNode(ParameterNode):
             self._publish_state()
 
     def _advance(self) -> None:
-        self._state = rk4_steps(self._state, self._rotor_cmd, self._vehicle_array, self._dt_s,
-                                self._substeps)
-        self._t_ns += self._step_ns
-        if not np.all(np.isfinite(self._state)):
-            self._log_error_once('the simulation diverged (non-finite state); stopping it')
-            raise RuntimeError('non-finite simulator state')
+        if self._vehicle_state != CRASHED:  # a crashed vehicle lies where it ended
+            state, impact = rk4_steps_ground(self._state, self._rotor_cmd, self._vehicle_array,
+                                             self._dt_s, self._substeps, self._ground_z_m)
+            fault = FAULT_NONE if impact == impact else state_fault(state)  # (NaN: no impact)
+            if fault == FAULT_NONE:
+                self._state = state
+            self._t_ns += self._step_ns
+            if impact == impact:
+                self._crash(f'ground impact at {impact:.2f} m/s vertical, above the crash speed '
+                            f'{CRASH_SPEED_M_S:g} m/s', impact)
+            elif fault != FAULT_NONE:
+                self._crash(f'{FAULT_NAMES[fault]} (state {np.round(state, 3).tolist()}); the '
+                            f'last physical state is kept', None)
+            else:
+                self._update_vehicle_state()
+        else:
+            self._t_ns += self._step_ns
         step = self._t_ns // self._step_ns
         if self._moving and step % self._obstacle_every == 0:
             self._publish_obstacles()
         self._check_collision()
         self._publish_state()
+
+    def _crash(self, reason: str, impact_m_s: float | None) -> None:
+        self._impact_m_s = impact_m_s
+        self._crash_reason = reason
+        self.get_logger().error(f'CRASHED at t={self.t_s:.3f} s: {reason}; the simulator stops '
+                                'integrating')
+        self._set_vehicle_state(CRASHED)
+
+    def _update_vehicle_state(self) -> None:
+        self._set_vehicle_state(LANDED if self._state[IZ] <= self._ground_z_m else FLYING)
+
+    def _set_vehicle_state(self, state: str) -> None:
+        """Publish ``sim_status`` when the vehicle's state changes (latched: a late subscriber
+        hears the last one)."""
+        if state == self._vehicle_state:
+            return
+        self._vehicle_state = state
+        level = DiagnosticStatus.ERROR if state == CRASHED else DiagnosticStatus.OK
+        impact = '' if self._impact_m_s is None else f'{self._impact_m_s:.4f}'
+        status = DiagnosticStatus(
+            level=level, name=self.get_fully_qualified_name(), hardware_id=names.SIM_NODE,
+            message=self._crash_reason or state.lower(),
+            values=[KeyValue(key='state', value=state),
+                    KeyValue(key='ground_impact_m_s', value=impact),
+                    KeyValue(key='ground_z_m', value=f'{self._ground_z_m:g}'),
+                    KeyValue(key='reason', value=self._crash_reason),
+                    KeyValue(key='t_s', value=f'{self.t_s:.3f}')])
+        self._status_pub.publish(DiagnosticArray(
+            header=Header(stamp=conv.s_to_stamp(self.t_s), frame_id=names.WORLD_FRAME),
+            status=[status]))
+
+    @property
+    def vehicle_state(self) -> str:
+        """``FLYING``, ``LANDED`` or ``CRASHED``."""
+        return self._vehicle_state
 
     # --- outputs -----------------------------------------------------------------------------
 
