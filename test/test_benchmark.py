@@ -59,6 +59,8 @@ def test_off_plane_distance_is_horizontal():
     (_run(outcome='COLLIDED', collided=True), 'collision'),
     (_run(outcome='COLLIDED', collided=True, t_goal=None, final_distance_m=0.5), 'collision'),
     (_run(outcome='TIMEOUT', t_goal=None, final_distance_m=3.0), 'timeout'),
+    (_run(outcome='CRASHED', t_goal=None, final_distance_m=3.0), 'crash'),
+    (_run(outcome='CRASHED', collided=True, t_goal=None, final_distance_m=0.5), 'crash'),
     (_run(outcome='STUCK', t_goal=None, final_distance_m=1.0), 'stopped short of the goal'),
     (_run(outcome='STUCK', t_goal=None, final_distance_m=6.0, final=[4.0, 0.01, 2.0],
           category='symmetric'), 'saddle'),

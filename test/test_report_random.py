@@ -1,5 +1,6 @@
 """apf_experiments.report_random: the random-suite report and its shared cells."""
 
+from dataclasses import replace
 from pathlib import Path
 
 from test_record import random_record
@@ -34,7 +35,9 @@ def _runs():
 def test_cells_and_lines() -> None:
     assert percent(1, 3) == '33.3 %' and percent(0, 0) == '-'
     assert num_text(None) == '-' and num_text(float('nan')) == '-' and num_text(2.345) == '2.3'
-    assert summary_cells(_runs()) == '3 | 33.3 % | 33.3 % | 9.0 | 1.20 | 1 | 0'
+    assert summary_cells(_runs()) == '3 | 33.3 % | 33.3 % | 9.0 | 1.20 | 1 | 0 | 0'
+    crashed = replace(_runs()[1], outcome='CRASHED', ground_impact_m_s=4.0)
+    assert summary_cells([*_runs(), crashed]).endswith(' | 1 | 0 | 1')
     assert failure_line(_runs()[1], 'point') == (
         '- world **1** (`random_1_0003`, gap), robust, point: STUCK (local minimum), final '
         'distance 4.00 m, min clearance 0.50 m, 2 escape plan(s), ended at (6.00, 0.10, 2.00)')
@@ -51,7 +54,7 @@ def test_random_report(tmp_path: Path) -> None:
     text = path.read_text()
     assert text.startswith('# Random worlds: seed 1, 3 worlds\n')
     assert 'within 0.1 m at under 0.1 m/s for 1 s, within the time limit' in text
-    assert '| 6-DOF | robust | 3 | 33.3 % | 33.3 % | 9.0 | 1.20 | 1 | 0 | 2.0 s |' in text
+    assert '| 6-DOF | robust | 3 | 33.3 % | 33.3 % | 9.0 | 1.20 | 1 | 0 | 0 | 2.0 s |' in text
     assert '| gap | robust | 1 | 0.0 % |' in text
     assert '| *moving obstacles* | robust | 1 | 0.0 % | 100.0 % |' in text
     assert '- world **2** (`random_1_0003`, crossing, moving), robust, 6-DOF: COLLIDED' in text

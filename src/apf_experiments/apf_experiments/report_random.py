@@ -17,7 +17,7 @@ from apf_experiments.suites import MODEL_TITLES, Row
 from apf_msgs_py.core.progress import ProgressRule
 
 SUMMARY_HEADER = ('flights | success | collisions | median t goal (s) | median path / straight '
-                  '| stuck | timeout')
+                  '| stuck | timeout | crashed')
 
 
 def percent(part: int, whole: int) -> str:
@@ -38,7 +38,7 @@ def summary_cells(runs: Iterable[RunRecord]) -> str:
     return (f'{s.flights} | {percent(s.successes, s.flights)} | '
             f'{percent(s.collisions, s.flights)} | {num_text(s.median_time_to_goal_s)} | '
             f'{num_text(s.median_path_ratio, ".2f")} | {s.outcomes.get("STUCK", 0)} | '
-            f'{s.outcomes.get("TIMEOUT", 0)}')
+            f'{s.outcomes.get("TIMEOUT", 0)} | {s.outcomes.get("CRASHED", 0)}')
 
 
 def failure_line(run: RunRecord, model: str) -> str:

@@ -30,7 +30,7 @@ SUCCESS = 'REACHED'
 """The outcome of a successful flight (``apf_experiments.core.runner.Outcome.REACHED``)."""
 
 FAILURE_KINDS: tuple[str, ...] = ('collision', 'stopped short of the goal', 'saddle',
-                                  'local minimum', 'timeout')
+                                  'local minimum', 'timeout', 'crash')
 """What a failed flight looks like, in the order the report lists them:
 
 - ``collision``: the vehicle came within its radius of an obstacle surface (reached or not);
@@ -40,7 +40,9 @@ FAILURE_KINDS: tuple[str, ...] = ('collision', 'stopped short of the goal', 'sad
   (within ``ON_PLANE_M``): the field has no component across the plane;
 - ``local minimum``: it came to rest elsewhere (between two obstacles, in a U, in a pocket of
   clutter);
-- ``timeout``: still moving at the time limit (oscillating or circling).
+- ``timeout``: still moving at the time limit (oscillating or circling);
+- ``crash``: the flight ended CRASHED (hit the ground too fast, or left the physical states);
+  it outranks the others, and is listed last so the older columns keep their places.
 """
 
 NEAR_GOAL_M = 1.5
@@ -123,6 +125,8 @@ def failure_kind(run: Mapping[str, Any]) -> str | None:
     """
     if succeeded(run):
         return None
+    if run['outcome'] == 'CRASHED':
+        return 'crash'
     if run['collided']:
         return 'collision'
     if run['outcome'] == 'TIMEOUT':
