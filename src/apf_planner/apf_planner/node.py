@@ -52,7 +52,7 @@ from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from apf_planner import viz
 from apf_planner.core import fields
 from apf_planner.core.params import WORKSPACE_PREFIX, ApfParams, WorkspaceParams
-from apf_planner.core.robust import RobustPlanner, plan_escape
+from apf_planner.core.robust import RobustPlanner, ground_filter, plan_escape
 from apf_planner.obstacle_registry import ObstacleRegistry
 
 APF_PREFIX = 'apf'
@@ -169,7 +169,9 @@ class ApfPlannerNode(ParameterNode):
             outside = self._workspace.refusal(goal)
             if outside:
                 raise ValueError(outside)
-            goal = fields.validate_goal(goal, self._obstacles.obstacle_set())
+            goal = fields.validate_goal(goal, self._obstacles.obstacle_set(),
+                                        self._workspace.ground_z_m,
+                                        self._apf.robust_safety_radius_m)
         except ValueError as exc:
             kept = 'no goal' if self._goal is None else f'goal {self._goal.tolist()}'
             self._refusals.refuse(names.GOAL_POSE, reason_key(str(exc)),
@@ -249,6 +251,8 @@ class ApfPlannerNode(ParameterNode):
         else:
             command = fields.command(int(self._method), self._apf_array, position, self._goal,
                                      obs.rows, obs.vertices)
+        # The ground is a half-space obstacle for every method (apf_planner.core.robust).
+        ground_filter(self._apf_array, self._workspace.ground_z_m, position, command)
         if not np.all(np.isfinite(command)):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return

@@ -38,3 +38,4 @@ apf_planner:
     workspace:                         # goals outside this box are refused with the reason
       half_width_m: 500.0              # |x|, |y| <= this around the odom origin (1 km across)
       max_altitude_m: 120.0            # highest goal z
+      ground_z_m: 0.0                  # ground plane (the scenario's ground_z_m; launch.py sets it)

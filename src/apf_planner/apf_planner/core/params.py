@@ -180,12 +180,14 @@ WORKSPACE_PREFIX = 'workspace'
 
 @dataclass(frozen=True)
 class WorkspaceParams:
-    """The box in which the planner takes goals: ``|x|, |y| <= half_width_m`` around the odom
-    origin and ``z <= max_altitude_m`` (the planner node's ``workspace.*`` parameters).
+    """Where the vehicle may fly (the planner node's ``workspace.*`` parameters): goals within
+    ``|x|, |y| <= half_width_m`` around the odom origin and ``z <= max_altitude_m``, above the
+    ground, a half-space below ``ground_z_m`` that every method's command keeps out of
+    (:func:`apf_planner.core.robust.ground_filter`) and no goal may lie in.
 
     Chosen defaults: 1 km across and 120 m high, what a small site (and the usual 120 m ceiling
-    for small unmanned aircraft) allows. A goal outside it is refused, naming the coordinate,
-    its value and the bound; the planner keeps its last valid goal.
+    for small unmanned aircraft) allows; the ground at z = 0. A goal outside the box is refused,
+    naming the coordinate, its value and the bound; the planner keeps its last valid goal.
     """
 
     half_width_m: float = param(
@@ -196,9 +198,12 @@ class WorkspaceParams:
         120.0, 0.1, 100_000.0, 'workspace: highest goal z in odom, m')
     """m: highest goal altitude (z in odom)."""
 
+    ground_z_m: float = param(
+        0.0, -10000.0, 10000.0, 'height of the ground plane, m (the scenario\'s ground_z_m)')
+    """m: height of the ground plane (ENU z); the launcher and the runner pass the scenario's."""
+
     def __post_init__(self) -> None:
         check_declared(self, WORKSPACE_PREFIX)
-
     def refusal(self, goal: np.ndarray) -> str:
         """Why ``goal`` (3,) m lies outside the workspace ('' when it is inside)."""
         for axis, value in zip('xy', goal[:2], strict=True):
