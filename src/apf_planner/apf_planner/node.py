@@ -202,13 +202,11 @@ class ApfPlannerNode(ParameterNode):
         count = len(self._obstacles)
         before = self._obstacles.version
         rejected = self._obstacles.apply(msg)
-        if rejected:
-            first = rejected[0]
-            more = f' ({len(rejected)} of {len(msg.markers)} markers of this array refused)' \
-                if len(rejected) > 1 else ''
-            self._refusals.refuse(names.OBSTACLES, reason_key(first.reason), str(first) + more)
-            # The count is of markers, not of lines or arrays.
-            self._refusals.counts[names.OBSTACLES] += len(rejected) - 1
+        # Each refused marker names itself and its reason; the rate limit is per reason, so a
+        # flood of one fault is one line a second with its count, while a marker refused for
+        # another reason is still named.
+        for rejection in rejected:
+            self._refusals.refuse(names.OBSTACLES, reason_key(rejection.reason), str(rejection))
         # Moving obstacles change the set at every update: say only what changes the count.
         if self._obstacles.version != before and (len(self._obstacles) != count or before == 0):
             self.get_logger().info(f'{len(self._obstacles)} obstacles')
