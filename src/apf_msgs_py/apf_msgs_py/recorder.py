@@ -101,7 +101,10 @@ GRAPH_TOPICS = (
     GraphTopic(names.CMD_VEL, TwistStamped, qos.COMMAND, sim_stamped=True),
     GraphTopic(names.CMD_ROTOR_SPEEDS, JointState, qos.COMMAND, sim_stamped=True),
     GraphTopic(names.PLANNER_STATUS, DiagnosticArray, qos.STATUS, sim_stamped=True),
-    GraphTopic(names.SIM_STATUS, DiagnosticArray, qos.LATCHED, BOTH, sim_stamped=True),
+    # Latched and sent at start (stamped t = 0), so like the other latched topics it takes the
+    # clock at which the recorder heard it: a recorder that joined late would otherwise start
+    # the bag before the first odometry it has.
+    GraphTopic(names.SIM_STATUS, DiagnosticArray, qos.LATCHED, BOTH),
     GraphTopic(names.PATH, PathMsg, qos.STATUS, sim_stamped=True),
     GraphTopic(names.PLANNER_MARKERS, MarkerArray, qos.STATUS),
     GraphTopic(names.OBSTACLES, MarkerArray, qos.LATCHED, BOTH),
