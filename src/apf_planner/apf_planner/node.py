@@ -199,14 +199,9 @@ class ApfPlannerNode(ParameterNode):
     def _take_obstacles(self, msg: MarkerArray) -> None:
         count = len(self._obstacles)
         before = self._obstacles.version
-        rejected = self._obstacles.apply(msg)
-        if rejected:
-            first = rejected[0]
-            more = f' ({len(rejected)} of {len(msg.markers)} markers of this array refused)' \
-                if len(rejected) > 1 else ''
-            self._refusals.refuse(names.OBSTACLES, reason_key(first.reason), str(first) + more)
-            # The count is of markers, not of lines or arrays.
-            self._refusals.counts[names.OBSTACLES] += len(rejected) - 1
+        # Each refused marker with its own reason; the same reason is said once a second.
+        for rejection in self._obstacles.apply(msg):
+            self._refusals.refuse(names.OBSTACLES, reason_key(rejection.reason), str(rejection))
         # Moving obstacles change the set at every update: say only what changes the count.
         if self._obstacles.version != before and (len(self._obstacles) != count or before == 0):
             self.get_logger().info(f'{len(self._obstacles)} obstacles')
