@@ -147,7 +147,8 @@ class HostilePublisher(Node):
     """
 
     def __init__(self, rate_hz: float = RATE_HZ, duration_s: float = DURATION_S,
-                 max_messages: int = MAX_MESSAGES, **node_kwargs: object) -> None:
+                 max_messages: int = MAX_MESSAGES, topics: Sequence[str] | None = None,
+                 **node_kwargs: object) -> None:
         super().__init__('hostile_publisher', **node_kwargs)  # type: ignore[arg-type]
         if not (math.isfinite(rate_hz) and 0.0 < rate_hz <= 1000.0):
             raise ValueError(f'hostile rate_hz must lie in (0, 1000], got {rate_hz!r}')
@@ -155,11 +156,15 @@ class HostilePublisher(Node):
             raise ValueError(f'hostile duration_s must lie in (0, 600], got {duration_s!r}')
         types = {names.GOAL_POSE: PoseStamped, names.OBSTACLES: MarkerArray,
                  names.CMD_VEL: TwistStamped, names.CMD_ROTOR_SPEEDS: JointState}
+        unknown = set(topics or ()) - set(types)
+        if unknown:
+            raise ValueError(f'hostile topics: unknown {sorted(unknown)}; use {list(types)}')
+        types = {t: m for t, m in types.items() if topics is None or t in topics}
         profiles = {names.GOAL_POSE: (qos.USER_INPUT_VOLATILE, qos.LATCHED),
                     names.OBSTACLES: (qos.USER_INPUT_VOLATILE, qos.LATCHED),
                     names.CMD_VEL: (qos.COMMAND,), names.CMD_ROTOR_SPEEDS: (qos.COMMAND,)}
         self._payloads = {topic: [serialize_message(m) for m in msgs]
-                          for topic, msgs in catalogue().items()}
+                          for topic, msgs in catalogue().items() if topic in types}
         self._flood_pubs = {topic: [self.create_publisher(types[topic], topic, p)
                                     for p in profiles[topic]] for topic in types}
         self._max_messages = max_messages
@@ -203,11 +208,12 @@ def check_local(env: Mapping[str, str]) -> None:
 
 
 def flood(rate_hz: float = RATE_HZ, duration_s: float = DURATION_S,
-          max_messages: int = MAX_MESSAGES) -> FloodReport:
-    """Run one flood in this process (rclpy initialised here) and return what it sent."""
+          max_messages: int = MAX_MESSAGES, topics: Sequence[str] | None = None) -> FloodReport:
+    """Run one flood in this process (rclpy initialised here) and return what it sent
+    (``topics``: a subset of the input topics; None: all)."""
     check_local(os.environ)
     rclpy.init()
-    node = HostilePublisher(rate_hz, duration_s, max_messages)
+    node = HostilePublisher(rate_hz, duration_s, max_messages, topics)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
@@ -239,9 +245,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--rate', type=float, default=RATE_HZ, help='messages/s per topic')
     parser.add_argument('--duration', type=float, default=DURATION_S, help='wall seconds')
     parser.add_argument('--max-messages', type=int, default=MAX_MESSAGES)
+    parser.add_argument('--topic', action='append', default=None,
+                        help='flood only this input topic (repeatable; default: all four)')
     args = parser.parse_args(argv)
     try:
-        report = flood(args.rate, args.duration, args.max_messages)
+        report = flood(args.rate, args.duration, args.max_messages, args.topic)
     except ValueError as exc:
         print(f'hostile: error: {exc}', file=sys.stderr)
         return 2
