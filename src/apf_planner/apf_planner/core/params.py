@@ -114,7 +114,7 @@ class ApfParams:
 
     robust_min_altitude_m: float = param(
         0.3, -1000.0, 1000.0, 'robust: lowest z of the escape grid, m')
-    """m: lowest z of the escape grid (the simulator has no ground, the world does)."""
+    """m: lowest z of the escape grid (above the ground: the grid keeps the vehicle off it)."""
 
     def __post_init__(self) -> None:
         for field in fields(self):
