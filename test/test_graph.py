@@ -43,21 +43,6 @@ LOCKSTEP_CLEARANCE_TOL_M = 0.001
 AGREEMENT_LIMIT_S = 15.0
 
 
-@pytest.fixture
-def harnesses(tmp_path):
-    made: list[GraphHarness] = []
-
-    def make(**kwargs) -> GraphHarness:
-        h = GraphHarness(tmp_path / f'graph{len(made)}', **kwargs)
-        made.append(h)
-        h.start()
-        return h
-
-    yield make
-    for h in made:
-        h.close()
-
-
 def reached(h: GraphHarness) -> bool:
     return h.probe.state is FlightState.REACHED
 

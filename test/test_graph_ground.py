@@ -7,7 +7,6 @@ on fixed sleeps; the wall-clock limits only catch a hung graph.
 
 from __future__ import annotations
 
-from graph_harness import GraphHarness
 import numpy as np
 import pytest
 
@@ -27,25 +26,10 @@ DIVE_START = [6.0, 6.0, 40.0]
 DIVE_GOAL = np.array([6.0, 6.0, 0.68])
 
 
-@pytest.fixture
-def harness(tmp_path):
-    made: list[GraphHarness] = []
-
-    def make(**kwargs) -> GraphHarness:
-        h = GraphHarness(tmp_path / f'graph{len(made)}', **kwargs)
-        made.append(h)
-        h.start()
-        return h
-
-    yield make
-    for h in made:
-        h.close()
-
-
-def test_graph_takes_off_from_the_ground_and_reaches_the_goal(harness):
+def test_graph_takes_off_from_the_ground_and_reaches_the_goal(harnesses):
     sc = builtin_scenario('takeoff')
     test = sc.tests[0]
-    h = harness(sim={'scenario': 'takeoff'},
+    h = harnesses(sim={'scenario': 'takeoff'},
                 planner={'method': sc.method, 'workspace.ground_z_m': sc.ground_z_m})
     h.wait_for(lambda: h.probe.sim_status.state == 'LANDED', 30.0, 'sim_status LANDED')
     np.testing.assert_allclose(h.probe.position, test.start, atol=1e-9)
@@ -63,12 +47,12 @@ def test_graph_takes_off_from_the_ground_and_reaches_the_goal(harness):
     assert 'CRASHED' not in h.log('quad_sim')
 
 
-def test_graph_crash_is_reported_once_and_the_vehicle_lies_on_the_ground(harness):
+def test_graph_crash_is_reported_once_and_the_vehicle_lies_on_the_ground(harnesses):
     apf = ApfParams(**DIVE_APF)
     ref = fly(DIVE_START, DIVE_GOAL, builtin_scenario('demo').obstacles,
               FlightSetup(apf=apf, time_limit_s=30.0))
     assert ref.outcome is Outcome.CRASHED  # the in-process runner says so too
-    h = harness(sim={'scenario': 'demo', 'start_position': DIVE_START},
+    h = harnesses(sim={'scenario': 'demo', 'start_position': DIVE_START},
                 planner={'method': 'new', **{f'apf.{k}': v for k, v in DIVE_APF.items()}})
     h.wait_for(lambda: h.probe.sim_status.state == 'FLYING', 30.0, 'sim_status FLYING')
     h.probe.send_goal(DIVE_GOAL)
