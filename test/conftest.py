@@ -31,3 +31,20 @@ def harnesses(tmp_path):
     yield make
     for h in made:
         h.close()
+
+
+@pytest.fixture
+def context():
+    """A private rclpy ``Context`` initialised on a leased ROS domain, shut down after the test."""
+    from graph_harness import lease_domain
+    import rclpy  # ROS only where a test makes nodes of its own
+    from rclpy.context import Context
+
+    lease = lease_domain()
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=lease.domain_id)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        lease.release()

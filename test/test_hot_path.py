@@ -7,13 +7,11 @@ asserts a duration.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 import threading
 import time
 
-from graph_harness import lease_domain
 import pytest
-import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -24,18 +22,6 @@ from apf_msgs_py.hot_path import HotPath, spin_hot_path
 
 WAIT_S = 10.0
 PERIOD_S = 0.01
-
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    lease = lease_domain()
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=lease.domain_id)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-        lease.release()
 
 
 def until(predicate: Callable[[], bool], step: Callable[[], None], what: str) -> None:

@@ -9,7 +9,6 @@ installed executable with one line.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 import dataclasses
 import math
 from pathlib import Path
@@ -20,7 +19,6 @@ from typing import Any
 from ament_index_python.packages import get_package_prefix
 from graph_harness import lease_domain
 import pytest
-import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -211,18 +209,6 @@ def test_dataclass_update_refuses_a_start_up_only_field_with_the_reason():
 
 
 # --- on real nodes -------------------------------------------------------------------------------
-
-@pytest.fixture
-def context() -> Iterator[Context]:
-    lease = lease_domain()
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=lease.domain_id)
-    try:
-        yield ctx
-    finally:
-        rclpy.try_shutdown(context=ctx)
-        lease.release()
-
 
 class Remote:
     """Sets parameters of ``node`` through its parameter services, as ``ros2 param set`` does."""
