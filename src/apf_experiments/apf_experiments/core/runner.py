@@ -691,6 +691,18 @@ def _record_every(setup: FlightSetup) -> int:
     return max(1, round(setup.record_every_s * setup.rates.control_rate_hz))
 
 
+def _one_flight(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
+                obstacles: ObstacleSet, setup: FlightSetup
+                ) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
+    """What :func:`fly` and :func:`fly_reference` both start from: the validated start state and
+    goal, the trajectory's sampling period (control ticks) and its empty buffer."""
+    state0 = _start_state(start, setup)
+    goal3 = _goal(goal, obstacles, setup)
+    every = _record_every(setup)
+    n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
+    return state0, goal3, every, np.zeros((n, TRAJ_COLS))
+
+
 def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
         obstacles: ObstacleSet, setup: FlightSetup | None = None) -> FlightResult:
     """Fly from ``start`` (3,) to ``goal`` (3,) (ENU m) among ``obstacles``.
@@ -699,12 +711,8 @@ def fly(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
         ValueError: a non-finite start or goal, or a goal inside an obstacle.
     """
     setup = setup or FlightSetup()
-    state0 = _start_state(start, setup)
-    goal3 = _goal(goal, obstacles, setup)
+    state0, goal3, every, traj = _one_flight(start, goal, obstacles, setup)
     method, point, apf, ctrl, veh = _inputs(setup)
-    every = _record_every(setup)
-    n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
-    traj = np.zeros((n, TRAJ_COLS))
     out = np.empty((1, RES_SIZE))
     fly_block(state0[None, :], goal3[None, :], np.array([method]), point, apf, ctrl, veh,
               np.ascontiguousarray(obstacles.rows), np.array([0, len(obstacles)]),
@@ -721,12 +729,8 @@ def fly_reference(start: Sequence[float] | np.ndarray, goal: Sequence[float] | n
     """:func:`fly` with the plain one-flight loop :func:`fly_kernel` (``math.sin`` and
     ``math.cos`` at every RK4 stage): slower, the reference that ``fly`` is tested against."""
     setup = setup or FlightSetup()
-    state0 = _start_state(start, setup)
-    goal3 = _goal(goal, obstacles, setup)
+    state0, goal3, every, traj = _one_flight(start, goal, obstacles, setup)
     method, point, apf, ctrl, veh = _inputs(setup)
-    every = _record_every(setup)
-    n = int(setup.time_limit_s * setup.rates.control_rate_hz) // every + 2 if every else 0
-    traj = np.zeros((n, TRAJ_COLS))
     vec = fly_kernel(state0, goal3, method, point, apf, ctrl, veh, obstacles.rows,
                      obstacles.vertices, setup.rule.as_array(), setup.rates.physics_dt_s,
                      setup.rates.physics_per_control, setup.rates.control_per_plan,
