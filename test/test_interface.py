@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import math
 
 from geometry_msgs.msg import Point, PoseStamped, Quaternion, TwistStamped
+from marker_fixtures import NS, valid_marker
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -36,7 +37,6 @@ ROUND_TRIP_TOL = 1e-9
 STAMP = conv.s_to_stamp(12.5)
 OTHER_FRAME = 'map'
 BAD_QUATERNION_NORM = 0.9
-NS = 'test'
 FLIGHT_ALTITUDE_M = 1.5
 
 
@@ -508,16 +508,6 @@ def test_hand_published_marker_without_orientation_is_upright():
         m.points = [Point(x=float(x), y=float(y)) for x, y in SQUARE_XY]
         spec = om.spec_from_marker(m)
         assert spec.row[geo.COL_YAW] == 0.0
-
-
-def valid_marker(marker_type=Marker.CYLINDER) -> Marker:
-    m = Marker()
-    m.header.frame_id = names.WORLD_FRAME
-    m.ns, m.id = NS, 5
-    m.type = marker_type
-    m.pose.orientation.w = 1.0
-    m.scale.x = m.scale.y = m.scale.z = 1.0
-    return m
 
 
 def test_marker_refusals():

@@ -4,6 +4,7 @@ the change counter, packing in order, and the velocity estimate of moving marker
 
 import math
 
+from marker_fixtures import NS, valid_marker
 import numpy as np
 import pytest
 from visualization_msgs.msg import Marker, MarkerArray
@@ -15,7 +16,6 @@ from apf_msgs_py.core import obstacles as geo
 from apf_planner import obstacle_registry
 
 STAMP = conv.s_to_stamp(12.5)
-NS = 'test'
 SQUARE_XY = [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (0.0, 1.0)]
 L_SHAPE_XY = [(0.0, 0.0), (3.0, 0.0), (3.0, 1.0), (1.0, 1.0), (1.0, 3.0), (0.0, 3.0)]
 BOUNDED_SPECS = {
@@ -27,16 +27,6 @@ BOUNDED_SPECS = {
 }
 """The same obstacles as the marker tests of test_interface.py."""
 ROW_COLS = [c for c in range(geo.OBSTACLE_COLS) if c != geo.COL_VSTART]
-
-
-def valid_marker(marker_type=Marker.CYLINDER) -> Marker:
-    m = Marker()
-    m.header.frame_id = names.WORLD_FRAME
-    m.ns, m.id = NS, 5
-    m.type = marker_type
-    m.pose.orientation.w = 1.0
-    m.scale.x = m.scale.y = m.scale.z = 1.0
-    return m
 
 
 # --- ObstacleRegistry ----------------------------------------------------------------------------
