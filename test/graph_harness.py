@@ -5,6 +5,12 @@ Each harness runs on a ROS domain of its own, with a private rclpy ``Context``; 
 the test's thread only while the test waits for something (a predicate over what the probe has
 heard), so there are no fixed sleeps: every wait ends as soon as its condition holds, or fails
 with a message after a wall-clock budget.
+
+Lockstep graphs (the default) are checked at :meth:`GraphHarness.close` for lockstep fallbacks:
+the controller answers an odometry without the planner's setpoint only when the planner is gone
+(``lockstep fallback N`` in its log), so a test that did not kill the planner must end with none,
+or its flight may have diverged from the in-process one. Real-time graphs:
+``sim={'lockstep': False}``.
 """
 
 from __future__ import annotations
@@ -47,6 +53,8 @@ class GraphHarness:
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.probe = FlightMonitor('test_probe', context=self.context)
         self.killed: set[str] = set()
+        self.ever_killed: set[str] = set()
+        self.lockstep = bool(self.graph.nodes[names.SIM_NODE].params.get('lockstep'))
 
     def start(self) -> None:
         """Start the nodes and wait until the loop runs (odometry and planner status seen)."""
@@ -76,6 +84,7 @@ class GraphHarness:
     def kill(self, node: str) -> None:
         """SIGKILL a node, as a crash would."""
         self.killed.add(node)
+        self.ever_killed.add(node)
         self.graph.nodes[node].kill()
 
     def restart(self, node: str) -> None:
@@ -92,11 +101,21 @@ class GraphHarness:
         path = self.graph.nodes[node].log_path
         return path.read_text() if path and path.exists() else ''
 
+    def lockstep_fallbacks(self) -> int:
+        """How many odometry messages the controller answered without the planner's setpoint
+        in lockstep (it logs each one)."""
+        return self.log(names.CONTROLLER_NODE).count('lockstep fallback')
+
     def close(self) -> None:
-        """Stop the nodes and the probe."""
+        """Stop the nodes and the probe; then fail if a lockstep flight whose planner was never
+        killed fell back."""
         try:
             self.graph.stop()
         finally:
             self.probe.destroy_node()
             rclpy.try_shutdown(context=self.context)
             self.lease.release()
+        if self.lockstep and names.PLANNER_NODE not in self.ever_killed:
+            fallbacks = self.lockstep_fallbacks()
+            assert fallbacks == 0, (f'{fallbacks} lockstep fallback(s) with a live planner; '
+                                    f'logs in {self.graph.log_dir}')

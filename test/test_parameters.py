@@ -107,7 +107,8 @@ def test_the_loop_rates_are_the_defaults_of_the_rate_parameters():
 def test_start_up_only_parameters():
     startup = {name for node in NODES for name, (decl, _) in declared(node).items()
                if not decl.spec.runtime}
-    assert startup == {'plan_rate_hz', 'setpoint_timeout_s', 'lockstep_setpoint_period_s'} | {
+    assert startup == {'plan_rate_hz', 'setpoint_timeout_s', 'lockstep_setpoint_period_s',
+                       'odom_timeout_s'} | {
         f.name for f in dataclasses.fields(SimParams)}
 
 

@@ -6,6 +6,15 @@ and at the end the flight summary (:func:`flight_summary`, written as ``summary.
 view (:func:`plot_trajectory`, ``trajectory.png``). The summary's outcome is
 :func:`apf_msgs_py.core.progress.classify_outcome` of the monitor's flight state and the collision
 verdict, the same rule as the planner's status and the in-process runner.
+
+Faults the launcher handles (README, "Faults and failsafes"):
+
+- one vehicle, one set of commands: before starting, it looks for the graph's nodes on its domain
+  (for :data:`DISCOVERY_CHECK_S` wall seconds, ``get_node_names_and_namespaces``) and refuses to
+  start a second graph there, naming the domain and how to choose another;
+- a node that dies is named and the launcher exits 2 (:data:`EXIT_GRAPH_FAILED`), except the
+  recorder: the flight goes on without it, the launcher says the recording is incomplete, and at
+  the end makes what it wrote readable (:func:`apf_experiments.bag_salvage.salvage_bag`).
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 import yaml
 
+from apf_experiments.bag_salvage import salvage_bag
 from apf_experiments.flight_monitor import FlightMonitor
 from apf_experiments.topview import plot_top_view
 from apf_msgs_py import names
@@ -42,6 +52,11 @@ first run compiles from scratch, 30-60 s on a 2-core machine."""
 SLOW_STARTUP_NOTE_S = 10.0
 TAKE_RACE = 'Unable to convert call argument'
 """What rclpy's take_message says when a signal shuts the context down under it."""
+DISCOVERY_CHECK_S = 1.0
+"""Wall time the launcher listens for the graph's nodes already on its domain before it starts
+its own: discovery on this machine takes well under a second with the project's Fast DDS profile
+(its initial announcements every 0.1 s)."""
+GRAPH_NODES = (names.SIM_NODE, names.PLANNER_NODE, names.CONTROLLER_NODE, names.RECORDER_NODE)
 PROGRESS_PERIOD_S = 1.0
 SPIN_PERIOD_S = 0.05
 
@@ -220,6 +235,8 @@ class Launcher:
         self.flight_wall0: float | None = None
         self.flight_sim0 = 0.0
         self.flight_wall_end: float | None = None
+        self.recorder_died: int | None = None
+        """The recorder's exit code if it died during the flight (the flight goes on)."""
 
     @staticmethod
     def _prepare_recording(bag: Path) -> None:
@@ -242,8 +259,19 @@ class Launcher:
         # with an RCLError; installed first, this handler is the one rclpy's hands on to.
         signal.signal(signal.SIGTERM, _interrupt)
         rclpy.init()
-        self.graph.start()
         monitor = FlightMonitor('launch_monitor')
+        running = self._graph_already_running(monitor)
+        if running:
+            monitor.destroy_node()
+            rclpy.try_shutdown()
+            domain = self.options.domain_id
+            print(f'domain {domain} already runs {", ".join(running)} (another launch.py?): '
+                  'one vehicle takes one set of commands, so this graph does not start. Choose '
+                  f'another domain with --domain-id (for example --domain-id '
+                  f'{domain + 1 if domain < 232 else domain - 1}), or run the other graph in a '
+                  'namespace', file=sys.stderr, flush=True)
+            return EXIT_GRAPH_FAILED
+        self.graph.start()
         self.monitor = monitor
         self.wall0 = time.monotonic()
         code = EXIT_GRAPH_FAILED
@@ -275,8 +303,28 @@ class Launcher:
             rclpy.try_shutdown()
         return code
 
-    def _dead(self) -> bool:
+    @staticmethod
+    def _graph_already_running(m: FlightMonitor) -> list[str]:
+        """The graph's nodes that already run on this domain and namespace (looked for during
+        :data:`DISCOVERY_CHECK_S`)."""
+        namespace = m.get_namespace()
+        deadline = time.monotonic() + DISCOVERY_CHECK_S
+        found: list[str] = []
+        while not found and time.monotonic() < deadline:
+            m.spin_once(SPIN_PERIOD_S)
+            found = sorted({name for name, ns in m.get_node_names_and_namespaces()
+                            if ns == namespace and name in GRAPH_NODES})
+        return [f"{namespace.rstrip('/')}/{name}" for name in found]
+
+    def _dead(self, recorder_fatal: bool = True) -> bool:
         dead = self.graph.dead()
+        if not recorder_fatal and names.RECORDER_NODE in dead:
+            rc = dead.pop(names.RECORDER_NODE)
+            if self.recorder_died is None:
+                self.recorder_died = rc
+                print(f'\nnode {names.RECORDER_NODE} died with exit code {rc}: the recording '
+                      f'{self.options.record} is incomplete; the flight goes on',
+                      file=sys.stderr, flush=True)
         if dead:
             for name, rc in dead.items():
                 log = self.graph.nodes[name].log_path
@@ -325,7 +373,7 @@ class Launcher:
         while True:
             m.spin_once(SPIN_PERIOD_S)
             now = time.monotonic()
-            if self._dead():
+            if self._dead(recorder_fatal=False):
                 return EXIT_GRAPH_FAILED
             if now >= next_print:
                 next_print = now + PROGRESS_PERIOD_S
@@ -351,6 +399,19 @@ class Launcher:
         tty = sys.stdout.isatty()
         print(('\r' + line) if tty else line, end='' if tty else '\n', flush=True)
 
+    def _salvage(self, record: Path) -> None:
+        """The recorder died mid-flight: make what it wrote readable, and say what is there."""
+        try:
+            count = salvage_bag(record)
+        except (OSError, ValueError) as exc:
+            print(f'recording {record} INCOMPLETE ({names.RECORDER_NODE} died with exit code '
+                  f'{self.recorder_died}) and not readable: {exc}', file=sys.stderr, flush=True)
+            return
+        print(f'recording {record} INCOMPLETE: {names.RECORDER_NODE} died with exit code '
+              f'{self.recorder_died} during the flight; the {count} messages it wrote before '
+              'are readable (metadata.yaml rebuilt from the MCAP records)', file=sys.stderr,
+              flush=True)
+
     def summary(self) -> dict[str, object]:
         """The flight's summary so far (:func:`flight_summary` of the monitor's facts)."""
         if self.monitor is None:
@@ -365,7 +426,9 @@ class Launcher:
 
     def _report(self) -> None:
         out, record = self.options.out, self.options.record
-        if record is not None:
+        if record is not None and self.recorder_died is not None:
+            self._salvage(record)
+        elif record is not None:
             closed = (record / 'metadata.yaml').exists()
             print(f'recording {record} ' + ('written' if closed else
                   'NOT closed (no metadata.yaml; see the graph_recorder log)'),

@@ -25,6 +25,15 @@ Failure and shutdown: an exception in a hot callback ends :meth:`HotPath.run` an
 (rclpy's handlers shut the context down) wakes the loop through a signal guard condition, and a
 bounded wait re-checks the context in any case.
 
+One driver per input: a subscription made with ``exclusive=True`` is an input that only one
+node may drive (the simulator's rotor commands, the controller's odometry and setpoints, the
+planner's odometry). Before its messages are handed on, in every round that took any, the loop
+asks the subscription how many publishers it has matched (0.3 us); with more than one, it says
+so at once (naming the publishing nodes), hands none of them on (a message cannot be attributed
+to its publisher: rmw's message info carries no publisher id here) and counts them in
+:attr:`HotPath.unattributed`, until one publisher is left (said once too). ``on_conflict``
+tells the node, so that it can react (hold, spin down).
+
 The wait set is rclpy's own binding (``rclpy.impl.implementation_singleton``), the one its
 executors use; it is not a public API, so it is used here and nowhere else.
 """
@@ -93,24 +102,37 @@ class HotPath:
         self._handles = ExitStack()
         self._wait_set: Any = None
         self._served: list[tuple[Any, Any, bool, Callable[[Any], None]]] = []
+        # Exclusive inputs: subscription handle -> (topic, on_conflict); those in conflict.
+        self._exclusive: dict[Any, tuple[str, Callable[[bool], None] | None]] = {}
+        self._exclusive_subs: list[tuple[Subscription, Callable[[bool], None] | None]] = []
+        self._conflicted: set[str] = set()
+        self.unattributed: dict[str, int] = {}
+        """Messages not handed on, per exclusive topic, because it had several publishers."""
         self._guards: list[Any] = []
         self._next_ns = 0
         self._destroyed = False
 
     def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
-                  qos_profile: QoSProfile, *, raw: bool = False) -> Subscription:
+                  qos_profile: QoSProfile, *, raw: bool = False, exclusive: bool = False,
+                  on_conflict: Callable[[bool], None] | None = None) -> Subscription:
         """Create a subscription served by this loop, as ``Node.create_subscription`` would.
 
         With ``raw`` the callback gets the serialized message (``bytes``): a callback that needs
         only some messages, or only their stamp, deserializes those itself
         (``rclpy.serialization.deserialize_message``). Messages are handled in the order of
         the subscriptions, each subscription's in arrival order.
+
+        With ``exclusive`` only one node may publish on it (see the module docstring):
+        ``on_conflict(True)`` is called when a second publisher appears (its messages are then
+        not handed on), ``on_conflict(False)`` when one is left again.
         """
         if self._destroyed:
             raise RuntimeError('HotPath: used after destroy()')
         sub = self._node.create_subscription(msg_type, topic, callback, qos_profile,
                                              callback_group=self._group, raw=raw)
         self._subscriptions.append((sub, callback))
+        if exclusive:
+            self._exclusive_subs.append((sub, on_conflict))
         self._wait_set = None  # rebuilt with the new subscription before the next wait
         return sub
 
@@ -145,13 +167,21 @@ class HotPath:
         for guard in self._guards:
             wait_set.add_guard_condition(guard)
         wait_set.wait(timeout_ns)
+        exclusive = self._exclusive
         for handle, msg_type, raw, callback in self._served:
             # At most a burst per round, so that a subscription whose messages come faster than
             # they are handled cannot keep the loop from its stop condition and the others.
+            checked, acting = handle not in exclusive, True
             for _ in range(MAX_TAKES_PER_ROUND):
                 taken = handle.take_message(msg_type, raw)
                 if taken is None:
                     break
+                if not checked:  # once per round that took a message
+                    checked, acting = True, self._check_publishers(handle)
+                if not acting:
+                    topic = exclusive[handle][0]
+                    self.unattributed[topic] = self.unattributed.get(topic, 0) + 1
+                    continue
                 callback(taken[0])
         if period is not None:
             now = time.monotonic_ns()
@@ -159,6 +189,29 @@ class HotPath:
                 self._next_ns += period * ((now - self._next_ns) // period + 1)
                 assert self._on_period is not None
                 self._on_period()
+
+    def _check_publishers(self, handle: Any) -> bool:
+        """Exclusive input: whether it has one publisher at most; say so when that changes."""
+        topic, on_conflict = self._exclusive[handle]
+        count = handle.get_publisher_count()
+        conflicted = topic in self._conflicted
+        if (count > 1) == conflicted:
+            return not conflicted
+        nodes = ', '.join(sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                                 for i in self._node.get_publishers_info_by_topic(topic)))
+        if count > 1:
+            self._conflicted.add(topic)
+            self._node.get_logger().error(
+                f'{count} publishers on {topic} ({nodes}): only one node may drive it, and a '
+                'message cannot be told from whom it came; not acting on any until one is left')
+        else:
+            self._conflicted.discard(topic)
+            self._node.get_logger().warning(
+                f'one publisher on {topic} again ({nodes}): acting on it again '
+                f'({self.unattributed.get(topic, 0)} messages were not acted on)')
+        if on_conflict is not None:
+            on_conflict(count > 1)
+        return count <= 1
 
     def _prepare(self) -> None:
         """Build the wait set (again after :meth:`subscribe`); hold every handle in it until
@@ -175,6 +228,8 @@ class HotPath:
             self._handles.enter_context(sub.handle)
         self._served = [(sub.handle, sub.msg_type, sub.raw, callback)
                         for sub, callback in self._subscriptions]
+        self._exclusive = {sub.handle: (sub.topic_name, on_conflict)
+                           for sub, on_conflict in self._exclusive_subs}
         self._wait_set = _rclpy.WaitSet(len(self._subscriptions), len(self._guards), 0, 0, 0, 0,
                                         context.handle)
 

@@ -13,6 +13,16 @@ next planning instant triggers one evaluation of the field, so the planner follo
 clock (real time, faster than real time or lockstep) without a timer of its own, and stops
 commanding when odometry stops (the controller then holds position).
 
+Stale odometry: when no odometry has come for ``odom_timeout_s`` wall seconds (simulated time
+stops with the simulator, so the watchdog runs on the steady clock), the planner says so once
+(log and ``planner_status`` state ``STALE`` with a ``reason``, stamped with the last odometry)
+and publishes nothing else until odometry returns; then it says so once and plans afresh from the
+new odometry (a restarted simulator starts its time again), toward the same goal.
+
+One driver: ``odom`` may have one publisher (:class:`~apf_msgs_py.hot_path.HotPath`,
+``exclusive``); with two simulators on the domain it acts on neither, says so, and its status is
+``CONFLICT`` until one is left (the controller then holds, its setpoints having stopped).
+
 The ``robust`` method keeps state across planning steps (:class:`RobustPlanner`: stuck detection
 and its escape path), reset by a new goal or a parameter change; it reads the obstacles' velocities
 that the registry estimates from successive marker updates, and the status adds its mode and how
@@ -70,6 +80,11 @@ class PlannerNodeParams:
         DEFAULT_RATES.plan_rate_hz, 0.1, 1000.0, 'planning rate on odometry time, Hz',
         runtime=False)
     """Planning rate, Hz of odometry time (start-up only)."""
+    odom_timeout_s: float = param(
+        0.2, 0.01, 60.0, 'odometry is stale when none has come for this long, wall s (sim time '
+        'stops with the simulator): said once, state STALE, nothing published until it returns',
+        runtime=False)
+    """Stale odometry watchdog, wall s (start-up only)."""
 
     def __post_init__(self) -> None:
         check_declared(self)
@@ -82,6 +97,11 @@ PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX
 
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
 STAMP_EPSILON_S = 1e-6
+# Wall seconds between two looks of the stale-odometry watchdog.
+WATCHDOG_PERIOD_S = 0.02
+# planner_status states beyond the flight's (FlightState): no odometry, or two sources of it.
+STATE_STALE = 'STALE'
+STATE_CONFLICT = 'CONFLICT'
 
 
 class ApfPlannerNode(ParameterNode):
@@ -105,6 +125,10 @@ class ApfPlannerNode(ParameterNode):
         self._goal_key: tuple | None = None
         self._next_plan_s = -np.inf
         self._last_odom_error = ''
+        self._odom_timeout_ns = round(self._own.odom_timeout_s * 1e9)
+        self._last_odom_wall_ns: int | None = None
+        self._last_odom_stamp: Time | None = None
+        self._odom_stale = False
         # Odometry, goals and obstacles are served on the main thread (HotPath); parameter sets
         # come from the executor's thread and change what planning reads: both hold this lock.
         self._lock = threading.Lock()
@@ -117,12 +141,13 @@ class ApfPlannerNode(ParameterNode):
         # Inputs on one thread apart from rclpy's executor (apf_msgs_py.hot_path). Odometry comes
         # serialized: only the messages at planning instants (1 in 5 at the defaults) are read
         # beyond their stamp (apf_msgs_py.serialized).
-        self.hot_path = HotPath(self)
+        self.hot_path = HotPath(self, period_s=WATCHDOG_PERIOD_S, on_period=self._watch_odom)
         # One subscription of each durability feed one callback (docs/design.md §2, QoS rule).
         for profile in (qos.USER_INPUT_VOLATILE, qos.USER_INPUT_LATCHED):
             self.hot_path.subscribe(PoseStamped, names.GOAL_POSE, self._on_goal, profile)
             self.hot_path.subscribe(MarkerArray, names.OBSTACLES, self._on_obstacles, profile)
-        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
+        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True,
+                                exclusive=True, on_conflict=self._on_odom_conflict)
         self._setup_viz()
         self.get_logger().info(
             f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '
@@ -182,8 +207,45 @@ class ApfPlannerNode(ParameterNode):
         if self._obstacles.version != before and (len(self._obstacles) != count or before == 0):
             self.get_logger().info(f'{len(self._obstacles)} obstacles')
 
+    def _watch_odom(self) -> None:
+        """Steady clock: say once that odometry is stale, in the log and on planner_status."""
+        last = self._last_odom_wall_ns
+        if last is None or self._odom_stale:
+            return
+        if time.monotonic_ns() - last < self._odom_timeout_ns:
+            return
+        with self._lock:
+            self._odom_stale = True
+            stamp = self._last_odom_stamp or Time()
+            reason = (f'no odometry for {self._odom_timeout_ns * 1e-9:g} s wall (the last at '
+                      f't={conv.stamp_to_s(stamp):.3f} s); not planning until it returns')
+            self.get_logger().error(f'odometry stale: {reason}')
+            self._publish_status(stamp, STATE_STALE, float('nan'), float('nan'), reason)
+
+    def _on_odom_conflict(self, conflict: bool) -> None:
+        """Two publishers on odom (HotPath hands neither on): say so on planner_status."""
+        if conflict:
+            with self._lock:
+                self._publish_status(self._last_odom_stamp or Time(), STATE_CONFLICT,
+                                     float('nan'), float('nan'),
+                                     'more than one publisher on odom; not planning')
+
+    def _odom_returned(self, stamp_ns: int | None) -> None:
+        """Odometry after a stale spell: say so once, and plan afresh from it."""
+        self._odom_stale = False
+        at = '' if stamp_ns is None else f' at t={stamp_ns * 1e-9:.3f} s'
+        self.get_logger().warning(f'odometry back{at}: planning again')
+        with self._lock:
+            self._next_plan_s = -np.inf
+            self._robust.reset()
+            if self._goal is not None and stamp_ns is not None:
+                self._monitor.reset(stamp_ns * 1e-9)
+
     def _on_odom(self, data: bytes) -> None:
+        self._last_odom_wall_ns = time.monotonic_ns()
         stamp_ns = serialized.stamp_ns(data)
+        if self._odom_stale:
+            self._odom_returned(stamp_ns)
         if stamp_ns is not None and stamp_ns * 1e-9 < self._next_plan_s - STAMP_EPSILON_S:
             return  # not a planning instant: not even read
         try:
@@ -194,6 +256,7 @@ class ApfPlannerNode(ParameterNode):
                 self._last_odom_error = str(exc)
             return
         stamp = conv.ns_to_stamp(t_ns)
+        self._last_odom_stamp = stamp
         t_s = conv.stamp_to_s(stamp)
         if t_s < self._next_plan_s - STAMP_EPSILON_S:
             return
@@ -211,7 +274,7 @@ class ApfPlannerNode(ParameterNode):
         obs = self._obstacles.obstacle_set_at(t_s)
         if self._goal is None:
             clearance = float(min_clearance(obs.rows, obs.vertices, position))
-            self._publish_status(stamp, FlightState.IDLE, float('nan'), clearance)
+            self._publish_status(stamp, FlightState.IDLE.name, float('nan'), clearance)
             return
         if self._method is fields.Method.ROBUST:
             plans = self._robust.escape_plans
@@ -232,7 +295,7 @@ class ApfPlannerNode(ParameterNode):
         flight = self._monitor.update(t_s, distance, float(np.linalg.norm(velocity)))
         if flight is not previous:
             self.get_logger().info(f'{flight.name} at t={t_s:.2f} s, {distance:.3f} m to goal')
-        self._publish_status(stamp, flight, distance, clearance)
+        self._publish_status(stamp, flight.name, distance, clearance)
 
     def _log_escape(self, t_s: float) -> None:
         path = self._robust.escape_path
@@ -246,15 +309,18 @@ class ApfPlannerNode(ParameterNode):
                 f'robust: stuck at t={t_s:.2f} s and the escape grid holds no path; flying the '
                 'field and trying again after the stuck window')
 
-    def _publish_status(self, stamp: Time, flight: FlightState, distance_m: float,
-                        clearance_m: float) -> None:
+    def _publish_status(self, stamp: Time, state: str, distance_m: float,
+                        clearance_m: float, reason: str = '') -> None:
+        """``state``: a :class:`FlightState` name, or STALE / CONFLICT (then ``reason``)."""
+        faulty = state in (STATE_STALE, STATE_CONFLICT)
         status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if flight is FlightState.STUCK else DiagnosticStatus.OK,
+            level=DiagnosticStatus.ERROR if faulty else DiagnosticStatus.WARN
+            if state == FlightState.STUCK.name else DiagnosticStatus.OK,
             name=self.get_fully_qualified_name(),
-            message=flight.name,
+            message=reason or state,
             hardware_id='apf_planner',
             values=[
-                KeyValue(key='state', value=flight.name),
+                KeyValue(key='state', value=state),
                 KeyValue(key='method', value=self._method.name.lower()),
                 KeyValue(key='distance_to_goal_m', value=f'{distance_m:.4f}'),
                 KeyValue(key='clearance_m', value=f'{clearance_m:.4f}'),
@@ -264,6 +330,8 @@ class ApfPlannerNode(ParameterNode):
                          else f'{self._monitor.time_to_goal_s:.3f}'),
             ],
         )
+        if reason:
+            status.values.append(KeyValue(key='reason', value=reason))
         if self._method is fields.Method.ROBUST:
             status.values += [KeyValue(key='robust_mode', value=self._robust.mode),
                               KeyValue(key='escape_plans', value=str(self._robust.escape_plans))]

@@ -10,20 +10,35 @@ to the planner's period): after a setpoint stamped ``t``, the odometry stamped `
 answered only once the setpoint stamped with it has come, so the controller acts at each
 planning instant on the planner's answer to that very state, as the in-process runner does,
 whatever the processes' speeds. Without it (real time), the controller uses the latest setpoint
-and a slow planner acts a step or more late, as on a vehicle. If the awaited setpoint does not
-come within ``LOCKSTEP_WAIT_S`` wall seconds (the planner died or skipped a step), the odometry is
-answered without it and the wait is off until the next setpoint.
+and a slow planner acts a step or more late, as on a vehicle. The wait lasts as long as the
+planner is alive (a publisher on ``cmd_vel`` matched), however slow the machine, so a fast flight
+is the in-process flight under any load. A planner that is gone (no publisher left: it exited,
+or DDS dropped a killed process at the end of its lease, 5 s in this project's Fast DDS profile)
+is a fault: the odometry is answered without it, the controller says so and counts it
+(:attr:`QuadControllerNode.lockstep_fallbacks`, logged as ``lockstep fallback N``), then holds
+after ``setpoint_timeout_s``.
 
 Setpoint watchdog: time is odometry time (the simulator's clock, whatever its real-time factor).
 If no valid setpoint has arrived for ``setpoint_timeout_s``, the controller holds position and
-says so once; it resumes when setpoints come back. The point it holds is where the vehicle comes
-to rest braking at its acceleration limit (:func:`braking_point`), so a vehicle that loses its
-planner at 2 m/s stops without overshooting and coming back. Before the first setpoint it holds
-where it starts.
+says so once; it resumes when setpoints come back. The point it holds is where the vehicle
+comes to rest braking at its acceleration limit (:func:`braking_point`), so a vehicle that loses
+its planner at 2 m/s stops without overshooting and coming back. Before the first setpoint it
+holds where it starts.
+
+Stale odometry: when no odometry has come for ``odom_timeout_s`` wall seconds (simulated time
+stops with the simulator, so this watchdog runs on the steady clock), the controller says so once
+and, having no state, sends nothing; when odometry returns it says so once and starts afresh
+(no setpoint, no hold point and no yaw reference from before: a restarted simulator starts its
+time again), holding where it is until the planner's next setpoint.
+
+One driver per input: ``odom`` and ``cmd_vel`` may each have one publisher
+(:class:`~apf_msgs_py.hot_path.HotPath`, ``exclusive``). With two simulators, no odometry is
+acted on (no rotor command is sent; the simulator's ESC timeout spins the rotors down); with two
+planners, the controller holds position (braking point) until one is left.
 
 Parameters (:data:`PARAMETERS`, each declared once in its dataclass): ``gains.*`` and
-``vehicle.*`` change at run time; ``setpoint_timeout_s`` and ``lockstep_setpoint_period_s`` are
-read at start-up only.
+``vehicle.*`` change at run time; ``setpoint_timeout_s``, ``lockstep_setpoint_period_s`` and
+``odom_timeout_s`` are read at start-up only.
 """
 
 from __future__ import annotations
@@ -50,8 +65,8 @@ VEHICLE_PREFIX = 'vehicle'
 PARAMETERS = ((GAINS_PREFIX, ControllerParams), (VEHICLE_PREFIX, VehicleModel),
               ('', ControllerNodeParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
-# Lockstep: how long an odometry message waits for the setpoint of its planning instant, wall s.
-LOCKSTEP_WAIT_S = 0.1
+# Wall seconds between two looks of the stale-odometry watchdog.
+WATCHDOG_PERIOD_S = 0.02
 
 
 class QuadControllerNode(ParameterNode):
@@ -66,11 +81,15 @@ class QuadControllerNode(ParameterNode):
         own = self.declare_params(ControllerNodeParams)
         self._timeout_s = own.setpoint_timeout_s
         self._sync_ns = round(1e9 * own.lockstep_setpoint_period_s)
+        self._odom_timeout_ns = round(1e9 * own.odom_timeout_s)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._expect_ns: int | None = None   # lockstep: stamp of the setpoint awaited next
         # lockstep: the odometry held back for its setpoint (stamp, wall ns it came, bytes)
         self._waiting: tuple[int, int, bytes] | None = None
-        self._skipped = 0                     # lockstep waits given up
+        self.lockstep_fallbacks = 0            # lockstep: odometry answered without the planner
+        self._last_odom_wall_ns: int | None = None
+        self._odom_stale = False
+        self._setpoint_conflict = False        # two publishers on cmd_vel: hold
 
         # (velocity (3,) m/s, yaw rate rad/s)
         self._command: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
@@ -86,12 +105,16 @@ class QuadControllerNode(ParameterNode):
         self._rotor_pub = self.create_publisher(JointState, names.CMD_ROTOR_SPEEDS, qos.COMMAND)
         # The control loop (odometry in, rotor speeds out) and the setpoints it follows are
         # served on one thread, apart from rclpy's executor (see apf_msgs_py.hot_path).
-        self.hot_path = HotPath(self)
-        self.hot_path.subscribe(TwistStamped, names.CMD_VEL, self._on_cmd_vel, qos.COMMAND)
+        self.hot_path = HotPath(self, period_s=WATCHDOG_PERIOD_S, on_period=self._watch_odom)
+        self._cmd_vel_sub = self.hot_path.subscribe(
+            TwistStamped, names.CMD_VEL, self._on_cmd_vel, qos.COMMAND, exclusive=True,
+            on_conflict=self._on_setpoint_conflict)
         # Odometry and rotor commands travel as serialized bytes (apf_msgs_py.serialized): the
         # message objects cost most of a lockstep period.
-        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
-        self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s')
+        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True,
+                                exclusive=True)
+        self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s, odometry timeout '
+                               f'{own.odom_timeout_s:g} s wall')
 
     def _warm_up(self) -> None:
         """Compile (or load from Numba's cache) the kernels before the first odometry, so the
@@ -117,10 +140,47 @@ class QuadControllerNode(ParameterNode):
                 self._waiting = None
                 self._answer(waiting[2])  # the setpoint it waited for
 
+    def _on_setpoint_conflict(self, conflict: bool) -> None:
+        """Two publishers on cmd_vel (HotPath hands none of their setpoints on): hold now."""
+        self._setpoint_conflict = conflict
+        if conflict:
+            self._expect_ns = None
+            waiting, self._waiting = self._waiting, None
+            if waiting is not None:
+                self._answer(waiting[2])
+
+    def _watch_odom(self) -> None:
+        """Steady clock: say once that odometry is stale (no rotor command goes out without
+        it). Not while an odometry waits for the planner in lockstep: then the planner is late,
+        and the simulator waits for this controller."""
+        last = self._last_odom_wall_ns
+        if last is None or self._odom_stale or self._waiting is not None:
+            return
+        if time.monotonic_ns() - last >= self._odom_timeout_ns:
+            self._odom_stale = True
+            t = 'none yet' if self._last_t_s is None else f'the last at t={self._last_t_s:.3f} s'
+            self.get_logger().error(
+                f'odometry stale: none for {self._odom_timeout_ns * 1e-9:g} s wall ({t}); no '
+                'rotor command until it returns')
+
     def _on_odom(self, data: bytes) -> None:
+        self._last_odom_wall_ns = time.monotonic_ns()
+        if self._odom_stale:
+            self._odom_returned(data)
         if self._expect_ns is not None and self._held_back(data):
             return
         self._answer(data)
+
+    def _odom_returned(self, data: bytes) -> None:
+        """Odometry after a stale spell: say so once and forget what came before it."""
+        self._odom_stale = False
+        t_ns = serialized.stamp_ns(data)
+        at = '' if t_ns is None else f' at t={t_ns * 1e-9:.3f} s'
+        self.get_logger().warning(f'odometry back{at}: starting afresh, holding until the '
+                                  'next setpoint')
+        self._expect_ns = self._waiting = None
+        self._setpoint_t_s = self._hold = self._yaw_ref = self._last_t_s = None
+        self._setpoint_fresh = False
 
     def _held_back(self, data: bytes) -> bool:
         """Lockstep: whether this odometry waits for the setpoint of its planning instant (the
@@ -129,16 +189,16 @@ class QuadControllerNode(ParameterNode):
         t_ns = serialized.stamp_ns(data)
         if t_ns is None or t_ns < self._expect_ns:
             return False
-        now = time.monotonic_ns()
-        if self._waiting is None or self._waiting[0] != t_ns:
-            self._waiting = (t_ns, now, data)
-            return True
-        if now - self._waiting[1] < LOCKSTEP_WAIT_S * 1e9:
-            return True
-        self._skipped += 1
-        self.get_logger().warning(
-            f'lockstep: the setpoint for t={t_ns * 1e-9:.3f} s did not come within '
-            f'{LOCKSTEP_WAIT_S:g} s; answering with the last one (wait {self._skipped} given up)')
+        if self._setpoint_conflict:
+            return False  # holding: no setpoint can be attributed
+        if self._cmd_vel_sub.get_publisher_count() >= 1:
+            self._waiting = (t_ns, time.monotonic_ns(), data)
+            return True  # the planner is alive: its setpoint will come, however late
+        self.lockstep_fallbacks += 1
+        self.get_logger().error(
+            f'lockstep fallback {self.lockstep_fallbacks}: the planner is gone (no publisher on '
+            f'{self._cmd_vel_sub.topic_name}); t={t_ns * 1e-9:.3f} s answered without its '
+            f'setpoint, holding after {self._timeout_s:g} s')
         self._expect_ns = self._waiting = None
         return False
 
@@ -160,10 +220,11 @@ class QuadControllerNode(ParameterNode):
                 self._hold = None
                 self.get_logger().info(f'setpoints resumed at t={t_s:.2f} s')
         stale = self._setpoint_t_s is None or t_s - self._setpoint_t_s > self._timeout_s
-        if stale and self._hold is None:
+        if (stale or self._setpoint_conflict) and self._hold is None:
             self._hold = braking_point(self._gains_array, state)
             why = 'no setpoint yet' if self._setpoint_t_s is None else \
-                f'no setpoint for {self._timeout_s:g} s'
+                f'no setpoint for {self._timeout_s:g} s' if stale else \
+                f'two publishers on {self._cmd_vel_sub.topic_name}'
             self.get_logger().warning(
                 f'{why}: holding position {np.round(self._hold, 3).tolist()} at t={t_s:.2f} s')
         if self._hold is not None:

@@ -8,8 +8,13 @@ Publishes ``odom`` (nav_msgs/Odometry) at ``odom_rate_hz``, the world's ``obstac
 Two ways to run (``lockstep`` parameter):
 
 - real time (default): a wall-clock timer advances the physics by one odometry period every
-  ``1 / (odom_rate_hz * real_time_factor)`` wall seconds, with the latest rotor command. Slower
-  answers from the controller simply act later, as on a real vehicle.
+  ``1 / (odom_rate_hz * real_time_factor)`` wall seconds, with the latest rotor command, but
+  never ahead of the controller (:mod:`quad_sim.core.pace`): a tick whose odometry is not yet
+  answered waits for the answer (at most ``real_time_answer_wait_s`` wall seconds), so a factor
+  the machine cannot sustain drops to what the graph sustains, and the simulator says which
+  factor it achieves. Rotors whose command stops coming for ``esc_timeout_s`` of simulated time
+  are commanded to 0 rad/s (a real ESC stops a motor whose signal is lost) and the vehicle
+  falls.
 - lockstep (fast mode): the simulator publishes odometry and waits for the rotor command stamped
   with that odometry's time, then advances one period. The loop runs as fast as the three
   processes can exchange messages, and the controller always acts on the state it was sent, as
@@ -19,6 +24,12 @@ Two ways to run (``lockstep`` parameter):
   recorder), so that no node misses the beginning. If no answer comes for
   ``lockstep_resend_s`` wall seconds (at start, or while a controller restarts), the same
   odometry is sent again; simulated time does not move without the controller.
+
+One driver: ``cmd_rotor_speeds`` may have one publisher. With a second one (two controllers on
+one domain and namespace), the simulator says so at once and acts on none of their commands
+(:class:`~apf_msgs_py.hot_path.HotPath`, ``exclusive``): a command that cannot be attributed is
+no command, so in real time the ESC timeout spins the rotors down, and in lockstep time does not
+advance. The vehicle is never driven by two controllers.
 
 Every parameter (:class:`quad_sim.core.params.SimParams`: declared there once, with its range and
 description) is read at start-up only; a run-time set is refused with that reason.
@@ -59,6 +70,7 @@ from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.runtime import ParameterNode, run_node
 from quad_sim.core.dynamics import initial_state, rk4_steps
+from quad_sim.core.pace import RealTimePace
 from quad_sim.core.params import SimParams
 from quad_sim.core.scenario import (
     Scenario,
@@ -126,6 +138,13 @@ class QuadSimNode(ParameterNode):
         self._last_error = ''
         self._last_publish_wall_ns = 0
         self._latencies_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
+        # Real time: the pace (never ahead of the controller's answers) and the ESC timeout.
+        self._pace = RealTimePace(rtf, params.real_time_answer_wait_s)
+        self._answered = False            # the current odometry has its rotor command
+        self._tick_pending = False        # a tick waits for that answer
+        self._esc_timeout_ns = round(params.esc_timeout_s * 1e9)
+        self._last_command_t_ns: int | None = None   # simulated time of the last command
+        self._esc_cut = False
 
         self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
@@ -141,7 +160,7 @@ class QuadSimNode(ParameterNode):
             self, period_s=self._resend_s if self._lockstep else self._period_s / rtf,
             on_period=self._resend if self._lockstep else self._tick)
         self.hot_path.subscribe(JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds,
-                                qos.COMMAND, raw=True)
+                                qos.COMMAND, raw=True, exclusive=True)
         self._publish_obstacles()
         self._publish_state()
         mode = 'lockstep' if self._lockstep else f'real time x{rtf:g}'
@@ -168,8 +187,48 @@ class QuadSimNode(ParameterNode):
     # --- stepping ----------------------------------------------------------------------------
 
     def _tick(self) -> None:
-        """Real-time mode: one odometry period with the latest rotor command."""
+        """Real-time mode: one odometry period with the latest rotor command, once the
+        controller has answered the current odometry (:class:`RealTimePace`)."""
+        if self._pace.may_advance(time.monotonic_ns(), self._answered):
+            self._advance_real_time()
+        else:
+            self._tick_pending = True
+
+    def _answered_in_real_time(self) -> None:
+        """Real time: the current odometry has its rotor command; a waiting tick goes now."""
+        self._answered = True
+        self._pace.answered(time.monotonic_ns())
+        if self._tick_pending:
+            self._advance_real_time()
+
+    def _advance_real_time(self) -> None:
+        self._tick_pending = False
+        self._esc_check()
+        self._answered = False
         self._advance()
+        report = self._pace.advanced(time.monotonic_ns(), self._t_ns)
+        if report is not None:
+            log = self.get_logger()
+            (log.info if report.sustained else log.warning)(report.text())
+
+    def _esc_check(self) -> None:
+        """Real time: rotors whose command stopped coming for ``esc_timeout_s`` of simulated
+        time are commanded to 0 (armed by the first command), until commands come back."""
+        last = self._last_command_t_ns
+        if last is None:
+            return
+        lost = self._t_ns - last >= self._esc_timeout_ns
+        if lost and not self._esc_cut:
+            self._esc_cut = True
+            self.get_logger().error(
+                f'ESC timeout: no rotor command for {self._esc_timeout_ns * 1e-9:g} s at '
+                f't={self.t_s:.3f} s (last at t={last * 1e-9:.3f} s); rotors commanded to '
+                '0 rad/s, the vehicle falls')
+        elif not lost and self._esc_cut:
+            self._esc_cut = False
+            self.get_logger().warning(f'rotor commands back at t={self.t_s:.3f} s')
+        if self._esc_cut:
+            self._rotor_cmd = np.zeros(4)
 
     def _on_rotor_speeds(self, data: bytes) -> None:
         try:
@@ -183,11 +242,14 @@ class QuadSimNode(ParameterNode):
                                  f'[{lo:g}, {hi:g}] rad/s')
             speeds = np.clip(speeds, lo, hi)
         self._rotor_cmd = speeds
+        self._last_command_t_ns = self._t_ns
         if answered_ns == self._t_ns:
             now = time.monotonic_ns()
             self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)
             if self._lockstep and self._listening():
                 self._advance()
+            elif not self._lockstep:
+                self._answered_in_real_time()
 
     def _listening(self) -> bool:
         """Lockstep: whether ``lockstep_min_subscribers`` listen to odometry (checked until
@@ -278,6 +340,11 @@ class QuadSimNode(ParameterNode):
         """Report the loop latency before going (to stderr: by now the context that carries
         ``/rosout`` may already be shut down)."""
         print(f'[quad_sim] {self.latency_report()}', file=sys.stderr, flush=True)
+        if not self._lockstep:
+            pace = self._pace
+            print(f'[quad_sim] real time x{pace.target_rtf:g}: achieved '
+                  f'x{pace.achieved_rtf:.2f}; {pace.waits} ticks waited for the controller, '
+                  f'{pace.gave_up} went on without it', file=sys.stderr, flush=True)
         super().destroy_node()
 
 

@@ -187,6 +187,11 @@ class ControllerNodeParams:
         0.0, 0.0, 10.0, 'lockstep: planner period whose setpoints each odometry at a planning '
         'instant waits for, s (0: off)', runtime=False)
     """Lockstep with the planner: its period, s; 0 turns it off (set by the launcher)."""
+    odom_timeout_s: float = param(
+        0.2, 0.01, 60.0, 'odometry is stale when none has come for this long, wall s (sim time '
+        'stops with the simulator): said once, no rotor command until it returns',
+        runtime=False)
+    """Stale odometry watchdog, wall s."""
 
     def __post_init__(self) -> None:
         check_declared(self)

@@ -55,6 +55,14 @@ class SimParams:
     clock_rate_hz: float = param(
         CLOCK_RATE_HZ, 1.0, 2000.0, 'rate of /clock, Hz of simulated time; at most '
         'odom_rate_hz', runtime=False)
+    esc_timeout_s: float = param(
+        0.1, 0.001, 10.0, 'real time: simulated s without a rotor command after which the '
+        'rotors are commanded to 0 rad/s, as a real ESC stops a motor whose signal is lost '
+        '(armed by the first command)', runtime=False)
+    real_time_answer_wait_s: float = param(
+        0.1, 0.001, 10.0, 'real time: wall s a tick waits for the controller\'s answer to the '
+        'last odometry before the simulation goes on without it (the controller is then taken '
+        'for gone, and esc_timeout_s applies)', runtime=False)
     motor_time_constant_s: float = param(
         0.0, 0.0, 10.0, 'first-order motor lag of the simulated vehicle, s (0: none)',
         runtime=False)

@@ -1,0 +1,269 @@
+"""The kill matrix and one vehicle, one set of commands, over real topics in real time.
+
+Each fault is one ``kill -9`` of one process mid-flight (the planner's case is in
+``test_graph.py``): the controller (the simulator's ESC timeout spins the rotors down and the
+vehicle falls; the launcher names the dead node and exits 2), the simulator (the planner and the
+controller detect stale odometry, say so once, publish nothing from stale state and recover when
+it returns) and the recorder (the flight goes on, the recording is incomplete but readable). Then
+two graphs on one domain: the launcher refuses the second, and nodes started anyway act on
+neither controller. Plus a real-time flight at twice real time.
+
+Every wait is on a condition (log lines, topic samples, process exit) with a generous wall budget;
+no test asserts wall-clock timing (the machine is shared).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from geometry_msgs.msg import TwistStamped
+from graph_harness import GraphHarness, lease_domain
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from apf_experiments.bag_flight import read_flight
+from apf_msgs_py import names, qos
+from apf_msgs_py.launching import Graph
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / 'scripts' / 'launch.py'
+DEMO_GOAL = np.array([2.0, -2.0, 2.0])
+REAL_TIME = {'lockstep': False}
+WALL_S = 120.0          # budget of one wait (a loaded two-core machine)
+LAUNCH_WALL_S = 300.0   # a whole launch, kernels compiled from a cold cache included
+FALL_M = 1.0            # how far the vehicle must fall once its rotors are cut
+
+
+@pytest.fixture
+def harnesses(tmp_path) -> Iterator:
+    made: list[GraphHarness] = []
+
+    def make(**kwargs) -> GraphHarness:
+        h = GraphHarness(tmp_path / f'graph{len(made)}', **kwargs)
+        made.append(h)
+        h.start()
+        return h
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def fly_a_while(h: GraphHarness, seconds: float = 1.0) -> None:
+    h.probe.send_goal(DEMO_GOAL)
+    h.wait_for(lambda: h.probe.status.state == 'TRACKING', WALL_S, 'the planner to track')
+    h.wait_sim_time(h.probe.t_s + seconds, WALL_S)
+
+
+# --- controller killed ----------------------------------------------------------------------
+
+def test_controller_killed_the_rotors_spin_down_and_the_vehicle_falls(harnesses):
+    h = harnesses(sim=REAL_TIME)
+    fly_a_while(h)
+    z0 = float(h.probe.position[2])
+    h.kill(names.CONTROLLER_NODE)
+    h.wait_for(lambda: 'ESC timeout' in h.log(names.SIM_NODE), WALL_S, 'the ESC timeout')
+    assert 'no rotor command for 0.1 s' in h.log(names.SIM_NODE)
+    # Physics goes on without the controller (it is not waited for), and the vehicle falls.
+    h.wait_for(lambda: h.probe.position[2] < z0 - FALL_M, WALL_S, 'the vehicle to fall')
+    assert h.log(names.SIM_NODE).count('ESC timeout') == 1
+
+
+def children(pid: int) -> dict[int, str]:
+    """The child processes of ``pid`` and their command lines (from /proc)."""
+    out = {}
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / 'stat').read_text()
+            ppid = int(stat.rsplit(')', 1)[1].split()[1])
+            if ppid == pid:
+                out[int(entry.name)] = (entry / 'cmdline').read_bytes().replace(
+                    b'\0', b' ').decode()
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+class Launch:
+    """``scripts/launch.py`` as a process whose output lines are collected as they come."""
+
+    def __init__(self, *args: str) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, str(LAUNCH), *args], stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, text=True, env={**os.environ, 'PYTHONUNBUFFERED': '1'})
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line)
+
+    @property
+    def output(self) -> str:
+        return ''.join(self.lines)
+
+    def wait_for(self, text: str, count: int = 1, timeout_s: float = LAUNCH_WALL_S) -> None:
+        deadline = time.monotonic() + timeout_s
+        while self.output.count(text) < count:
+            assert self.proc.poll() is None or self.output.count(text) >= count, \
+                f'launch.py ended ({self.proc.returncode}) before {text!r}:\n{self.output}'
+            assert time.monotonic() < deadline, f'no {text!r} within {timeout_s:g} s:\n' \
+                f'{self.output}'
+            self._reader.join(0.05)
+
+    def node_pid(self, executable: str) -> int:
+        pids = [pid for pid, cmd in children(self.proc.pid).items() if executable in cmd]
+        assert len(pids) == 1, (executable, children(self.proc.pid))
+        return pids[0]
+
+    def finish(self, timeout_s: float = LAUNCH_WALL_S) -> int:
+        try:
+            rc = self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise
+        self._reader.join(5.0)
+        return rc
+
+
+def test_launcher_names_a_killed_controller_and_exits_2(tmp_path):
+    lease = lease_domain()
+    try:
+        launch = Launch('--goal', *map(str, DEMO_GOAL), '--domain-id', str(lease.domain_id),
+                        '--out', str(tmp_path), '--timeout', str(LAUNCH_WALL_S))
+        launch.wait_for('sent')
+        launch.wait_for('dist', count=2)  # two progress lines: flying
+        os.kill(launch.node_pid('quad_controller_node'), signal.SIGKILL)
+        rc = launch.finish()
+    finally:
+        lease.release()
+    assert rc == 2, launch.output
+    assert 'node quad_controller died with exit code -9' in launch.output
+
+
+# --- simulator killed -----------------------------------------------------------------------
+
+def test_simulator_killed_stale_odometry_is_said_once_and_the_flight_recovers(harnesses):
+    h = harnesses(sim=REAL_TIME)
+    heard: dict[str, list[float]] = {names.CMD_VEL: [], names.CMD_ROTOR_SPEEDS: []}
+    for topic, msg_type in ((names.CMD_VEL, TwistStamped),
+                            (names.CMD_ROTOR_SPEEDS, JointState)):
+        h.probe.hot_path.subscribe(msg_type, topic,
+                                   lambda _m, t=topic: heard[t].append(time.monotonic()),
+                                   qos.COMMAND)
+    fly_a_while(h)
+    h.kill(names.SIM_NODE)
+    killed_at = time.monotonic()
+
+    def stale() -> bool:
+        return ('odometry stale' in h.log(names.PLANNER_NODE)
+                and 'odometry stale' in h.log(names.CONTROLLER_NODE)
+                and h.probe.status.state == 'STALE')
+
+    h.wait_for(stale, WALL_S, 'the planner and the controller to detect stale odometry')
+    said_at = time.monotonic()
+    # Nothing derived from stale state: no setpoint nor rotor command after the stale verdict
+    # (messages already on their way when the simulator died are heard before it). A window of
+    # a second of wall time to listen in: an absence is all it checks.
+    h.wait_for(lambda: time.monotonic() > said_at + 1.0, WALL_S, 'a second of silence')
+    for topic, times in heard.items():
+        late = [t for t in times if t > said_at]
+        assert not late, f'{len(late)} messages on {topic} after stale odometry was detected'
+    assert any(t < killed_at for t in heard[names.CMD_VEL])  # the listener did hear the flight
+    h.restart(names.SIM_NODE)
+
+    def back() -> bool:
+        return ('odometry back' in h.log(names.PLANNER_NODE)
+                and 'odometry back' in h.log(names.CONTROLLER_NODE))
+
+    h.wait_for(back, WALL_S, 'odometry to return to the planner and the controller')
+    # The restarted simulator starts at the start again; the planner flies to the same goal.
+    h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the restart')
+    for node in (names.PLANNER_NODE, names.CONTROLLER_NODE):
+        log = h.log(node)
+        assert log.count('odometry stale') == 1 and log.count('odometry back') == 1, log
+
+
+# --- recorder killed ------------------------------------------------------------------------
+
+def test_recorder_killed_the_flight_goes_on_and_the_recording_is_readable(tmp_path):
+    bag = tmp_path / 'bag'
+    lease = lease_domain()
+    try:
+        launch = Launch('--goal', *map(str, DEMO_GOAL), '--exit-on-reached', '--domain-id',
+                        str(lease.domain_id), '--record', str(bag), '--timeout',
+                        str(LAUNCH_WALL_S))
+        launch.wait_for('sent')
+        launch.wait_for('dist', count=3)  # a few seconds into the flight
+        os.kill(launch.node_pid('graph_recorder'), signal.SIGKILL)
+        rc = launch.finish()
+    finally:
+        lease.release()
+    out = launch.output
+    assert rc == 0, out  # the flight went on and reached its goal
+    assert 'graph_recorder died with exit code -9' in out and 'is incomplete' in out, out
+    assert 'INCOMPLETE' in out and 'readable' in out, out
+    flight = read_flight(bag)
+    assert len(flight.t_s) > 100, 'no odometry written before the fault could be read'
+    assert all(np.isfinite(flight.t_s))
+
+
+# --- one vehicle, one set of commands -------------------------------------------------------
+
+def test_two_graphs_on_one_domain_do_not_both_fly(harnesses, tmp_path):
+    h = harnesses(sim=REAL_TIME)
+    fly_a_while(h, 0.5)
+    # A second launch on the same domain is refused, naming the domain and the way out.
+    second = subprocess.run(
+        [sys.executable, str(LAUNCH), '--goal', '-3', '3', '2', '--domain-id',
+         str(h.domain_id), '--timeout', '60'], capture_output=True, text=True,
+        timeout=LAUNCH_WALL_S)
+    assert second.returncode == 2, second.stdout + second.stderr
+    assert f'domain {h.domain_id} already runs' in second.stderr
+    assert '--domain-id' in second.stderr and 'namespace' in second.stderr
+    assert 'quad_controller' in second.stderr
+    # Started anyway (bypassing the launcher), the second graph's controller is a second
+    # publisher of rotor commands: each simulator says so and acts on neither controller, so
+    # the ESC timeout spins its rotors down (neither vehicle is driven by two controllers).
+    other = Graph(h.domain_id, dict(REAL_TIME), {}, {}, log_dir=tmp_path / 'other')
+    other.start()
+    try:
+        def refused(log: str) -> bool:
+            return 'publishers on /cmd_rotor_speeds' in log and 'ESC timeout' in log
+
+        h.wait_for(lambda: refused(h.log(names.SIM_NODE)), WALL_S,
+                   'the first simulator to refuse two controllers')
+
+        def other_log(node: str) -> str:
+            path = other.nodes[node].log_path
+            return path.read_text() if path and path.exists() else ''
+
+        h.wait_for(lambda: refused(other_log(names.SIM_NODE)), WALL_S,
+                   'the second simulator to refuse two controllers')
+        assert 'publishers on /odom' in h.log(names.CONTROLLER_NODE)
+    finally:
+        other.stop()
+
+
+# --- real time at a factor --------------------------------------------------------------------
+
+def test_a_flight_at_twice_real_time_reaches_its_goal(harnesses):
+    h = harnesses(sim={**REAL_TIME, 'real_time_factor': 2.0})
+    h.probe.send_goal(DEMO_GOAL)
+    t0 = h.probe.t_s
+    h.wait_for(lambda: h.probe.status.state == 'REACHED' or h.probe.t_s - t0 > 30.0, WALL_S,
+               'the goal at x2')
+    assert h.probe.status.state == 'REACHED'
+    assert np.linalg.norm(h.probe.position - DEMO_GOAL) < 0.1
