@@ -206,7 +206,12 @@ def test_recorder_killed_the_flight_goes_on_and_the_recording_is_readable(tmp_pa
                         str(lease.domain_id), '--record', str(bag), '--timeout',
                         str(LAUNCH_WALL_S))
         launch.wait_for('sent')
-        launch.wait_for('dist', count=3)  # a few seconds into the flight
+        # Mid-flight, once the recorder has written more than its first 1 MB chunk (rosbags
+        # writes MCAP in chunks of that size: a recorder killed earlier leaves no whole one).
+        deadline = time.monotonic() + LAUNCH_WALL_S
+        while not (bag.is_dir() and sum(f.stat().st_size for f in bag.glob('*.mcap')) > 2**21):
+            assert launch.proc.poll() is None and time.monotonic() < deadline, launch.output
+            launch.wait_for('dist', count=launch.output.count('dist') + 1)
         os.kill(launch.node_pid('graph_recorder'), signal.SIGKILL)
         rc = launch.finish()
     finally:

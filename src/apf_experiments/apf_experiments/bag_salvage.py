@@ -63,7 +63,7 @@ def salvage_bag(bag: Path) -> int:
     reader = McapReader(path)
     reader.open()
     try:
-        meta, connections = reader.metadata, reader.connections
+        meta, connections = reader.metadata, list(reader.connections)  # close() clears it
     finally:
         reader.close()
     count = meta.message_count

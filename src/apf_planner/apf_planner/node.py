@@ -242,8 +242,11 @@ class ApfPlannerNode(ParameterNode):
                 self._monitor.reset(stamp_ns * 1e-9)
 
     def _on_odom(self, data: bytes) -> None:
-        self._last_odom_wall_ns = time.monotonic_ns()
         stamp_ns = serialized.stamp_ns(data)
+        # The watchdog is armed once simulated time runs (a stamp after 0): the simulator's
+        # first odometry goes out before its loop starts, seconds earlier on a loaded machine.
+        if self._last_odom_wall_ns is not None or stamp_ns:
+            self._last_odom_wall_ns = time.monotonic_ns()
         if self._odom_stale:
             self._odom_returned(stamp_ns)
         if stamp_ns is not None and stamp_ns * 1e-9 < self._next_plan_s - STAMP_EPSILON_S:

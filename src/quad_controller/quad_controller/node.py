@@ -164,7 +164,10 @@ class QuadControllerNode(ParameterNode):
                 'rotor command until it returns')
 
     def _on_odom(self, data: bytes) -> None:
-        self._last_odom_wall_ns = time.monotonic_ns()
+        # The watchdog is armed once simulated time runs (a stamp after 0): the simulator's
+        # first odometry goes out before its loop starts, seconds earlier on a loaded machine.
+        if self._last_odom_wall_ns is not None or serialized.stamp_ns(data):
+            self._last_odom_wall_ns = time.monotonic_ns()
         if self._odom_stale:
             self._odom_returned(data)
         if self._expect_ns is not None and self._held_back(data):
