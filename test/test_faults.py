@@ -144,7 +144,7 @@ def test_launcher_names_a_killed_controller_and_exits_2(tmp_path):
         launch = Launch('--goal', *map(str, DEMO_GOAL), '--domain-id', str(lease.domain_id),
                         '--out', str(tmp_path), '--timeout', str(LAUNCH_WALL_S))
         launch.wait_for('sent')
-        launch.wait_for('dist', count=2)  # two progress lines: flying
+        launch.wait_for('to goal', count=2)  # two progress lines: flying
         os.kill(launch.node_pid('quad_controller_node'), signal.SIGKILL)
         rc = launch.finish()
     finally:
@@ -211,7 +211,7 @@ def test_recorder_killed_the_flight_goes_on_and_the_recording_is_readable(tmp_pa
         deadline = time.monotonic() + LAUNCH_WALL_S
         while not (bag.is_dir() and sum(f.stat().st_size for f in bag.glob('*.mcap')) > 2**21):
             assert launch.proc.poll() is None and time.monotonic() < deadline, launch.output
-            launch.wait_for('dist', count=launch.output.count('dist') + 1)
+            launch.wait_for('to goal', count=launch.output.count('to goal') + 1)
         os.kill(launch.node_pid('graph_recorder'), signal.SIGKILL)
         rc = launch.finish()
     finally:

@@ -207,9 +207,11 @@ class QuadSimNode(ParameterNode):
         self._answered = False
         self._advance()
         report = self._pace.advanced(time.monotonic_ns(), self._t_ns)
-        if report is not None:
-            log = self.get_logger()
-            (log.info if report.sustained else log.warning)(report.text())
+        # (rclpy's logger wants one severity per call site.)
+        if report is not None and report.sustained:
+            self.get_logger().info(report.text())
+        elif report is not None:
+            self.get_logger().warning(report.text())
 
     def _esc_check(self) -> None:
         """Real time: rotors whose command stopped coming for ``esc_timeout_s`` of simulated
