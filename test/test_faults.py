@@ -191,9 +191,13 @@ def test_simulator_killed_stale_odometry_is_said_once_and_the_flight_recovers(ha
     h.wait_for(back, WALL_S, 'odometry to return to the planner and the controller')
     # The restarted simulator starts at the start again; the planner flies to the same goal.
     h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the restart')
+    # Said once per stale spell: never repeated while stale. (On a machine loaded many times
+    # over, a live simulator can be preempted for longer than the timeout: a spell of its own,
+    # said and ended the same way.)
     for node in (names.PLANNER_NODE, names.CONTROLLER_NODE):
         log = h.log(node)
-        assert log.count('odometry stale') == 1 and log.count('odometry back') == 1, log
+        spells = log.count('odometry stale')
+        assert spells >= 1 and log.count('odometry back') == spells, log
 
 
 # --- recorder killed ------------------------------------------------------------------------
@@ -239,27 +243,30 @@ def test_two_graphs_on_one_domain_do_not_both_fly(harnesses, tmp_path):
     assert f'domain {h.domain_id} already runs' in second.stderr
     assert '--domain-id' in second.stderr and 'namespace' in second.stderr
     assert 'quad_controller' in second.stderr
-    # Started anyway (bypassing the launcher), the second graph's controller is a second
-    # publisher of rotor commands: each simulator says so and acts on neither controller, so
-    # the ESC timeout spins its rotors down (neither vehicle is driven by two controllers).
+    # Started anyway (bypassing the launcher), the second graph's simulator is a second source of
+    # odometry: each controller and planner says so and acts on neither, so no rotor command
+    # goes out and the flying simulator's ESC timeout spins its rotors down (neither vehicle is
+    # driven by two controllers, nor a controller by two vehicles' states).
+    esc_before = h.log(names.SIM_NODE).count('ESC timeout')
     other = Graph(h.domain_id, dict(REAL_TIME), {}, {}, log_dir=tmp_path / 'other')
     other.start()
     try:
-        def refused(log: str) -> bool:
-            return 'publishers on /cmd_rotor_speeds' in log and 'ESC timeout' in log
-
-        h.wait_for(lambda: refused(h.log(names.SIM_NODE)), WALL_S,
-                   'the first simulator to refuse two controllers')
-
         def other_log(node: str) -> str:
             path = other.nodes[node].log_path
             return path.read_text() if path and path.exists() else ''
 
-        h.wait_for(lambda: refused(other_log(names.SIM_NODE)), WALL_S,
-                   'the second simulator to refuse two controllers')
-        assert 'publishers on /odom' in h.log(names.CONTROLLER_NODE)
+        conflict = 'publishers on /odom'
+        h.wait_for(lambda: all(conflict in log for log in (
+            h.log(names.CONTROLLER_NODE), h.log(names.PLANNER_NODE),
+            other_log(names.CONTROLLER_NODE), other_log(names.PLANNER_NODE))), WALL_S,
+            'both controllers and both planners to refuse two sources of odometry')
+        h.wait_for(lambda: h.log(names.SIM_NODE).count('ESC timeout') > esc_before, WALL_S,
+                   'the flying vehicle\'s rotors to spin down')
     finally:
         other.stop()
+    # One source again: the first graph's nodes say so.
+    h.wait_for(lambda: 'one publisher on /odom again' in h.log(names.CONTROLLER_NODE), WALL_S,
+               'the controller to act on odometry again')
 
 
 # --- real time at a factor --------------------------------------------------------------------

@@ -3,23 +3,23 @@
 The recorder (:mod:`apf_msgs_py.recorder`) writes its MCAP file as it records and closes it
 (summary, footer, ``metadata.yaml``) when it stops. A recorder killed mid-flight (``kill -9``,
 out of memory) leaves an MCAP without its end and no ``metadata.yaml``: ``rosbags`` refuses the
-folder. :func:`salvage_bag` keeps every complete record the file holds (schemas, channels,
-messages and whole chunks: the records after the last complete one are cut off), appends an
-MCAP footer without a summary (readers then scan the records, as ``rosbags`` does) and writes
-``metadata.yaml`` from that scan. What the recorder had not yet written to the file (its open
-chunk) is lost; everything before it can be read by ``rosbags``
+folder. :func:`salvage_bag` reads every complete record the file holds (schemas, channels,
+messages and whole chunks; the records after the last complete one are cut off), and writes them
+again as a closed recording in the same folder (same topics, types, QoS and stamps; messages in
+stamp order, which an unindexed file cannot promise and ``rosbags`` requires), with its
+``metadata.yaml``. What the recorder had not yet written to the file (its open chunk, up to
+1 MB) is lost; everything before it can be read by ``rosbags``
 (:func:`apf_experiments.bag_flight.read_flight`).
 """
 
 from __future__ import annotations
 
-from io import StringIO
 from pathlib import Path
+import shutil
 import struct
 
-from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import McapReader
-from ruamel.yaml import YAML
 
 MAGIC = b'\x89MCAP0\r\n'
 OP_FOOTER = 0x02
@@ -42,7 +42,7 @@ def _complete_records_end(data: bytes) -> int:
 
 
 def salvage_bag(bag: Path) -> int:
-    """Repair the recording in folder ``bag`` in place; return the number of messages kept.
+    """Rewrite the recording in folder ``bag`` as a closed one; return the messages kept.
 
     Raises:
         ValueError: ``bag`` holds no MCAP file, or one that is not a recording.
@@ -54,47 +54,36 @@ def salvage_bag(bag: Path) -> int:
     data = path.read_bytes()
     if not data.startswith(MAGIC):
         raise ValueError(f'{path}: not an MCAP file')
-    if not data.endswith(MAGIC) or len(data) < 2 * len(MAGIC) + 29:
-        end = _complete_records_end(data)
-        # DataEnd (crc 0: not checked), then a footer without summary, then the magic.
-        tail = bytes([OP_DATA_END]) + struct.pack('<QI', 4, 0)
-        tail += bytes([OP_FOOTER]) + struct.pack('<QQQI', 20, 0, 0, 0) + MAGIC
-        path.write_bytes(data[:end] + tail)
-    reader = McapReader(path)
+    partial = bag.with_name(bag.name + '.partial')
+    if partial.exists():
+        shutil.rmtree(partial)
+    bag.rename(partial)
+    cut = partial / path.name
+    # The complete records, then DataEnd (crc 0: not checked), a footer without summary (the
+    # reader scans the records) and the magic.
+    tail = bytes([OP_DATA_END]) + struct.pack('<QI', 4, 0)
+    tail += bytes([OP_FOOTER]) + struct.pack('<QQQI', 20, 0, 0, 0) + MAGIC
+    cut.write_bytes(data[:_complete_records_end(data)] + tail)
+    reader = McapReader(cut)
     reader.open()
     try:
-        meta, connections = reader.metadata, list(reader.connections)  # close() clears it
+        connections = list(reader.connections)
+        messages = sorted(((t, c.id, raw) for c, t, raw in reader.messages_scan(connections)),
+                          key=lambda m: (m[0], m[1]))
     finally:
         reader.close()
-    count = meta.message_count
-    start = meta.start_time if count else 0
-    duration = max(0, meta.end_time - 1 - start) if count else 0
-    info = {
-        'version': BAG_VERSION,
-        'storage_identifier': 'mcap',
-        'relative_file_paths': [path.name],
-        'duration': {'nanoseconds': duration},
-        'starting_time': {'nanoseconds_since_epoch': start},
-        'message_count': count,
-        'topics_with_message_count': [
-            {'topic_metadata': {
-                'name': c.topic, 'type': c.msgtype,
-                'serialization_format': c.ext.serialization_format,  # type: ignore[union-attr]
-                'offered_qos_profiles': dump_qos_v9(
-                    c.ext.offered_qos_profiles),  # type: ignore[union-attr]
-                'type_description_hash': c.digest},
-             'message_count': c.msgcount}
-            for c in connections],
-        'compression_format': '',
-        'compression_mode': '',
-        'files': [{'path': path.name, 'starting_time': {'nanoseconds_since_epoch': start},
-                   'duration': {'nanoseconds': duration}, 'message_count': count}],
-        'custom_data': {'salvaged': 'the recorder did not close this bag'},
-        'ros_distro': 'rosbags',
-    }
-    yaml = YAML(typ='safe')
-    yaml.default_flow_style = False
-    text = StringIO()
-    yaml.dump({'rosbag2_bagfile_information': info}, text)
-    (bag / 'metadata.yaml').write_text(text.getvalue())
-    return int(count)
+    writer = Writer(bag, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+    writer.open()
+    try:
+        out = {c.id: writer.add_connection(
+            c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest or 'salvaged',
+            serialization_format=c.ext.serialization_format,  # type: ignore[union-attr]
+            offered_qos_profiles=c.ext.offered_qos_profiles)  # type: ignore[union-attr]
+            for c in connections}
+        for t_ns, cid, raw in messages:
+            writer.write(out[cid], t_ns, raw)
+        writer.set_custom_data('salvaged', 'the recorder did not close this bag')
+    finally:
+        writer.close()
+    shutil.rmtree(partial)
+    return len(messages)

@@ -409,8 +409,8 @@ class Launcher:
             return
         print(f'recording {record} INCOMPLETE: {names.RECORDER_NODE} died with exit code '
               f'{self.recorder_died} during the flight; the {count} messages it wrote before '
-              'are readable (metadata.yaml rebuilt from the MCAP records)', file=sys.stderr,
-              flush=True)
+              'are readable (rewritten as a closed recording from its complete MCAP records)',
+              file=sys.stderr, flush=True)
 
     def summary(self) -> dict[str, object]:
         """The flight's summary so far (:func:`flight_summary` of the monitor's facts)."""

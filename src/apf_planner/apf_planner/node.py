@@ -81,7 +81,7 @@ class PlannerNodeParams:
         runtime=False)
     """Planning rate, Hz of odometry time (start-up only)."""
     odom_timeout_s: float = param(
-        0.2, 0.01, 60.0, 'odometry is stale when none has come for this long, wall s (sim time '
+        0.5, 0.01, 60.0, 'odometry is stale when none has come for this long, wall s (sim time '
         'stops with the simulator): said once, state STALE, nothing published until it returns',
         runtime=False)
     """Stale odometry watchdog, wall s (start-up only)."""

@@ -4,7 +4,7 @@ apf_planner:
   ros__parameters:
     method: new                        # khatib | virtual | virtual_printed | new | robust
     plan_rate_hz: 50.0
-    odom_timeout_s: 0.2                # wall s without odometry: STALE (said once)
+    odom_timeout_s: 0.5                # wall s without odometry: STALE (said once)
     apf:
       attractive_gain_1_s: 1.0         # k_a
       influence_radius_m: 4.0          # r_O, within [2.83, 4.53] for the paper's scenes

@@ -4,7 +4,7 @@ quad_controller:
   ros__parameters:
     setpoint_timeout_s: 0.5            # hold position when setpoints stop for this long
     lockstep_setpoint_period_s: 0.0    # lockstep: wait for the planner every period (0: off)
-    odom_timeout_s: 0.2                # wall s without odometry: stale (said once)
+    odom_timeout_s: 0.5                # wall s without odometry: stale (said once)
     gains:
       velocity_gain_1_s: 2.0           # K_v
       max_accel_m_s2: 4.0

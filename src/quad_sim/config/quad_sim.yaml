@@ -14,5 +14,5 @@ quad_sim:
     obstacle_rate_hz: 10.0             # republish rate while obstacles move
     clock_rate_hz: 50.0                # /clock with every 5th odometry; nodes time by odometry
     esc_timeout_s: 0.1                 # real time: rotors to 0 after this long without a command
-    real_time_answer_wait_s: 0.1       # real time: wall s a tick waits for the controller
+    real_time_answer_wait_s: 0.5       # real time: wall s a tick waits for the controller
     motor_time_constant_s: 0.0

@@ -188,7 +188,7 @@ class ControllerNodeParams:
         'instant waits for, s (0: off)', runtime=False)
     """Lockstep with the planner: its period, s; 0 turns it off (set by the launcher)."""
     odom_timeout_s: float = param(
-        0.2, 0.01, 60.0, 'odometry is stale when none has come for this long, wall s (sim time '
+        0.5, 0.01, 60.0, 'odometry is stale when none has come for this long, wall s (sim time '
         'stops with the simulator): said once, no rotor command until it returns',
         runtime=False)
     """Stale odometry watchdog, wall s."""

@@ -60,7 +60,7 @@ class SimParams:
         'rotors are commanded to 0 rad/s, as a real ESC stops a motor whose signal is lost '
         '(armed by the first command)', runtime=False)
     real_time_answer_wait_s: float = param(
-        0.1, 0.001, 10.0, 'real time: wall s a tick waits for the controller\'s answer to the '
+        0.5, 0.001, 10.0, 'real time: wall s a tick waits for the controller\'s answer to the '
         'last odometry before the simulation goes on without it (the controller is then taken '
         'for gone, and esc_timeout_s applies)', runtime=False)
     motor_time_constant_s: float = param(
