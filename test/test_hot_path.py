@@ -174,3 +174,55 @@ def test_a_subscription_added_while_running_is_served(context):
               'the message on the new subscription')
     finally:
         pair.close()
+
+
+@pytest.mark.parametrize('attributed', [False, True])
+def test_an_exclusive_input_with_two_publishers(context, attributed):
+    # One publisher: messages are handed on. A second one: said, and then either none is handed
+    # on (counted) or, attributed, all are handed on for the node to attribute. One again: said,
+    # and handed on again.
+    talker = Node('talker', context=context)
+    intruder = Node('intruder', context=context)
+    listener = Node('listener', context=context)
+    heard: list[str] = []
+    conflicts: list[bool] = []
+    hot = HotPath(listener)
+    hot.subscribe(String, 'x', lambda m: heard.append(m.data), qos.STATE, exclusive=True,
+                  attributed=attributed, on_conflict=conflicts.append)
+    pub = talker.create_publisher(String, 'x', qos.STATE)
+    try:
+        until(lambda: pub.get_subscription_count() == 1, lambda: time.sleep(0.01), 'a match')
+        pub.publish(String(data='alone'))
+        until(lambda: heard == ['alone'], lambda: hot.spin_once(0.05), 'the first message')
+        second = intruder.create_publisher(String, 'x', qos.STATE)
+        until(lambda: second.get_subscription_count() == 1, lambda: time.sleep(0.01), 'a match')
+        pub.publish(String(data='contested'))
+        until(lambda: conflicts == [True], lambda: hot.spin_once(0.05), 'the conflict')
+        hot.spin_once(0.2)
+        if attributed:
+            assert heard == ['alone', 'contested'] and hot.unattributed == {}
+            hot.count_unattributed('/x')
+            assert hot.unattributed == {'/x': 1}
+        else:
+            assert heard == ['alone'] and hot.unattributed == {'/x': 1}
+        intruder.destroy_publisher(second)
+        until(lambda: pub.get_subscription_count() == 1 and
+              listener.count_publishers('x') == 1, lambda: time.sleep(0.01), 'one publisher')
+        pub.publish(String(data='alone again'))
+        until(lambda: heard[-1] == 'alone again', lambda: hot.spin_once(0.05), 'handed on again')
+        assert conflicts == [True, False]
+    finally:
+        hot.destroy()
+        for node in (listener, intruder, talker):
+            node.destroy_node()
+
+
+def test_attributed_is_for_an_exclusive_input_only(context):
+    node = Node('listener', context=context)
+    hot = HotPath(node)
+    try:
+        with pytest.raises(ValueError, match='exclusive'):
+            hot.subscribe(String, 'x', lambda m: None, qos.STATE, attributed=True)
+    finally:
+        hot.destroy()
+        node.destroy_node()
