@@ -108,7 +108,9 @@ class GraphHarness:
 
     def close(self) -> None:
         """Stop the nodes and the probe; then fail if a lockstep flight whose planner was never
-        killed fell back."""
+        killed fell back (counted before the stop: a planner that exits first leaves the
+        controller a last odometry to answer without it, a fallback of the shutdown)."""
+        fallbacks = self.lockstep_fallbacks()
         try:
             self.graph.stop()
         finally:
@@ -116,6 +118,5 @@ class GraphHarness:
             rclpy.try_shutdown(context=self.context)
             self.lease.release()
         if self.lockstep and names.PLANNER_NODE not in self.ever_killed:
-            fallbacks = self.lockstep_fallbacks()
             assert fallbacks == 0, (f'{fallbacks} lockstep fallback(s) with a live planner; '
                                     f'logs in {self.graph.log_dir}')

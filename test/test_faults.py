@@ -242,7 +242,8 @@ def test_two_graphs_on_one_domain_do_not_both_fly(harnesses, tmp_path):
     assert second.returncode == 2, second.stdout + second.stderr
     assert f'domain {h.domain_id} already runs' in second.stderr
     assert '--domain-id' in second.stderr and 'namespace' in second.stderr
-    assert 'quad_controller' in second.stderr
+    assert any(f'/{node}' in second.stderr for node in (
+        names.SIM_NODE, names.PLANNER_NODE, names.CONTROLLER_NODE))  # it names what runs there
     # Started anyway (bypassing the launcher), the second graph's simulator is a second source of
     # odometry: each controller and planner says so and acts on neither, so no rotor command
     # goes out and the flying simulator's ESC timeout spins its rotors down (neither vehicle is

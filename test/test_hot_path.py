@@ -18,7 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from apf_msgs_py import qos
-from apf_msgs_py.hot_path import HotPath, spin_hot_path
+from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 
 WAIT_S = 10.0
 PERIOD_S = 0.01
@@ -226,3 +226,46 @@ def test_attributed_is_for_an_exclusive_input_only(context):
     finally:
         hot.destroy()
         node.destroy_node()
+
+
+class _Info:
+    """A stand-in for a HotPath's message info, for CommandAttribution's rule alone."""
+
+    def __init__(self) -> None:
+        self.message_info: dict[str, object] = {}
+        self.unattributed: dict[str, int] = {}
+
+    def count_unattributed(self, topic: str) -> None:
+        self.unattributed[topic] = self.unattributed.get(topic, 0) + 1
+
+
+def _command(attribution, info, stamp_ns, sequence, **kwargs):
+    info.message_info = {'publication_sequence_number': sequence}
+    ok, proof = attribution.attribute(stamp_ns, **kwargs)
+    if ok:
+        attribution.acted(stamp_ns)
+    return ok, proof
+
+
+def test_command_attribution_follows_one_driver_and_finds_a_second_out():
+    info = _Info()
+    a = CommandAttribution(info, '/cmd')  # type: ignore[arg-type]
+    assert _command(a, info, 100, 7) == (True, '')
+    assert _command(a, info, 120, 8) == (True, '')
+    # A late answer (older stamp) proves nothing and is not acted on; nor is a future stamp.
+    assert _command(a, info, 110, 9) == (False, '')
+    assert _command(a, info, 200, 10, newest_ns=150) == (False, '')
+    # A second answer to a state sent twice is not acted on and proves nothing.
+    assert _command(a, info, 120, 11, repeated_ok=True) == (False, '')
+    assert not a.proven and info.unattributed == {'/cmd': 3}
+    assert _command(a, info, 140, 12) == (True, '')
+    # Out of sequence: the samples of a second publisher, however plausible their stamps.
+    ok, proof = _command(a, info, 160, 3)
+    assert not ok and 'sequence number 3 after 12' in proof and a.proven
+    # Proven: nothing is attributed (and the proof is said once) until reset.
+    assert _command(a, info, 180, 13) == (False, '')
+    a.reset()
+    assert _command(a, info, 180, 14) == (True, '')
+    # One stamp answered twice, in sequence: two drivers too.
+    ok, proof = _command(a, info, 180, 15)
+    assert not ok and 'two answers to the state of t=0.000 s' in proof

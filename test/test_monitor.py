@@ -64,8 +64,9 @@ INFLUENCE_MARGIN_M = 0.5
 # Agreement of the graph with the in-process runner on the minimum clearance (as in
 # test_launcher.py's demo flight).
 CLEARANCE_TOL_M = 0.05
-# What the controller logs when it stops waiting for a setpoint in lockstep.
-LOCKSTEP_FALLBACK = 'lockstep: the setpoint for'
+# What the controller logs when it answers an odometry without the planner's setpoint in
+# lockstep (only when the planner is gone).
+LOCKSTEP_FALLBACK = 'lockstep fallback'
 # The probe and the launcher hear the pole a few odometry samples apart at most.
 PROBE_TOL_M = 0.02
 CONNECT_WALL_S = 240.0  # a cold Numba cache: the nodes compile their kernels first
@@ -204,15 +205,14 @@ def test_the_collision_verdict_follows_the_clearance(flight) -> None:
 
 
 def test_the_summary_is_the_in_process_flight_with_the_pole(flight) -> None:
-    """Without a lockstep fallback the graph flies the runner's flight (README, fast mode): the
-    pole added mid-flight then gives the runner's clearance, inside the vehicle's radius."""
+    """In lockstep the graph flies the runner's flight (README, fast mode), however loaded the
+    machine: the pole added mid-flight then gives the runner's clearance, inside the vehicle's
+    radius."""
     ref = reference()
     radius = QuadrotorParams().vehicle_radius_m
     assert ref.collided and ref.reached and ref.min_clearance_m < radius - 3 * CLEARANCE_TOL_M
-    if LOCKSTEP_FALLBACK in flight['controller_log']:
-        # The controller gave up waiting for a setpoint (a loaded machine): the flight is no
-        # longer the runner's. What is still checked: the pole set the minimum (the next test).
-        pytest.skip('the controller fell out of lockstep; the flight is not the runner\'s')
+    assert LOCKSTEP_FALLBACK not in flight['controller_log'], \
+        'the controller fell out of lockstep with a live planner'
     s = flight['summary']
     assert s['min_clearance_m'] == pytest.approx(ref.min_clearance_m, abs=CLEARANCE_TOL_M), \
         'the summary clearance is not the clearance to every obstacle the planner was given'

@@ -29,8 +29,8 @@ Choices (stated here and in the README, "Long runs"):
   (``interrupted``).
 - Memory is read right after the graph connects (the nodes have compiled or loaded their
   kernels by then) and after the last goal, before the nodes are stopped.
-- Deadline misses are the controller's log lines :data:`FALLBACK_LINE` (lockstep: the planner's
-  setpoint did not come in time and the controller went on with the last one) and
+- Deadline misses are the controller's log lines :data:`FALLBACK_LINE` (lockstep: the planner
+  was gone and the controller answered an odometry without its setpoint) and
   :data:`HOLD_LINE` (no setpoint within ``setpoint_timeout_s``: it held position).
 """
 
@@ -73,8 +73,9 @@ RSS_SAMPLE_PERIOD_S = 300.0
 CONNECT_TIMEOUT_S = 180.0
 """Wall seconds the graph gets to connect (a cold Numba cache compiles the kernels first)."""
 SPIN_S = 0.05
-FALLBACK_LINE = 'lockstep: the setpoint for'
-"""What the controller logs when it stops waiting for the planner's setpoint in lockstep."""
+FALLBACK_LINE = 'lockstep fallback'
+"""What the controller logs when it answers an odometry without the planner's setpoint in
+lockstep (the planner is gone)."""
 HOLD_LINE = 'no setpoint for'
 """What the controller logs when it holds position because its setpoints stopped (not the hold
 before the first setpoint, ``no setpoint yet``)."""

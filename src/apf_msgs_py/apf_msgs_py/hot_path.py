@@ -34,11 +34,13 @@ so at once (naming the publishing nodes) and, until one publisher is left (said 
 - hands none of them on and counts them in :attr:`HotPath.unattributed` (the default: a state
   such as odometry cannot be told from whom it came, since rmw's message info carries no
   publisher id here), or
-- with ``attributed=True``, hands them on all the same: the node attributes each message itself
+- with ``attributed=True``, hands them on all the same: the node attributes each message itself,
   from its content (a command answers the stamp of a state this node sent or saw, and only one
-  command answers each), acts only on those it can attribute and counts the rest with
-  :meth:`HotPath.count_unattributed`. A publisher of invalid messages (refused anyway) then costs
-  the vehicle nothing, while two real drivers are found out by their two answers to one state.
+  command answers each) and from :attr:`HotPath.message_info` (the sample's
+  ``publication_sequence_number``, which rises by one per sample of one publisher, so samples of
+  two publishers interleave out of order), acts only on those it can attribute and counts the
+  rest with :meth:`HotPath.count_unattributed`. A publisher of invalid messages (refused anyway)
+  then costs the vehicle nothing, while two real drivers are found out.
 
 ``on_conflict`` tells the node, so that it can react (hold, spin down, attribute).
 
@@ -117,6 +119,9 @@ class HotPath:
         self._conflicted: set[str] = set()
         self.unattributed: dict[str, int] = {}
         """Messages not acted on, per exclusive topic, because it had several publishers."""
+        self.message_info: dict[str, Any] = {}
+        """rmw's message info of the message being handed on (``source_timestamp``,
+        ``publication_sequence_number``, ...), valid during its callback."""
         self._guards: list[Any] = []
         self._next_ns = 0
         self._destroyed = False
@@ -194,6 +199,7 @@ class HotPath:
                 if not acting:
                     self.count_unattributed(exclusive[handle][0])
                     continue
+                self.message_info = taken[1]
                 callback(taken[0])
         if period is not None:
             now = time.monotonic_ns()
@@ -268,6 +274,68 @@ class HotPath:
             self._sigint.destroy()
             self._sigint = None
         self._wake.destroy()
+
+
+class CommandAttribution:
+    """Which commands on an exclusive, ``attributed`` input are this node's own driver's, while
+    the input has several publishers (:meth:`HotPath.subscribe`).
+
+    A command carries the stamp of the state it answers (a rotor command: its odometry; a
+    setpoint: its planning instant), and one driver answers each state once, in order, with
+    ``publication_sequence_number`` rising by one per sample. So a valid command is attributed
+    when its stamp is newer than the last command acted on (at most ``newest_ns``, the newest
+    state there is) and its sequence number higher. Two drivers are *proven* by one stamp
+    answered twice or a sequence number out of order (two publishers' samples interleaved):
+    then nothing is attributed until :meth:`reset` (one publisher left). An older stamp alone
+    proves nothing (a late answer, or a second answer to a state sent twice), it is only not
+    acted on.
+
+    :meth:`acted` records every command acted on, with one publisher too, so that the rule
+    starts from the current driver's last command when a second publisher appears.
+    """
+
+    def __init__(self, hot_path: HotPath, topic: str) -> None:
+        self._hot_path = hot_path
+        self.topic = topic
+        self.proven = False
+        """Two drivers found out: no command is attributed until :meth:`reset`."""
+        self._stamp_ns: int | None = None
+        self._sequence: int | None = None
+
+    def acted(self, stamp_ns: int) -> None:
+        """The command being handed on (stamped ``stamp_ns``) is acted on."""
+        self._stamp_ns = stamp_ns
+        self._sequence = self._hot_path.message_info.get('publication_sequence_number')
+
+    def reset(self) -> None:
+        """One publisher again: forget the proof."""
+        self.proven = False
+
+    def forget(self) -> None:
+        """Start afresh (the states' time started again: a restarted simulator)."""
+        self._stamp_ns = self._sequence = None
+
+    def attribute(self, stamp_ns: int, *, newest_ns: int | None = None,
+                  repeated_ok: bool = False) -> tuple[bool, str]:
+        """Whether the valid command being handed on, stamped ``stamp_ns``, is the driver's
+        (counted with :meth:`HotPath.count_unattributed` when not), and the proof when this
+        very command proves two drivers (else ''). ``repeated_ok``: its state was sent more
+        than once, so one driver may answer it twice."""
+        sequence = self._hot_path.message_info.get('publication_sequence_number')
+        proof = ''
+        if not self.proven:
+            if (sequence is not None and self._sequence is not None
+                    and sequence <= self._sequence):
+                proof = (f'publication sequence number {sequence} after {self._sequence}: '
+                         'samples of two publishers')
+            elif stamp_ns == self._stamp_ns and not repeated_ok:
+                proof = f'two answers to the state of t={stamp_ns * 1e-9:.3f} s'
+            self.proven = bool(proof)
+        if self.proven or (self._stamp_ns is not None and stamp_ns <= self._stamp_ns) or \
+                (newest_ns is not None and stamp_ns > newest_ns):
+            self._hot_path.count_unattributed(self.topic)
+            return False, proof
+        return True, proof
 
 
 def spin_hot_path(node: Node) -> None:

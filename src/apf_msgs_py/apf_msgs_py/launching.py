@@ -230,8 +230,17 @@ class Graph:
                 if p.process is not None and p.returncode is not None}
 
     def stop(self) -> dict[str, int | None]:
-        """Stop every node: one SIGINT to each first, so they shut down in parallel, then wait
-        (a second SIGINT would interrupt a node's own clean-up)."""
-        for p in self.nodes.values():
+        """Stop every node: the controller first (a planner gone before it would leave it an
+        odometry to answer without a setpoint, a lockstep fallback of the shutdown), then one
+        SIGINT to each of the others, so they shut down in parallel, then wait (a second SIGINT
+        would interrupt a node's own clean-up)."""
+        codes: dict[str, int | None] = {}
+        first = self.nodes.get(names.CONTROLLER_NODE)
+        if first is not None:
+            first.signal(signal.SIGINT)
+            codes[names.CONTROLLER_NODE] = first.wait()
+        rest = {n: p for n, p in self.nodes.items() if n not in codes}
+        for p in rest.values():
             p.signal(signal.SIGINT)
-        return {n: p.wait() for n, p in self.nodes.items()}
+        codes.update({n: p.wait() for n, p in rest.items()})
+        return {n: codes[n] for n in self.nodes}

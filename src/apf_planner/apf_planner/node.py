@@ -150,12 +150,14 @@ class ApfPlannerNode(ParameterNode):
         # One subscription of each durability feed one callback (docs/design.md §2, QoS rule).
         # Obstacles come serialized: an array beyond the marker bound is refused from its count,
         # unread, and the same sample through the other durability is not read twice.
+        # Odometry first: each round serves the subscriptions in order, so a planning instant is
+        # planned before a burst of user input (a flood of refused goals or markers) is read.
+        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True,
+                                exclusive=True, on_conflict=self._on_odom_conflict)
         qos.subscribe_user_input(self.hot_path.subscribe, PoseStamped, names.GOAL_POSE,
                                  self._on_goal)
         qos.subscribe_user_input(self.hot_path.subscribe, MarkerArray, names.OBSTACLES,
                                  self._on_obstacles, raw=True)
-        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True,
-                                exclusive=True, on_conflict=self._on_odom_conflict)
         self._setup_viz()
         self.get_logger().info(
             f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '

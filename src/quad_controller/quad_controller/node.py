@@ -35,10 +35,11 @@ One driver per input: ``odom`` and ``cmd_vel`` may each have one publisher
 (:class:`~apf_msgs_py.hot_path.HotPath`, ``exclusive``). With two on ``odom`` (two simulators),
 no odometry is acted on (a state cannot be attributed; no rotor command is sent, and the
 simulator's ESC timeout spins the rotors down). With two on ``cmd_vel``, it says so at once and
-acts only on setpoints it can attribute (``attributed``): valid, and stamped later than the last
-setpoint it took (a planner stamps each setpoint with the odometry of its planning instant, one
-setpoint per instant). Invalid setpoints (a hostile flood) are refused as always and change
-nothing; two valid setpoints with one stamp prove two planners, and the controller holds
+acts only on setpoints it can attribute (:class:`~apf_msgs_py.hot_path.CommandAttribution`):
+valid, stamped later than the last setpoint it took (a planner stamps each setpoint with the
+odometry of its planning instant, one setpoint per instant) and in its publisher's sequence.
+Invalid setpoints (a hostile flood) are refused as always and change nothing; two valid
+setpoints with one stamp, or out of sequence, prove two planners, and the controller holds
 position (braking point) until one publisher is left.
 
 Parameters (:data:`PARAMETERS`, each declared once in its dataclass): ``gains.*`` and
@@ -62,7 +63,7 @@ from sensor_msgs.msg import JointState
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
 from apf_msgs_py.core.vehicle import IPSI, ROTOR_SPEEDS
-from apf_msgs_py.hot_path import HotPath, spin_hot_path
+from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from quad_controller.core.controller import braking_point, control, hold_position_setpoint
@@ -100,8 +101,7 @@ class QuadControllerNode(ParameterNode):
         self._last_odom_wall_ns: int | None = None
         self._odom_stale = False
         self._setpoint_publishers_conflict = False  # several publishers on cmd_vel: attribute
-        self._setpoint_conflict = False        # two planners proven (one stamp twice): hold
-        self._last_setpoint_ns: int | None = None   # stamp of the last setpoint acted on
+        self._setpoint_conflict = False        # two planners proven: hold
 
         # (velocity (3,) m/s, yaw rate rad/s)
         self._command: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
@@ -126,6 +126,7 @@ class QuadControllerNode(ParameterNode):
         self._cmd_vel_sub = self.hot_path.subscribe(
             TwistStamped, names.CMD_VEL, self._on_cmd_vel, qos.COMMAND, exclusive=True,
             attributed=True, on_conflict=self._on_setpoint_conflict)
+        self._attribution = CommandAttribution(self.hot_path, self._cmd_vel_sub.topic_name)
         # Odometry and rotor commands travel as serialized bytes (apf_msgs_py.serialized): the
         # message objects cost most of a lockstep period.
         self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True,
@@ -154,7 +155,7 @@ class QuadControllerNode(ParameterNode):
         stamp_ns = conv.stamp_to_ns(msg.header.stamp)
         if self._setpoint_publishers_conflict and not self._setpoint_attributed(stamp_ns):
             return
-        self._last_setpoint_ns = stamp_ns
+        self._attribution.acted(stamp_ns)
         self._command = command
         self._setpoint_fresh = True
         self._arrivals.append((stamp_ns, -1 if self._last_answered_ns is None
@@ -172,25 +173,22 @@ class QuadControllerNode(ParameterNode):
         self._setpoint_publishers_conflict = conflict
         if not conflict:
             self._setpoint_conflict = False
+            self._attribution.reset()
 
     def _setpoint_attributed(self, stamp_ns: int) -> bool:
         """Several publishers on cmd_vel: whether a valid setpoint stamped ``stamp_ns`` is this
-        controller's planner's (later than the last one taken); one stamp twice proves two
-        planners, and the controller holds from then on."""
-        last = self._last_setpoint_ns
-        if last is not None and stamp_ns == last and not self._setpoint_conflict:
+        controller's planner's; two planners proven, it holds from then on."""
+        ok, proof = self._attribution.attribute(stamp_ns)
+        if proof:
             self._setpoint_conflict = True
             self.get_logger().error(
-                f'two valid setpoints stamped t={stamp_ns * 1e-9:.3f} s: two planners drive this '
-                f'vehicle; holding until one publisher is left on {self._cmd_vel_sub.topic_name}')
+                f'two planners drive this vehicle ({proof}); holding until one publisher is '
+                f'left on {self._attribution.topic}')
             self._expect_ns = None
             waiting, self._waiting = self._waiting, None
             if waiting is not None:
                 self._answer(waiting[2])
-        if self._setpoint_conflict or (last is not None and stamp_ns < last):
-            self.hot_path.count_unattributed(self._cmd_vel_sub.topic_name)
-            return False
-        return True
+        return ok
 
     def _watch_odom(self) -> None:
         """Steady clock: say once that odometry is stale (no rotor command goes out without
@@ -226,7 +224,7 @@ class QuadControllerNode(ParameterNode):
                                   'next setpoint')
         self._expect_ns = self._waiting = None
         self._setpoint_t_s = self._hold = self._yaw_ref = self._last_t_s = None
-        self._last_setpoint_ns = None
+        self._attribution.forget()
         self._setpoint_fresh = False
 
     def _held_back(self, data: bytes) -> bool:

@@ -34,12 +34,12 @@ Two ways to run (``lockstep`` parameter):
 
 One driver: ``cmd_rotor_speeds`` may have one publisher. With a second one, the simulator says so
 at once (naming both) and from then on acts only on a command it can attribute to its own loop
-(:class:`~apf_msgs_py.hot_path.HotPath`, ``exclusive``, ``attributed``): a valid command that
-answers an odometry this simulator sent, no older than the last command acted on. Invalid
+(:class:`~apf_msgs_py.hot_path.CommandAttribution`): a valid command that answers an odometry
+this simulator sent, newer than the last command acted on, in its publisher's sequence. Invalid
 messages (a hostile flood) are refused as always and cost the vehicle nothing. Two valid
-commands answering one odometry (sent once) prove two controllers: then no command is acted on
-until one publisher is left, so in real time the ESC timeout spins the rotors down, and in
-lockstep time does not advance. The vehicle is never driven by two controllers.
+commands answering one odometry (sent once), or out of sequence, prove two controllers: then no
+command is acted on until one publisher is left, so in real time the ESC timeout spins the rotors
+down, and in lockstep time does not advance. The vehicle is never driven by two controllers.
 
 Every parameter (:class:`quad_sim.core.params.SimParams`: declared there once, with its range and
 description) is read at start-up only; a run-time set is refused with that reason.
@@ -78,7 +78,7 @@ from apf_msgs_py.core.obstacles import (
 )
 from apf_msgs_py.core.parameters import ParameterValueError
 from apf_msgs_py.core.vehicle import IZ, POSITION, QuadrotorParams
-from apf_msgs_py.hot_path import HotPath, spin_hot_path
+from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.runtime import ParameterNode, run_node
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
@@ -180,13 +180,9 @@ class QuadSimNode(ParameterNode):
         self._esc_timeout_ns = round(params.esc_timeout_s * 1e9)
         self._last_command_t_ns: int | None = None   # simulated time of the last command
         self._esc_cut = False
-        # One driver (see the module docstring): several publishers on cmd_rotor_speeds; two
-        # of them proven by two answers to one odometry; the odometry stamp the last command
-        # acted on answered; lockstep: the stamp of an odometry sent again (two answers to it
-        # may come from one controller).
+        # One driver (see the module docstring): several publishers on cmd_rotor_speeds;
+        # lockstep: the stamp of an odometry sent again (one controller may answer it twice).
         self._rotor_publishers_conflict = False
-        self._two_controllers = False
-        self._acted_ns: int | None = None
         self._resent_ns: int | None = None
 
         self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
@@ -206,6 +202,7 @@ class QuadSimNode(ParameterNode):
         self._rotor_sub = self.hot_path.subscribe(
             JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds, qos.COMMAND, raw=True,
             exclusive=True, attributed=True, on_conflict=self._on_rotor_conflict)
+        self._attribution = CommandAttribution(self.hot_path, self._rotor_sub.topic_name)
         self._publish_obstacles()
         self._update_vehicle_state()
         self._publish_state()
@@ -298,7 +295,7 @@ class QuadSimNode(ParameterNode):
                                   f'rotor command {np.round(speeds, 1).tolist()} saturated at '
                                   f'[{lo:g}, {hi:g}] rad/s')
         self._rotor_cmd = bounded
-        self._acted_ns = answered_ns
+        self._attribution.acted(answered_ns)
         self._last_command_t_ns = self._t_ns
         if answered_ns == self._t_ns:
             now = time.monotonic_ns()
@@ -312,26 +309,19 @@ class QuadSimNode(ParameterNode):
         """Several publishers on cmd_rotor_speeds (True), or one again (False)."""
         self._rotor_publishers_conflict = conflict
         if not conflict:
-            self._two_controllers = False
+            self._attribution.reset()
 
     def _attributed(self, answered_ns: int) -> bool:
         """Several publishers: whether a valid command answering ``answered_ns`` is this
-        simulator's controller's (the rule in the module docstring); counts those that are
-        not."""
-        topic = self._rotor_sub.topic_name
-        acted = self._acted_ns
-        if not self._two_controllers and acted is not None and answered_ns == acted \
-                and answered_ns != self._resent_ns:
-            self._two_controllers = True
+        simulator's controller's (the rule in the module docstring); says once when two
+        controllers are proven."""
+        ok, proof = self._attribution.attribute(answered_ns, newest_ns=self._t_ns,
+                                                repeated_ok=answered_ns == self._resent_ns)
+        if proof:
             self.get_logger().error(
-                f'two valid rotor commands answer the odometry of t={answered_ns * 1e-9:.3f} s: '
-                f'two controllers drive this vehicle; acting on none until one publisher is '
-                f'left on {topic}')
-        if self._two_controllers or answered_ns > self._t_ns or \
-                (acted is not None and answered_ns < acted):
-            self.hot_path.count_unattributed(topic)
-            return False
-        return True
+                f'two controllers drive this vehicle ({proof}); acting on no rotor command '
+                f'until one publisher is left on {self._attribution.topic}')
+        return ok
 
     def _listening(self) -> bool:
         """Lockstep: whether ``lockstep_min_subscribers`` listen to odometry (checked until
