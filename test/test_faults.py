@@ -14,7 +14,6 @@ no test asserts wall-clock timing (the machine is shared).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 import os
 from pathlib import Path
 import signal
@@ -26,7 +25,6 @@ import time
 from geometry_msgs.msg import TwistStamped
 from graph_harness import GraphHarness, lease_domain
 import numpy as np
-import pytest
 from sensor_msgs.msg import JointState
 
 from apf_experiments.bag_flight import read_flight
@@ -40,21 +38,6 @@ REAL_TIME = {'lockstep': False}
 WALL_S = 120.0          # budget of one wait (a loaded two-core machine)
 LAUNCH_WALL_S = 300.0   # a whole launch, kernels compiled from a cold cache included
 FALL_M = 1.0            # how far the vehicle must fall once its rotors are cut
-
-
-@pytest.fixture
-def harnesses(tmp_path) -> Iterator:
-    made: list[GraphHarness] = []
-
-    def make(**kwargs) -> GraphHarness:
-        h = GraphHarness(tmp_path / f'graph{len(made)}', **kwargs)
-        made.append(h)
-        h.start()
-        return h
-
-    yield make
-    for h in made:
-        h.close()
 
 
 def fly_a_while(h: GraphHarness, seconds: float = 1.0) -> None:
