@@ -2,6 +2,7 @@
 
 import copy
 import math
+import re
 
 import numpy as np
 import pytest
@@ -329,3 +330,79 @@ def test_points_are_read_only():
     test = builtin_scenario('demo').tests[0]
     with pytest.raises(ValueError):
         test.start[0] = 1.0
+
+
+# --- several vehicles -------------------------------------------------------------------------
+
+SWARM_TEST = {'id': 7, 'vehicles': [{'start': [5, 0], 'goal': [-5, 0]},
+                                    {'start': [0, 5, 3.0], 'goal': [0, -5]}]}
+
+
+def _swarm_doc():
+    doc = _doc()
+    doc['obstacles'] = []
+    doc['tests'].append(copy.deepcopy(SWARM_TEST))
+    return doc
+
+
+def test_vehicles_form_parses_2d_and_3d_points():
+    scenario = parse_scenario(_swarm_doc())
+    single, swarm = scenario.tests[0], scenario.tests[2]
+    assert not single.is_swarm and len(single.tasks) == 1
+    assert single.tasks[0].start is single.start
+    assert swarm.is_swarm and len(swarm.vehicles) == 2
+    assert swarm.vehicles[0].start.tolist() == [5.0, 0.0, ALTITUDE_M]
+    assert swarm.vehicles[1].start.tolist() == [0.0, 5.0, 3.0]
+    assert swarm.vehicles[1].goal.tolist() == [0.0, -5.0, ALTITUDE_M]
+    assert swarm.start is swarm.vehicles[0].start and swarm.goal is swarm.vehicles[0].goal
+
+
+def test_vehicles_form_round_trips():
+    scenario = parse_scenario(_swarm_doc())
+    again = parse_scenario(yaml.safe_load(scenario_to_yaml(scenario)))
+    assert [[(v.start.tolist(), v.goal.tolist()) for v in t.tasks] for t in again.tests] == \
+        [[(v.start.tolist(), v.goal.tolist()) for v in t.tasks] for t in scenario.tests]
+    assert [t.is_swarm for t in again.tests] == [False, False, True]
+
+
+@pytest.mark.parametrize('mutate, path, reason', [
+    (lambda t: t.update(start=[1, 1]), 'tests[2].start', 'unknown key'),
+    (lambda t: t['vehicles'][0].update(speed=1.0), 'tests[2].vehicles[0].speed', 'unknown key'),
+    (lambda t: t['vehicles'][1].pop('goal'), 'tests[2].vehicles[1].goal', 'missing'),
+    (lambda t: t.update(vehicles=[]), 'tests[2].vehicles', 'at least one vehicle'),
+    (lambda t: t.update(vehicles='a'), 'tests[2].vehicles', 'must be a list'),
+    (lambda t: t['vehicles'][1].update(start=[5.5, 0.5]), 'tests[2].vehicles[1].start',
+     'apart'),
+    (lambda t: t['vehicles'][1].update(goal=[-5, 0.9]), 'tests[2].vehicles[1].goal', 'apart'),
+    (lambda t: t['vehicles'][1].update(goal=[0, -5, -1]), 'tests[2].vehicles[1].goal',
+     'below the ground'),
+])
+def test_invalid_vehicles_name_their_path(mutate, path, reason):
+    doc = _swarm_doc()
+    mutate(doc['tests'][2])
+    with pytest.raises(ValueError, match=rf'<string>: {re.escape(path)}: .*{reason}'):
+        parse_scenario(doc)
+
+
+SWAPS = {'swap_2': 2, 'swap_4': 4, 'swap_8': 8, 'swap_16': 16, 'swap_4_pole': 4}
+
+
+@pytest.mark.parametrize('name, n', SWAPS.items())
+def test_shipped_swaps_are_antipodal_on_a_5_m_circle(name, n):
+    (test,) = builtin_scenario(name).tests
+    assert len(test.vehicles) == n
+    for v in test.vehicles:
+        assert math.hypot(v.start[0], v.start[1]) == pytest.approx(5.0, abs=1e-3)
+        assert np.allclose(v.goal[:2], -v.start[:2], atol=1e-3)
+        assert v.start[2] == v.goal[2] == ALTITUDE_M
+
+
+def test_pole_swap_and_gap_crossing():
+    pole = builtin_scenario('swap_4_pole')
+    assert len(pole.obstacles) == 1 and pole.obstacles.rows[0, COL_KIND] == KIND_CYLINDER
+    gap = builtin_scenario('gap_crossing')
+    (test,) = gap.tests
+    assert len(test.vehicles) == 6
+    assert sorted(np.sign(v.start[0]) for v in test.vehicles) == [-1] * 3 + [1] * 3
+    for v in test.vehicles:  # every vehicle crosses the wall at x = 0
+        assert v.start[0] * v.goal[0] < 0.0

@@ -18,6 +18,12 @@ A scenario file is YAML in ENU metres (world frame ``odom``)::
     tags: {category: gap, density: 0.031}   # optional: what generated the world
     ground_z_m: 0.0              # optional: height of the ground plane (default 0)
 
+A test may give ``vehicles: [{start: [x, y(, z)], goal: [x, y(, z)]}, ...]`` instead of
+``start``/``goal``: one entry per vehicle, every vehicle flying at once (the 2-D form takes
+``altitude_m``; no other key in an entry). Its vehicles' starts must lie more than
+``MIN_VEHICLE_SPACING_M`` apart, and so must their goals. ``ScenarioTest.start``/``goal`` of such
+a test are its first vehicle's; ``ScenarioTest.vehicles`` holds every one.
+
 Every obstacle may carry ``velocity: [vx, vy, vz]`` (m/s, constant; default static). Box ``size``
 holds full edge lengths (m), box ``yaw`` is in radians. A 2-D ``start``/``goal`` flies at
 ``altitude_m``. Unknown keys at any level are an error: every problem raises ``ValueError`` that
@@ -58,6 +64,7 @@ from apf_msgs_py.core.obstacles import (
     prism,
     sphere,
 )
+from apf_msgs_py.core.vehicle import QuadrotorParams
 
 METHODS: tuple[str, ...] = ('khatib', 'virtual', 'virtual_printed', 'new', 'robust')
 """Planner method names a scenario may ask for (``apf_planner.core.fields.Method``, lower case)."""
@@ -76,6 +83,11 @@ DEFAULT_GROUND_Z_M = 0.0
 """Height of the ground plane of a scenario that does not set ``ground_z_m``, m."""
 _TEST_REQUIRED = ('id', 'start', 'goal')
 _TEST_OPTIONAL = ('paper_reached',)
+_SWARM_TEST_REQUIRED = ('id', 'vehicles')
+_VEHICLE_KEYS = ('start', 'goal')
+MIN_VEHICLE_SPACING_M = 2.0 * QuadrotorParams().vehicle_radius_m
+"""Closest two vehicles' starts (or goals) of one test may lie, m: twice Corke's quadrotor's
+radius (0.96 m), where the vehicles would touch."""
 # Obstacle fields per type: (required, optional); 'type' and 'velocity' are common to all.
 _OBSTACLE_FIELDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     'cylinder': (('center', 'radius'), ('z_min', 'z_max')),
@@ -87,20 +99,46 @@ _NAME_RE = re.compile(r'^[A-Za-z0-9_\-]+$')
 
 
 @dataclass(frozen=True, eq=False)
+class VehicleTask:
+    """One vehicle of a multi-vehicle test: where it starts and where it flies to.
+
+    Attributes:
+        start: Start position, ENU m, float64 shape (3,), read-only.
+        goal: Goal position, ENU m, float64 shape (3,), read-only.
+    """
+
+    start: np.ndarray
+    goal: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class ScenarioTest:
-    """One start/goal pair of a scenario.
+    """One start/goal pair of a scenario, or (``vehicles``) one start/goal pair per vehicle.
 
     Attributes:
         id: Test number, unique within its scenario (the paper's "Test1" is 1).
-        start: Start position, ENU m, float64 shape (3,), read-only.
-        goal: Goal position, ENU m, float64 shape (3,), read-only.
+        start: Start position, ENU m, float64 shape (3,), read-only (the first vehicle's).
+        goal: Goal position, ENU m, float64 shape (3,), read-only (the first vehicle's).
         paper_reached: Whether the paper reports the goal as reached; None when it does not say.
+        vehicles: The vehicles of a test written with ``vehicles`` (empty for a test written
+            with ``start``/``goal``: one vehicle).
     """
 
     id: int
     start: np.ndarray
     goal: np.ndarray
     paper_reached: bool | None = None
+    vehicles: tuple[VehicleTask, ...] = ()
+
+    @property
+    def is_swarm(self) -> bool:
+        """Whether the test was written with ``vehicles`` (its run is a multi-vehicle row)."""
+        return bool(self.vehicles)
+
+    @property
+    def tasks(self) -> tuple[VehicleTask, ...]:
+        """Every vehicle's start and goal (one entry for a single-vehicle test)."""
+        return self.vehicles or (VehicleTask(self.start, self.goal),)
 
 
 @dataclass(frozen=True, eq=False)
@@ -372,10 +410,9 @@ def _pack(chk: _Checker, specs: Sequence[Mapping[str, Any]]) -> ObstacleSet:
         raise chk.fail('obstacles', str(exc)) from exc
 
 
-def _parse_test(chk: _Checker, entry: Any, path: str, altitude_m: float,
-                obstacles: ObstacleSet, ground_z_m: float) -> ScenarioTest:
-    chk.mapping(entry, path, _TEST_REQUIRED, _TEST_OPTIONAL)
-    test_id = chk.integer(entry['id'], _join(path, 'id'))
+def _parse_points(chk: _Checker, entry: Mapping[str, Any], path: str, altitude_m: float,
+                  obstacles: ObstacleSet, ground_z_m: float) -> dict[str, np.ndarray]:
+    """The validated ``start`` and ``goal`` of a test or of one of its vehicles."""
     points = {}
     for key in ('start', 'goal'):
         xyz = chk.vector(entry[key], _join(path, key), (2, 3))
@@ -388,12 +425,51 @@ def _parse_test(chk: _Checker, entry: Any, path: str, altitude_m: float,
                            f'ground_z_m={ground_z_m:g} m')
         _check_free(chk, point, _join(path, key), obstacles)
         points[key] = point
+    return points
+
+
+def _parse_test(chk: _Checker, entry: Any, path: str, altitude_m: float,
+                obstacles: ObstacleSet, ground_z_m: float) -> ScenarioTest:
+    if isinstance(entry, Mapping) and 'vehicles' in entry:
+        chk.mapping(entry, path, _SWARM_TEST_REQUIRED, _TEST_OPTIONAL)
+    else:
+        chk.mapping(entry, path, _TEST_REQUIRED, _TEST_OPTIONAL)
+    test_id = chk.integer(entry['id'], _join(path, 'id'))
+    vehicles: tuple[VehicleTask, ...] = ()
+    if 'vehicles' in entry:
+        vehicles = _parse_vehicles(chk, entry['vehicles'], _join(path, 'vehicles'), altitude_m,
+                                   obstacles, ground_z_m)
+        points = {'start': vehicles[0].start, 'goal': vehicles[0].goal}
+    else:
+        points = _parse_points(chk, entry, path, altitude_m, obstacles, ground_z_m)
     reached = entry.get('paper_reached')
     if reached is not None and not isinstance(reached, bool):
         raise chk.fail(_join(path, 'paper_reached'),
                        f'must be true, false or null, got {reached!r}')
     return ScenarioTest(id=test_id, start=points['start'], goal=points['goal'],
-                        paper_reached=reached)
+                        paper_reached=reached, vehicles=vehicles)
+
+
+def _parse_vehicles(chk: _Checker, raw: Any, path: str, altitude_m: float,
+                    obstacles: ObstacleSet, ground_z_m: float) -> tuple[VehicleTask, ...]:
+    if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
+        raise chk.fail(path, 'must be a list')
+    if not raw:
+        raise chk.fail(path, 'must hold at least one vehicle')
+    out: list[VehicleTask] = []
+    for i, entry in enumerate(raw):
+        at = f'{path}[{i}]'
+        chk.mapping(entry, at, _VEHICLE_KEYS)
+        points = _parse_points(chk, entry, at, altitude_m, obstacles, ground_z_m)
+        for key in _VEHICLE_KEYS:
+            for k, other in enumerate(out):
+                gap = float(np.linalg.norm(points[key] - getattr(other, key)))
+                if gap <= MIN_VEHICLE_SPACING_M:
+                    raise chk.fail(_join(at, key), f'{gap:.3g} m from vehicles[{k}].{key}: '
+                                   f'vehicles must lie more than {MIN_VEHICLE_SPACING_M:g} m '
+                                   'apart')
+        out.append(VehicleTask(points['start'], points['goal']))
+    return tuple(out)
 
 
 def _check_free(chk: _Checker, point: np.ndarray, path: str, obstacles: ObstacleSet) -> None:
@@ -479,7 +555,12 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         obstacles.append(entry)
     tests = []
     for test in scenario.tests:
-        entry = {'id': test.id, 'start': test.start.tolist(), 'goal': test.goal.tolist()}
+        entry: dict[str, Any] = {'id': test.id}
+        if test.vehicles:
+            entry['vehicles'] = [{'start': v.start.tolist(), 'goal': v.goal.tolist()}
+                                 for v in test.vehicles]
+        else:
+            entry.update(start=test.start.tolist(), goal=test.goal.tolist())
         if test.paper_reached is not None:
             entry['paper_reached'] = test.paper_reached
         tests.append(entry)

@@ -1,0 +1,21 @@
+# Antipodal swap, N = 8: vehicle k starts at 5 m (cos, sin)(2 pi k / N) and flies to
+# the opposite point; no obstacles (ENU m). Generated; see docs/design.md, "Several vehicles".
+name: swap_8
+description: >-
+  Antipodal swap of 8 vehicles on a circle of radius 5 m at 2 m altitude: every vehicle flies to
+  the opposite point, all at once (the classic multi-robot APF deadlock). Robust method.
+altitude_m: 2.0
+method: robust
+time_limit_s: 60
+obstacles: []
+tests:
+  - id: 1
+    vehicles:
+      - {start: [5, 0], goal: [-5, 0]}
+      - {start: [3.5355, 3.5355], goal: [-3.5355, -3.5355]}
+      - {start: [0, 5], goal: [0, -5]}
+      - {start: [-3.5355, 3.5355], goal: [3.5355, -3.5355]}
+      - {start: [-5, 0], goal: [5, 0]}
+      - {start: [-3.5355, -3.5355], goal: [3.5355, 3.5355]}
+      - {start: [0, -5], goal: [0, 5]}
+      - {start: [3.5355, -3.5355], goal: [-3.5355, 3.5355]}
