@@ -345,6 +345,8 @@ def test_params_round_trip_and_index_constants() -> None:
         "robust_grid_m": "P_GRID",
         "robust_grid_margin_m": "P_GRID_MARGIN",
         "robust_min_altitude_m": "P_MIN_ALT",
+        "robust_right_hand_m_s": "P_RIGHT_SPEED",
+        "robust_right_hand_range_m": "P_RIGHT_RANGE",
     }
     for field in fields(ApfParams):
         assert array[getattr(params_module, constants[field.name])] == getattr(PARAMS, field.name)

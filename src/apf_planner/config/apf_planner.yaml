@@ -23,6 +23,8 @@ apf_planner:
       robust_grid_m: 0.25              # escape grid cell size
       robust_grid_margin_m: 5.0        # escape grid margin around vehicle and goal
       robust_min_altitude_m: 0.3       # lowest z of the escape grid
+      robust_right_hand_m_s: 1.5       # several vehicles: sideways speed of the right-hand rule
+      robust_right_hand_range_m: 4.0   # room beyond the safety radius where the rule acts
     progress:
       goal_tolerance_m: 0.1
       speed_tolerance_m_s: 0.1

@@ -28,6 +28,13 @@ itself (stuck detection, escape sub-goals, the braking-aware safety filter) keep
 planning steps and lives in :mod:`apf_planner.core.robust`; the runner and the planner node call
 it there.
 
+**Neighbours** (other vehicles) come as a float64 array ``nbrs`` (K, NB_COLS): each one's position,
+velocity (m/s, as its odometry says) and radius (columns ``NB_*``). Every method treats a
+neighbour as a moving point obstacle with the vehicle's radius: a sphere of that radius at its
+position, moving at its velocity (:func:`with_neighbours` appends those rows to the obstacles;
+:func:`command_with_neighbours` is :func:`command` over them). The robust method adds shared
+responsibility and a right-hand rule (:mod:`apf_planner.core.robust`).
+
 Below ``min_distance_m`` (on or inside a surface) the distance is clamped: the potential is that
 of ``rho = min_distance_m`` and the velocity the worst-case repulsion along the outward normal
 (a deviation from the paper, whose potential is infinite there).
@@ -42,8 +49,15 @@ import numba
 import numpy as np
 
 from apf_msgs_py.core.obstacles import (
+    COL_CX,
     COL_KIND,
+    COL_RADIUS,
+    COL_VX,
+    COL_ZMAX,
+    COL_ZMIN,
     KIND_NAMES,
+    KIND_SPHERE,
+    OBSTACLE_COLS,
     ObstacleSet,
     as_finite_vector,
     containing_obstacle,
@@ -200,6 +214,42 @@ def command(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-de
     return out
 
 
+# Columns of a neighbour array (K, NB_COLS): another vehicle as this one's planner hears it.
+NB_X = 0         # position x, y, z (3 columns), ENU m
+NB_VX = 3        # velocity vx, vy, vz (3 columns), ENU m/s
+NB_RADIUS = 6    # the neighbour's radius, m
+NB_COLS = 7
+
+
+@numba.njit(cache=True)
+def with_neighbours(rows, nbrs):  # type: ignore[no-untyped-def]
+    """The obstacle rows (N, OBSTACLE_COLS) followed by one sphere row per neighbour of
+    ``nbrs`` (K, NB_COLS): centre at its position, its radius, moving at its velocity. Spheres
+    use no vertices, so the prisms' vertex slices stay valid."""
+    n = rows.shape[0]
+    out = np.empty((n + nbrs.shape[0], OBSTACLE_COLS))
+    out[:n] = rows
+    for j in range(nbrs.shape[0]):
+        r = n + j
+        for c in range(OBSTACLE_COLS):
+            out[r, c] = 0.0
+        out[r, COL_KIND] = KIND_SPHERE
+        out[r, COL_ZMIN] = -np.inf
+        out[r, COL_ZMAX] = np.inf
+        for a in range(3):
+            out[r, COL_CX + a] = nbrs[j, NB_X + a]
+            out[r, COL_VX + a] = nbrs[j, NB_VX + a]
+        out[r, COL_RADIUS] = nbrs[j, NB_RADIUS]
+    return out
+
+
+@numba.njit(cache=True)
+def command_with_neighbours(method, prm, p, goal, rows, vertices, nbrs):  # type: ignore[no-untyped-def]
+    """:func:`command` with the neighbours ``nbrs`` (K, NB_COLS) as moving point obstacles of
+    their radius (a paper method's view of other vehicles)."""
+    return command(method, prm, p, goal, with_neighbours(rows, nbrs), vertices)
+
+
 # --------------------------------------------------------------------------------------------
 # Validating wrappers
 # --------------------------------------------------------------------------------------------
@@ -249,12 +299,31 @@ def evaluate_velocity(
 
 
 def evaluate_command(
-    method: Method | str | int, params: ApfParams, p: object, goal: object, obstacles: ObstacleSet
+    method: Method | str | int, params: ApfParams, p: object, goal: object, obstacles: ObstacleSet,
+    neighbours: object = None,
 ) -> np.ndarray:
-    """Validated :func:`command` (m/s), float64 (3,): the saturated velocity setpoint."""
+    """Validated :func:`command` (m/s), float64 (3,): the saturated velocity setpoint; with
+    ``neighbours`` (K, NB_COLS), :func:`command_with_neighbours`."""
     m, prm, p3, g3, obs = _checked(method, params, p, goal, obstacles)
-    out: np.ndarray = command(m, prm, p3, g3, obs.rows, obs.vertices)
+    if neighbours is not None:
+        nb = as_neighbours(neighbours)
+        out: np.ndarray = command_with_neighbours(m, prm, p3, g3, obs.rows, obs.vertices, nb)
+        return out
+    out = command(m, prm, p3, g3, obs.rows, obs.vertices)
     return out
+
+
+def as_neighbours(neighbours: object) -> np.ndarray:
+    """``neighbours`` as a finite float64 (K, NB_COLS) array with radii >= 0 (ValueError
+    naming the problem otherwise)."""
+    nb = np.ascontiguousarray(neighbours, dtype=np.float64)
+    if nb.ndim != 2 or nb.shape[1] != NB_COLS:
+        raise ValueError(f"neighbours must have shape (K, {NB_COLS}), got {nb.shape}")
+    if not np.all(np.isfinite(nb)):
+        raise ValueError("neighbours must be finite")
+    if np.any(nb[:, NB_RADIUS] < 0.0):
+        raise ValueError("neighbour radii must be >= 0")
+    return nb
 
 
 def evaluate_velocity_terms(

@@ -31,7 +31,9 @@ P_LOOKAHEAD = 13
 P_GRID = 14
 P_GRID_MARGIN = 15
 P_MIN_ALT = 16
-PARAM_COUNT = 17
+P_RIGHT_SPEED = 17
+P_RIGHT_RANGE = 18
+PARAM_COUNT = 19
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,17 @@ class ApfParams:
     robust_min_altitude_m: float = param(
         0.3, -1000.0, 1000.0, 'robust: lowest z of the escape grid, m')
     """m: lowest z of the escape grid (above the ground: the grid keeps the vehicle off it)."""
+
+    robust_right_hand_m_s: float = param(
+        1.5, 0.0, 20.0, 'robust: sideways speed of the right-hand rule for a neighbour ahead, m/s')
+    """m/s: the right-hand rule's sideways command for another vehicle straight ahead at the
+    safety radius (:func:`apf_planner.core.robust.right_hand`; 0 turns the rule off)."""
+
+    robust_right_hand_range_m: float = param(
+        4.0, 0.01, 100.0, 'robust: room beyond the safety radius where the right-hand rule acts, '
+        'm')
+    """m: room to another vehicle's body beyond the safety radius within which the right-hand
+    rule acts, fading linearly to zero there."""
 
     def __post_init__(self) -> None:
         for field in fields(self):

@@ -35,6 +35,21 @@ things on top of New APF, each deterministic (no reliance on numerical noise):
    style filter on the setpoint. An obstacle closer to the goal than the safety radius keeps a
    margin just under the goal's own clearance, so such goals stay reachable.
 
+Other vehicles (**neighbours**, :mod:`apf_planner.core.fields` ``NB_*`` columns: position,
+velocity, radius, from their odometry) are moving sphere obstacles of their radius for the field,
+the stuck detection and the escape search (:func:`robust_command_swarm`); two additions make
+several vehicles share the sky:
+
+- **Shared responsibility** (:func:`neighbour_limit`): both vehicles of a pair run this filter, so
+  each answers for half the room to the other's body plus the safety radius; together they stop
+  within it, where a filter that treated the neighbour as an obstacle moving at its measured
+  velocity would make each vehicle take the whole room (twice the braking). A neighbour that
+  comes faster than its share (one that does not brake, or has no planner) leaves this vehicle
+  the rest of the pair's budget.
+- **Right-hand rule** (:func:`right_hand`): a neighbour ahead adds a sideways command to the
+  right, so a head-on pair passes and the antipodal swap becomes a roundabout instead of the
+  classic APF deadlock; it depends on positions and the command only, so a run repeats exactly.
+
 Moving obstacles: rows carry each obstacle's velocity (``COL_VX..COL_VZ``); the filter uses it as
 above. The planner node estimates it from successive updates of the same marker
 (``apf_planner.obstacle_registry.ObstacleRegistry``, with :func:`apf_msgs_py.core.obstacles.
@@ -70,7 +85,15 @@ from apf_msgs_py.core.obstacles import (
     min_clearance,
     obstacle_distance,
 )
-from apf_planner.core.fields import _NEW, saturate, velocity
+from apf_planner.core.fields import (
+    _NEW,
+    NB_RADIUS,
+    NB_VX,
+    NB_X,
+    saturate,
+    velocity,
+    with_neighbours,
+)
 from apf_planner.core.grid import MAX_CELLS, _segment_clear, fit_resolution, grid_path
 from apf_planner.core.params import (
     P_BRAKE,
@@ -80,6 +103,8 @@ from apf_planner.core.params import (
     P_LOOKAHEAD,
     P_MIN_ALT,
     P_RESPONSE,
+    P_RIGHT_RANGE,
+    P_RIGHT_SPEED,
     P_SAFE,
     P_STALL,
     P_STUCK_PROGRESS,
@@ -124,7 +149,9 @@ SIGHT_SPACING_M = 0.1
 """Sample spacing of that line-of-sight check (m)."""
 SIGHT_STEP_M = 0.1
 """Step (m) by which the sub-goal comes closer until the vehicle sees it."""
-"""Margin under a near-goal obstacle's clearance at the goal that the filter keeps (m)."""
+HOLDING_SPEED_M_S = 0.1
+"""A neighbour slower than this (m/s) holds still: the escape search plans around it."""
+
 
 
 @numba.njit(cache=True)
@@ -334,29 +361,14 @@ def _edge_distance(vertices, k, k_next, px, py):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-def]
-    """Limit ``v`` (3,) in place so the vehicle can brake before every obstacle's surface plus
-    the safety radius (see the module docstring); returns the number of active limits.
-
-    Convex obstacles give one limit, at their closest point. A prism's polygon may be concave
-    (an L, a U), where the closest point jumps from one wall to another as the vehicle moves, so
-    each of its walls (edge extruded over the prism's z range) gives a limit of its own: the
-    closest wall alone would let the vehicle close on the next one at full speed.
-    """
-    n = rows.shape[0]
-    if n == 0:
-        return 0
+def _obstacle_constraints(prm, p, goal, rows, vertices, cons, m):  # type: ignore[no-untyped-def]
+    """Write the obstacles' braking limits into ``cons`` from row ``m`` on (``n . v >= c`` as
+    ``[nx, ny, nz, c]``); return the new row count."""
     safe = prm[P_SAFE]
     a = prm[P_BRAKE]
     tau = prm[P_RESPONSE]
     v_max = prm[P_VMAX]
-    walls = 0
-    for i in range(n):
-        if int(rows[i, COL_KIND]) == KIND_PRISM:
-            walls += int(rows[i, COL_VCOUNT])
-    cons = np.empty((n + walls, 4))
-    m = 0
-    for i in range(n):
+    for i in range(rows.shape[0]):
         margin = safe
         dg, _, _, _ = obstacle_distance(rows, vertices, i, goal[0], goal[1], goal[2])
         if dg < safe + GOAL_MARGIN_M:
@@ -387,8 +399,23 @@ def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-d
                 cons[m, 2] = wz
                 cons[m, 3] = c
                 m += 1
-    if m == 0:
-        return 0
+    return m
+
+
+@numba.njit(cache=True)
+def _constraint_rows(rows):  # type: ignore[no-untyped-def]
+    """Most limits the obstacles ``rows`` give: one each, and one more per prism wall."""
+    walls = 0
+    for i in range(rows.shape[0]):
+        if int(rows[i, COL_KIND]) == KIND_PRISM:
+            walls += int(rows[i, COL_VCOUNT])
+    return rows.shape[0] + walls
+
+
+@numba.njit(cache=True)
+def _project(cons, m, v, v_max):  # type: ignore[no-untyped-def]
+    """Project ``v`` in place cyclically onto the half-spaces ``cons[:m]`` (at most 64 sweeps),
+    then cap its norm at ``v_max`` or the largest required speed."""
     cap = v_max
     for _ in range(64):
         changed = False
@@ -405,20 +432,145 @@ def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-d
     for j in range(m):
         cap = max(cap, cons[j, 3])
     saturate(v, cap)
+
+
+@numba.njit(cache=True)
+def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-def]
+    """Limit ``v`` (3,) in place so the vehicle can brake before every obstacle's surface plus
+    the safety radius (see the module docstring); returns the number of active limits.
+
+    Convex obstacles give one limit, at their closest point. A prism's polygon may be concave
+    (an L, a U), where the closest point jumps from one wall to another as the vehicle moves, so
+    each of its walls (edge extruded over the prism's z range) gives a limit of its own: the
+    closest wall alone would let the vehicle close on the next one at full speed.
+    """
+    if rows.shape[0] == 0:
+        return 0
+    cons = np.empty((_constraint_rows(rows), 4))
+    m = _obstacle_constraints(prm, p, goal, rows, vertices, cons, 0)
+    if m == 0:
+        return 0
+    _project(cons, m, v, prm[P_VMAX])
     return m
 
 
 @numba.njit(cache=True)
-def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
-    """The robust velocity setpoint (3,) m/s at time ``t_s`` for position ``p`` (3,) and
-    ``goal`` (3,); updates ``state`` and ``path``. A new goal resets the state."""
+def neighbour_limit(prm, h, s):  # type: ignore[no-untyped-def]
+    """The least speed (m/s) at which this vehicle must move away from a neighbour (along the
+    unit vector from the neighbour to it) when the room left to the neighbour's body plus the
+    safety radius is ``h`` (m) and the neighbour comes toward it at ``s`` (m/s).
+
+    Shared responsibility: each vehicle of a pair answers for half the room, so it may close at
+    ``w`` with ``w tau + w^2 / (2 a) = h / 2`` (:func:`_closing_limit` of ``h / 2``); two vehicles
+    that both do so stop within ``h`` together, without each keeping the whole of it. Coming
+    faster than its own share ``w``, the neighbour uses up this vehicle's: the pair's closing
+    speed stays within ``2 w`` (``-max(-w, s - 2 w)``), so a neighbour that does not brake (or
+    has no planner) is left more room, and one that holds still is approached at ``w``."""
+    w = _closing_limit(0.5 * h, prm[P_BRAKE], prm[P_RESPONSE])
+    return max(-w, s - 2.0 * w)
+
+
+@numba.njit(cache=True)
+def _neighbour_constraints(prm, p, nbrs, cons, m):  # type: ignore[no-untyped-def]
+    """Write the neighbours' shared limits (:func:`neighbour_limit`) into ``cons`` from row
+    ``m`` on; return the new row count."""
+    safe = prm[P_SAFE]
+    v_max = prm[P_VMAX]
+    for j in range(nbrs.shape[0]):
+        dx = p[0] - nbrs[j, NB_X]
+        dy = p[1] - nbrs[j, NB_X + 1]
+        dz = p[2] - nbrs[j, NB_X + 2]
+        d = _norm(dx, dy, dz)
+        if d > 0.0:
+            nx = dx / d
+            ny = dy / d
+            nz = dz / d
+        else:  # on top of each other: move apart along a fixed axis (never happens in flight)
+            nx = 1.0
+            ny = 0.0
+            nz = 0.0
+        s = -(nx * nbrs[j, NB_VX] + ny * nbrs[j, NB_VX + 1] + nz * nbrs[j, NB_VX + 2])
+        c = neighbour_limit(prm, d - nbrs[j, NB_RADIUS] - safe, s)
+        if c > -v_max:
+            cons[m, 0] = nx
+            cons[m, 1] = ny
+            cons[m, 2] = nz
+            cons[m, 3] = c
+            m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def swarm_safety_filter(prm, p, goal, v, rows, vertices, nbrs):  # type: ignore[no-untyped-def]
+    """:func:`safety_filter` with the neighbours' shared limits as well (one projection onto
+    all of them); returns the number of active limits."""
+    cons = np.empty((_constraint_rows(rows) + nbrs.shape[0], 4))
+    m = _obstacle_constraints(prm, p, goal, rows, vertices, cons, 0)
+    m = _neighbour_constraints(prm, p, nbrs, cons, m)
+    if m == 0:
+        return 0
+    _project(cons, m, v, prm[P_VMAX])
+    return m
+
+
+@numba.njit(cache=True)
+def right_hand(prm, p, v, nbrs):  # type: ignore[no-untyped-def]
+    """Add the right-hand rule to the command ``v`` (3,) in place: for every neighbour ahead
+    (its horizontal bearing within 90 degrees of the command's horizontal direction) whose
+    body is within ``robust_right_hand_range_m`` of this vehicle's safety radius, a sideways
+    velocity to the right of the line to it: ``robust_right_hand_m_s`` times how far ahead it
+    is (the cosine of the bearing), how near (1 at the safety radius, 0 at the range) and how
+    strong the command is (its horizontal speed over ``max_speed_m_s``, so the rule fades as
+    the vehicle settles on its goal instead of circling it).
+
+    Two vehicles meeting head on both keep right and pass; vehicles on a circle swapping
+    places turn into a roundabout. The rule reads positions and the command only, so the
+    symmetric swap breaks the same way every run (no noise, no ordering by index)."""
+    hx = v[0]
+    hy = v[1]
+    speed = math.sqrt(hx * hx + hy * hy)
+    if speed < 1e-9:
+        return
+    hx /= speed
+    hy /= speed
+    urge = min(speed / prm[P_VMAX], 1.0)  # fades with the command: none at the goal
+    safe = prm[P_SAFE]
+    reach = prm[P_RIGHT_RANGE]
+    gain = prm[P_RIGHT_SPEED]
+    for j in range(nbrs.shape[0]):
+        dx = p[0] - nbrs[j, NB_X]
+        dy = p[1] - nbrs[j, NB_X + 1]
+        dz = p[2] - nbrs[j, NB_X + 2]
+        dist_h = math.sqrt(dx * dx + dy * dy)
+        if dist_h < 1e-9:
+            continue
+        h = _norm(dx, dy, dz) - nbrs[j, NB_RADIUS] - safe
+        if h > reach:
+            continue
+        nx = dx / dist_h  # from the neighbour to this vehicle, horizontal
+        ny = dy / dist_h
+        ahead = -(nx * hx + ny * hy)
+        if ahead <= 0.0:
+            continue
+        near = 1.0 - max(h, 0.0) / reach
+        k = gain * ahead * near * urge
+        v[0] += -ny * k  # z x n: to the right of the line toward the neighbour
+        v[1] += nx * k
+
+
+@numba.njit(cache=True)
+def _robust_field(prm, state, path, t_s, p, goal, rows, vertices,
+                  escape_rows):  # type: ignore[no-untyped-def]
+    """The robust method before its filter: stuck detection, escape, New APF toward the goal
+    or the sub-goal, saturated; updates ``state`` and ``path``. The field sees ``rows``, the
+    escape search and the sub-goal's line of sight ``escape_rows`` (both with ``vertices``)."""
     if (np.isnan(state[R_T_BEST]) or state[R_GX] != goal[0] or state[R_GX + 1] != goal[1]
             or state[R_GX + 2] != goal[2]):
         robust_reset(state, t_s, goal, p)
     state[R_STUCK] = 0.0
     dist_goal = _norm(p[0] - goal[0], p[1] - goal[1], p[2] - goal[2])
     if state[R_MODE] == MODE_PATH:
-        target, measure = _sub_goal(prm, state, path, p, rows, vertices)
+        target, measure = _sub_goal(prm, state, path, p, escape_rows, vertices)
     else:
         target = goal.copy()
         measure = dist_goal
@@ -436,12 +588,53 @@ def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ign
     if stalled or slow:
         state[R_STUCK] = 1.0
         state[R_T_BEST] = t_s
-        if plan_escape(prm, state, path, p, goal, rows, vertices) > 0:
-            target, measure = _sub_goal(prm, state, path, p, rows, vertices)
+        if plan_escape(prm, state, path, p, goal, escape_rows, vertices) > 0:
+            target, measure = _sub_goal(prm, state, path, p, escape_rows, vertices)
             state[R_BEST] = measure
             v = velocity(_NEW, prm, p, target, rows, vertices)
     saturate(v, prm[P_VMAX])
+    return v
+
+
+@numba.njit(cache=True)
+def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+    """The robust velocity setpoint (3,) m/s at time ``t_s`` for position ``p`` (3,) and
+    ``goal`` (3,); updates ``state`` and ``path``. A new goal resets the state."""
+    v = _robust_field(prm, state, path, t_s, p, goal, rows, vertices, rows)
     safety_filter(prm, p, goal, v, rows, vertices)
+    return v
+
+
+@numba.njit(cache=True)
+def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
+                         nbrs):  # type: ignore[no-untyped-def]
+    """:func:`robust_command` among neighbours ``nbrs`` (K, NB_COLS): they are moving sphere
+    obstacles of their radius for the field and the stuck detection; those that hold still
+    (slower than ``HOLDING_SPEED_M_S``: arrived, hovering, or without a planner) are spheres of
+    the escape search too, where a path around a moving one would be stale a moment later (the
+    field and the filter answer for those); the right-hand rule (:func:`right_hand`) is added
+    to the saturated command, saturated again; then the safety filter holds the obstacles'
+    limits and the neighbours' shared ones (:func:`swarm_safety_filter`). With no neighbours
+    it is
+    :func:`robust_command`, bit for bit."""
+    if nbrs.shape[0] == 0:
+        return robust_command(prm, state, path, t_s, p, goal, rows, vertices)
+    every = with_neighbours(rows, nbrs)
+    holding = 0
+    for j in range(nbrs.shape[0]):
+        if _norm(nbrs[j, NB_VX], nbrs[j, NB_VX + 1], nbrs[j, NB_VX + 2]) < HOLDING_SPEED_M_S:
+            holding += 1
+    still = np.empty((holding, nbrs.shape[1]))
+    k = 0
+    for j in range(nbrs.shape[0]):
+        if _norm(nbrs[j, NB_VX], nbrs[j, NB_VX + 1], nbrs[j, NB_VX + 2]) < HOLDING_SPEED_M_S:
+            still[k] = nbrs[j]
+            k += 1
+    v = _robust_field(prm, state, path, t_s, p, goal, every, vertices,
+                      with_neighbours(rows, still))
+    right_hand(prm, p, v, nbrs)
+    saturate(v, prm[P_VMAX])
+    swarm_safety_filter(prm, p, goal, v, rows, vertices, nbrs)
     return v
 
 
@@ -460,14 +653,21 @@ class RobustPlanner:
         self.state[:] = np.nan
 
     def command(self, params: ApfParams | np.ndarray, t_s: float, p: np.ndarray,
-                goal: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
+                goal: np.ndarray, obstacles: ObstacleSet,
+                neighbours: np.ndarray | None = None) -> np.ndarray:
         """The setpoint (3,) m/s at time ``t_s`` (s); ``params`` as :class:`ApfParams` or its
-        packed array. Inputs validated by the caller (finite ``p``/``goal``)."""
+        packed array; ``neighbours`` (K, NB_COLS) the other vehicles (none by default). Inputs
+        validated by the caller (finite ``p``/``goal``, :func:`fields.as_neighbours`)."""
         prm = params.as_array() if isinstance(params, ApfParams) else params
-        out: np.ndarray = robust_command(prm, self.state, self.path, float(t_s),
-                                         np.asarray(p, dtype=np.float64),
-                                         np.asarray(goal, dtype=np.float64),
-                                         obstacles.rows, obstacles.vertices)
+        p3 = np.asarray(p, dtype=np.float64)
+        g3 = np.asarray(goal, dtype=np.float64)
+        if neighbours is not None and len(neighbours):
+            out: np.ndarray = robust_command_swarm(prm, self.state, self.path, float(t_s), p3,
+                                                   g3, obstacles.rows, obstacles.vertices,
+                                                   np.asarray(neighbours, dtype=np.float64))
+            return out
+        out = robust_command(prm, self.state, self.path, float(t_s), p3, g3, obstacles.rows,
+                             obstacles.vertices)
         return out
 
     @property

@@ -555,7 +555,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         obstacles.append(entry)
     tests = []
     for test in scenario.tests:
-        entry: dict[str, Any] = {'id': test.id}
+        entry = {'id': test.id}
         if test.vehicles:
             entry['vehicles'] = [{'start': v.start.tolist(), 'goal': v.goal.tolist()}
                                  for v in test.vehicles]
