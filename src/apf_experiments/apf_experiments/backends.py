@@ -24,8 +24,9 @@ import numba
 import numpy as np
 
 from apf_experiments.core.runner import FlightResult, FlightSetup, Model, fly, fly_batch
+from apf_experiments.core.swarm_runner import SwarmResult, fly_swarm
 from apf_experiments.progress_bar import ProgressBar
-from apf_experiments.record import ERROR, RunRecord
+from apf_experiments.record import ERROR, RunRecord, VehicleRun, finite_or_none
 from apf_experiments.suites import Row, UsageError
 from apf_msgs_py.launching import DomainLease
 from apf_planner.core.fields import Method
@@ -61,7 +62,10 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> 
     """All rows with ``fly_batch`` (numba ``prange`` over the flights, all cores), in chunks of
     ``chunk`` flights (default ``FLIGHTS_PER_THREAD`` per thread) so the progress bar moves.
     Larger chunks balance the threads better when flight lengths differ (``prange`` splits a
-    chunk evenly by count)."""
+    chunk evenly by count). Multi-vehicle rows (tests with ``vehicles``) are flown by
+    :func:`run_swarm_inprocess`; the runs keep the rows' order."""
+    if any(r.test.is_swarm for r in rows):
+        return _run_mixed(rows, model, chunk)
     setup = FlightSetup(model=Model(model), record_every_s=0.0)
     chunk = chunk or FLIGHTS_PER_THREAD * numba.get_num_threads()
     bar = ProgressBar(len(rows), f'in-process {model:5s}')
@@ -85,6 +89,71 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> 
             finals.append(res.final_position)
         bar.advance(len(part), f'{part[-1].scenario.name}')
     return ModelRun('inprocess', model, runs, bar.close(), finals)
+
+
+def _run_mixed(rows: Sequence[Row], model: str, chunk: int | None) -> ModelRun:
+    """:func:`run_inprocess` of single- and multi-vehicle rows together, in the rows' order."""
+    single = [k for k, r in enumerate(rows) if not r.test.is_swarm]
+    multi = [k for k, r in enumerate(rows) if r.test.is_swarm]
+    parts = []
+    if single:
+        parts.append((single, run_inprocess([rows[k] for k in single], model, chunk)))
+    parts.append((multi, run_swarm_inprocess([rows[k] for k in multi], model)))
+    runs: list[RunRecord | None] = [None] * len(rows)
+    finals: list[np.ndarray | None] = [None] * len(rows)
+    for index, part in parts:
+        for k, run, final in zip(index, part.runs, part.final_positions, strict=True):
+            runs[k] = run
+            finals[k] = final
+    return ModelRun('inprocess', model, [r for r in runs if r is not None],
+                    sum(part.wall_s for _, part in parts), finals)
+
+
+def swarm_record(row: Row, res: SwarmResult) -> RunRecord:
+    """The run record of a multi-vehicle flight of ``row`` (:mod:`apf_experiments.record`)."""
+    impacts = [v.ground_impact_m_s for v in res.vehicles if v.ground_impact_m_s is not None]
+    return row.record(
+        reached=res.reached, outcome=res.outcome.value, time_to_goal_s=res.time_to_goal_s,
+        final_distance_m=res.final_distance_m, path_length_m=res.path_length_m,
+        min_clearance_m=res.min_clearance_m, collided=res.collided,
+        escape_plans=res.escape_plans, final_position=res.vehicles[0].final_position,
+        ground_impact_m_s=max(impacts) if impacts else None,
+        min_separation_m=res.min_separation_m, agent_collided=res.agent_collided,
+        per_vehicle=[VehicleRun(reached=v.reached, outcome=v.outcome.value,
+                                time_to_goal_s=v.time_to_goal_s,
+                                path_length_m=v.path_length_m,
+                                min_clearance_m=finite_or_none(v.min_clearance_m))
+                     for v in res.vehicles])
+
+
+def swarm_flight(row: Row, model: str = '6dof', record_every_s: float = 0.0) -> SwarmResult:
+    """The multi-vehicle flight of ``row`` in process (its method, time limit and ground)."""
+    setup = FlightSetup(method=Method.parse(row.method), model=Model(model),
+                        time_limit_s=row.scenario.time_limit_s, record_every_s=record_every_s,
+                        ground_z_m=row.scenario.ground_z_m)
+    tasks = row.test.tasks
+    return fly_swarm([t.start for t in tasks], [t.goal for t in tasks], row.scenario.obstacles,
+                     setup)
+
+
+def run_swarm_inprocess(rows: Sequence[Row], model: str,
+                        threads: int | None = None) -> ModelRun:
+    """Multi-vehicle rows, each in one closed loop (:func:`fly_swarm`), ``threads`` at a time
+    (default: numba's thread count; the kernel releases the GIL)."""
+    bar = ProgressBar(len(rows), f'swarm {model:5s}   ')
+    lock = threading.Lock()
+
+    def one(row: Row) -> SwarmResult:
+        res = swarm_flight(row, model)
+        with lock:
+            bar.advance(1, f'{row.scenario.name}: {res.outcome.value}')
+        return res
+
+    with ThreadPoolExecutor(max_workers=threads or numba.get_num_threads()) as pool:
+        results = list(pool.map(one, rows))
+    runs = [swarm_record(row, res) for row, res in zip(rows, results, strict=True)]
+    return ModelRun('inprocess', model, runs, bar.close(),
+                    [res.vehicles[0].final_position for res in results])
 
 
 def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:

@@ -9,6 +9,18 @@ and the random suite adds ``"seed": int, "count": int`` after ``runs``. Each ``R
 after them; every run ends with :data:`CRASH_KEYS` (``ground_impact_m_s``: the vertical speed,
 m/s, of the ground impact that crashed the flight, null when it did not crash on the ground).
 Documents written before that key are read as runs without a crash.
+
+A multi-vehicle run (a test with ``vehicles``) carries the same keys for the flight as a whole
+(``reached``: every vehicle reached; ``outcome``: REACHED only if every vehicle reached with no
+collision of either kind, COLLIDED for an obstacle or an agent collision; ``collided``: some
+vehicle came within its radius of an obstacle; ``time_to_goal_s``: the last arrival;
+``final_distance_m``: the farthest from its goal; ``path_length_m``: all the vehicles' paths
+together; ``min_clearance_m``: the lowest over the vehicles; ``start``, ``goal`` and a random
+world's ``final_position``: the first vehicle's; ``escape_plans``: all vehicles' together;
+``ground_impact_m_s``: the hardest impact), then :data:`SWARM_KEYS` before
+``ground_impact_m_s``: ``vehicles`` (N), ``min_separation_m`` (the closest centre-to-centre
+distance of any pair at any time, m), ``agent_collided`` (``min_separation_m`` below twice the
+vehicle radius) and ``per_vehicle``, a list of N objects with :data:`VEHICLE_KEYS`.
 ``outcome`` is an :class:`apf_msgs_py.core.progress.Outcome` value, or
 :data:`ERROR` when a ROS graph could not fly the test. ``min_clearance_m`` is null only in a
 world without obstacles (where it is infinite), ``final_distance_m`` only after an ERROR.
@@ -42,6 +54,13 @@ PAPER_KEYS = ('scenario', 'test', 'method', 'start', 'goal', 'paper_reached', 'r
 RANDOM_KEYS = ('index', 'category', 'density', 'moving', 'escape_plans', 'final_position')
 CRASH_KEYS = ('ground_impact_m_s',)
 """Keys after all the others in every run (added with the ground; optional when reading)."""
+SWARM_KEYS = ('vehicles', 'min_separation_m', 'agent_collided', 'per_vehicle')
+"""Keys of a multi-vehicle run, after the paper (and random) keys, before :data:`CRASH_KEYS`."""
+VEHICLE_KEYS = ('reached', 'outcome', 'time_to_goal_s', 'path_length_m', 'min_clearance_m')
+"""Keys of each entry of a multi-vehicle run's ``per_vehicle``."""
+SUITE_SWARM = 'swarm'
+"""The suite of ``experiments.py --suite swarm`` documents (its runs are paper-suite or
+random-suite records with :data:`SWARM_KEYS`)."""
 
 Vec3 = tuple[float, float, float]
 
@@ -55,6 +74,33 @@ def vec3(values: Sequence[float]) -> Vec3:
     """Three floats as a tuple (ValueError for any other length)."""
     x, y, z = (float(v) for v in values)
     return (x, y, z)
+
+
+@dataclass(frozen=True)
+class VehicleRun:
+    """One vehicle of a multi-vehicle run (SI units)."""
+
+    reached: bool
+    outcome: str
+    """Its own outcome (an ``Outcome`` value; COLLIDED for obstacles only)."""
+    time_to_goal_s: float | None
+    path_length_m: float
+    min_clearance_m: float | None
+
+    def to_json(self) -> dict[str, Any]:
+        return {'reached': self.reached, 'outcome': self.outcome,
+                'time_to_goal_s': self.time_to_goal_s, 'path_length_m': self.path_length_m,
+                'min_clearance_m': self.min_clearance_m}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> VehicleRun:
+        if tuple(data) != VEHICLE_KEYS:
+            raise ValueError(f'a per_vehicle entry has the keys {list(VEHICLE_KEYS)}, got '
+                             f'{list(data)}')
+        return cls(reached=bool(data['reached']), outcome=str(data['outcome']),
+                   time_to_goal_s=finite_or_none(data['time_to_goal_s']),
+                   path_length_m=float(data['path_length_m']),
+                   min_clearance_m=finite_or_none(data['min_clearance_m']))
 
 
 @dataclass(frozen=True)
@@ -93,6 +139,15 @@ class RunRecord:
     ground_impact_m_s: float | None = None
     """Vertical speed of the ground impact that crashed the flight, m/s; None when it did not
     crash on the ground (a CRASHED run with None left the physical states instead)."""
+    vehicles: int | None = None
+    """Multi-vehicle run: the number of vehicles (None: a single-vehicle run, no
+    :data:`SWARM_KEYS`)."""
+    min_separation_m: float | None = None
+    """Multi-vehicle run: closest centre-to-centre distance of any pair at any time, m."""
+    agent_collided: bool | None = None
+    """Multi-vehicle run: ``min_separation_m`` below twice the vehicle radius."""
+    per_vehicle: tuple[VehicleRun, ...] | None = None
+    """Multi-vehicle run: each vehicle's own figures, in the test's order."""
     _mapping: Mapping[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -106,7 +161,17 @@ class RunRecord:
                                            or self.density is None or self.moving is None):
             raise ValueError('a random-suite run record needs index, category, density and '
                              'moving')
+        if self.vehicles is not None and (self.agent_collided is None
+                                          or self.per_vehicle is None
+                                          or len(self.per_vehicle) != self.vehicles):
+            raise ValueError('a multi-vehicle run record needs agent_collided and one '
+                             'per_vehicle entry per vehicle')
         object.__setattr__(self, '_mapping', MappingProxyType(self.to_json()))
+
+    @property
+    def is_swarm(self) -> bool:
+        """A multi-vehicle run (it carries :data:`SWARM_KEYS`)."""
+        return self.vehicles is not None
 
     @property
     def succeeded(self) -> bool:
@@ -145,6 +210,13 @@ class RunRecord:
                 'final_position': None if self.final_position is None
                 else list(self.final_position),
             })
+        if self.vehicles is not None:
+            doc.update({
+                'vehicles': self.vehicles,
+                'min_separation_m': self.min_separation_m,
+                'agent_collided': self.agent_collided,
+                'per_vehicle': [v.to_json() for v in self.per_vehicle or ()],
+            })
         doc['ground_impact_m_s'] = self.ground_impact_m_s
         return doc
 
@@ -155,13 +227,22 @@ class RunRecord:
         keys = tuple(data)
         if keys[-len(CRASH_KEYS):] == CRASH_KEYS:
             keys = keys[:-len(CRASH_KEYS)]
+        swarm: dict[str, Any] = {}
+        if keys[-len(SWARM_KEYS):] == SWARM_KEYS:
+            keys = keys[:-len(SWARM_KEYS)]
+            swarm = {'vehicles': int(data['vehicles']),
+                     'min_separation_m': finite_or_none(data['min_separation_m']),
+                     'agent_collided': bool(data['agent_collided']),
+                     'per_vehicle': tuple(VehicleRun.from_json(v)
+                                          for v in data['per_vehicle'])}
         if keys == PAPER_KEYS:
             suite = SUITE_PAPER
         elif keys == PAPER_KEYS + RANDOM_KEYS:
             suite = SUITE_RANDOM
         else:
             raise ValueError(f'a run has the keys {list(PAPER_KEYS)}, with a random world\'s '
-                             f'{list(RANDOM_KEYS)} after them, then {list(CRASH_KEYS)}; got '
+                             f'{list(RANDOM_KEYS)} after them, a multi-vehicle run\'s '
+                             f'{list(SWARM_KEYS)} after those, then {list(CRASH_KEYS)}; got '
                              f'{list(data)}')
         extra: dict[str, Any] = {}
         if suite == SUITE_RANDOM:
@@ -181,7 +262,7 @@ class RunRecord:
             path_length_m=float(data['path_length_m']),
             min_clearance_m=finite_or_none(data['min_clearance_m']),
             collided=bool(data['collided']),
-            ground_impact_m_s=finite_or_none(data.get('ground_impact_m_s')), **extra)
+            ground_impact_m_s=finite_or_none(data.get('ground_impact_m_s')), **extra, **swarm)
 
 
 @dataclass(frozen=True)
@@ -189,19 +270,19 @@ class RunsDocument:
     """One model's runs on one backend, as the JSON file holds them."""
 
     suite: str
-    """The suite flown: ``paper``, ``random`` or ``custom`` (scenario files)."""
+    """The suite flown: ``paper``, ``random``, ``swarm`` or ``custom`` (scenario files)."""
     backend: str
     model: str
     runs: tuple[RunRecord, ...]
     seed: int | None = None
-    """Random suite: the generator seed."""
+    """Random suite (and swarm suite with random worlds): the generator seed."""
     count: int | None = None
-    """Random suite: the number of worlds."""
+    """Random suite (and swarm suite with random worlds): the number of worlds."""
 
     def to_json(self) -> dict[str, Any]:
         doc: dict[str, Any] = {'suite': self.suite, 'backend': self.backend,
                                'model': self.model, 'runs': [r.to_json() for r in self.runs]}
-        if self.suite == SUITE_RANDOM:
+        if self.suite == SUITE_RANDOM or (self.suite == SUITE_SWARM and self.seed is not None):
             doc.update(seed=self.seed, count=self.count)
         return doc
 
