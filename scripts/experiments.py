@@ -25,6 +25,15 @@ Examples::
     python scripts/experiments.py --scenario my_world.yaml --method new --json out/mine.json
     python scripts/experiments.py --suite random --seed 1 --count 1000 --method new \
         --json out/random-new.json --markdown out/random-new.md
+    python scripts/experiments.py --suite swarm --seed 1 --count 200 --json out/swarm.json \
+        --markdown out/swarm.md
+
+``--suite swarm`` flies the shipped multi-vehicle scenarios (antipodal swaps of 2, 4, 8 and 16
+vehicles, a swap around a pole, two groups crossing through a gap) and, with ``--seed S --count
+N``, multi-vehicle worlds 0 .. N-1 of ``apf_experiments.core.swarm_worlds`` (3 to 8 vehicles in
+the random worlds' clutter), every vehicle of a test in one closed loop
+(``apf_experiments.core.swarm_runner``). Its runs carry ``vehicles``, ``min_separation_m``,
+``agent_collided`` and ``per_vehicle`` before ``ground_impact_m_s`` (``apf_experiments.record``).
 
 The JSON holds one model's runs::
 
@@ -79,6 +88,7 @@ from apf_experiments.flight_figures import make_plots
 from apf_experiments.record import RunsDocument
 from apf_experiments.report_paper import write_markdown
 from apf_experiments.report_random import run_summary_line, write_random_markdown
+from apf_experiments.report_swarm import write_swarm_markdown
 from apf_experiments.suites import SUITES, Row, UsageError, load_suite, rows_of, write_world_files
 from quad_sim.core.scenario import METHODS, Scenario
 
@@ -92,7 +102,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         epilog='Exit code: 0 all flights ran, 1 a ROS flight could not run, 2 usage error.')
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--suite', choices=SUITES,
-                        help='a built-in suite: paper (Tables I-VIII, the default) or random')
+                        help='a built-in suite: paper (Tables I-VIII, the default), random or '
+                             'swarm (multi-vehicle scenarios, and random ones with --seed, '
+                             '--count)')
     source.add_argument('--scenario', action='append', type=Path, metavar='FILE',
                         help='a scenario YAML file (repeatable)')
     parser.add_argument('--seed', type=int, help='random suite: generator seed')
@@ -120,9 +132,16 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.suite is None and not args.scenario:
         args.suite = 'paper'
-    if args.suite != 'random' and (args.seed is not None or args.count is not None):
-        parser.error('--seed and --count go with --suite random')
-    if args.suite == 'random':
+    if args.suite not in ('random', 'swarm') and (args.seed is not None
+                                                   or args.count is not None):
+        parser.error('--seed and --count go with --suite random or --suite swarm')
+    if args.suite == 'swarm' and (args.seed is None) != (args.count is None):
+        parser.error('--suite swarm takes --seed S and --count N together (or neither)')
+    if args.suite == 'swarm' and args.backend == 'ros':
+        parser.error('--suite swarm flies in process only (--backend inprocess)')
+    if args.suite == 'swarm' and args.plots is not None:
+        parser.error('--plots draws single-vehicle flights: not with --suite swarm')
+    if args.suite == 'random' or (args.suite == 'swarm' and args.seed is not None):
         if args.seed is None or args.count is None:
             parser.error('--suite random needs --seed S and --count N')
         if args.seed < 0:
@@ -207,7 +226,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         six = next((mr.runs for mr in model_runs if mr.model == '6dof'), None)
         figures = make_plots(args.plots, suite, scenarios, rows, six)
         say(f'wrote {len(figures)} figures to {args.plots}')
-    if args.markdown is not None and suite == 'random':
+    if args.markdown is not None and suite == 'swarm':
+        write_swarm_markdown(args.markdown, rows=rows, model_runs=model_runs,
+                             total_wall_s=time.monotonic() - t0, command=command_line(argv))
+        say(f'wrote {args.markdown}')
+    elif args.markdown is not None and suite == 'random':
         write_random_markdown(args.markdown, rows=rows, model_runs=model_runs, figures=figures,
                               total_wall_s=time.monotonic() - t0, command=command_line(argv),
                               seed=args.seed, count=args.count)

@@ -61,7 +61,9 @@ def run_summary_line(run: ModelRun) -> str:
     head = f'{run.backend} {run.model}: {len(run.runs)} flights in {run.wall_s:.1f} s wall, '
     if not known:
         ok = sum(r.succeeded for r in run.runs)
-        return head + f'{ok} succeeded, {coll} collided'
+        agents = sum(bool(r.agent_collided) for r in run.runs if r.is_swarm)
+        tail = f', {agents} with agent collisions' if any(r.is_swarm for r in run.runs) else ''
+        return head + f'{ok} succeeded, {coll} collided' + tail
     agree = sum(r.reached == r.paper_reached for r in known)
     return head + f'{agree}/{len(known)} agree with the paper, {coll} collided'
 

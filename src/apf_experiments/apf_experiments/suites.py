@@ -11,18 +11,27 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from apf_experiments.core.swarm_worlds import random_swarm_world
 from apf_experiments.core.worlds import random_world
 from apf_experiments.progress_bar import ProgressBar
-from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, RunRecord, finite_or_none, vec3
+from apf_experiments.record import (
+    SUITE_PAPER,
+    SUITE_RANDOM,
+    RunRecord,
+    VehicleRun,
+    finite_or_none,
+    vec3,
+)
 from quad_sim.core.scenario import (
     Scenario,
     ScenarioTest,
     load_scenario,
     paper_suite,
     scenario_to_yaml,
+    swarm_suite,
 )
 
-SUITES = ('paper', 'random')
+SUITES = ('paper', 'random', 'swarm')
 """The built-in suites (``custom`` is a list of scenario files)."""
 
 PAPER_COLOURS: dict[str, tuple[str, ...]] = {
@@ -89,9 +98,13 @@ class Row:
                final_distance_m: float | None, path_length_m: float,
                min_clearance_m: float | None, collided: bool, escape_plans: int | None = None,
                final_position: Sequence[float] | None = None,
-               ground_impact_m_s: float | None = None) -> RunRecord:
+               ground_impact_m_s: float | None = None, min_separation_m: float | None = None,
+               agent_collided: bool | None = None,
+               per_vehicle: Sequence[VehicleRun] | None = None) -> RunRecord:
         """The run record of a flight of this row (non-finite numbers become None; a random
-        world's run also gets its tags, ``escape_plans`` and ``final_position``)."""
+        world's run also gets its tags, ``escape_plans`` and ``final_position``; a multi-vehicle
+        test's run ``min_separation_m``, ``agent_collided`` and ``per_vehicle``, see
+        :mod:`apf_experiments.record`)."""
         extra: dict[str, object] = {}
         if self.record_suite == SUITE_RANDOM:
             tags = self.scenario.tags
@@ -101,6 +114,11 @@ class Row:
                 'escape_plans': None if escape_plans is None else int(escape_plans),
                 'final_position': None if final_position is None else vec3(final_position),
             }
+        if self.test.is_swarm:
+            extra.update(vehicles=len(self.test.vehicles),
+                         min_separation_m=finite_or_none(min_separation_m),
+                         agent_collided=bool(agent_collided),
+                         per_vehicle=tuple(per_vehicle or ()))
         return RunRecord(
             suite=self.record_suite, scenario=self.scenario.name, test=int(self.test.id),
             method=self.method, start=vec3(self.test.start), goal=vec3(self.test.goal),
@@ -128,6 +146,11 @@ def load_suite(suite: str | None, *, scenario_files: Sequence[Path] = (), seed: 
         return 'random', generate_worlds(seed, count)
     if suite == 'paper':
         return 'paper', list(paper_suite())
+    if suite == 'swarm':
+        if (seed is None) != (count is None):
+            raise UsageError('the swarm suite\'s random worlds need both a seed and a count')
+        worlds = generate_swarm_worlds(seed, count) if seed is not None and count else []
+        return 'swarm', [*swarm_suite(), *worlds]
     scenarios = []
     for path in scenario_files:
         try:
@@ -144,6 +167,17 @@ def generate_worlds(seed: int, count: int) -> list[Scenario]:
     for k in range(count):
         worlds.append(random_world(seed, k))
         bar.advance(1, str(worlds[-1].tags['category']))
+    bar.close()
+    return worlds
+
+
+def generate_swarm_worlds(seed: int, count: int) -> list[Scenario]:
+    """Multi-vehicle worlds ``0 .. count - 1`` of ``seed``, with a progress bar."""
+    bar = ProgressBar(count, 'swarm worlds  ')
+    worlds = []
+    for k in range(count):
+        worlds.append(random_swarm_world(seed, k))
+        bar.advance(1, f'{len(worlds[-1].tests[0].vehicles)} vehicles')
     bar.close()
     return worlds
 

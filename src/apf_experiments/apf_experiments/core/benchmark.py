@@ -167,3 +167,46 @@ def density_bins(densities: Sequence[float], edges: Sequence[float],
     with np.errstate(invalid='ignore', divide='ignore'):
         rates = np.where(counts > 0, hits / np.maximum(counts, 1), np.nan)
     return 0.5 * (e[:-1] + e[1:]), rates, counts
+
+
+@dataclass(frozen=True)
+class SwarmSummary:
+    """Figures of a set of multi-vehicle flights (rates are fractions; NaN when there are
+    none). A flight succeeds when every vehicle reached its goal with no collision of either
+    kind (its outcome is REACHED)."""
+
+    flights: int
+    successes: int
+    agent_collisions: int
+    """Flights in which two vehicles came within twice the vehicle radius."""
+    obstacle_collisions: int
+    """Flights in which a vehicle came within its radius of an obstacle."""
+    median_time_to_goal_s: float
+    """Median last arrival over the successful flights, s."""
+    median_path_ratio: float
+    """Median over the successful flights of the vehicles' paths together over their
+    straight start-goal distances together."""
+    min_separation_m: float
+    """Closest two vehicles came over all the flights, m."""
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.flights if self.flights else math.nan
+
+
+def swarm_summary(runs: Sequence[Mapping[str, Any]],
+                  straight_m: Sequence[float]) -> SwarmSummary:
+    """The figures of multi-vehicle ``runs``; ``straight_m[k]``: the sum of run k's vehicles'
+    straight start-goal distances, m (a run record holds the first vehicle's start and goal
+    only)."""
+    good = [(r, s) for r, s in zip(runs, straight_m, strict=True) if succeeded(r)]
+    times = [r['time_to_goal_s'] for r, _ in good if r['time_to_goal_s'] is not None]
+    ratios = [float(r['path_length_m']) / s for r, s in good if s > 0.0]
+    seps = [r['min_separation_m'] for r in runs if r['min_separation_m'] is not None]
+    return SwarmSummary(
+        flights=len(runs), successes=len(good),
+        agent_collisions=sum(bool(r['agent_collided']) for r in runs),
+        obstacle_collisions=sum(bool(r['collided']) for r in runs),
+        median_time_to_goal_s=float(np.median(times)) if times else math.nan,
+        median_path_ratio=float(np.median(ratios)) if ratios else math.nan,
+        min_separation_m=float(min(seps)) if seps else math.nan)

@@ -77,6 +77,12 @@ PAPER_TABLES: tuple[str, ...] = (
 )
 """Built-in scenarios reproducing Tables I-VIII of the paper, in order."""
 
+SWARM_SCENARIOS: tuple[str, ...] = (
+    'swap_2', 'swap_4', 'swap_8', 'swap_16', 'swap_4_pole', 'gap_crossing',
+)
+"""Built-in multi-vehicle scenarios: antipodal swaps of N = 2, 4, 8, 16 on a 5 m circle, a swap
+around a pole at the centre, two groups crossing through a gap; in order."""
+
 _TOP_REQUIRED = ('name', 'altitude_m', 'method', 'time_limit_s', 'obstacles', 'tests')
 _TOP_OPTIONAL = ('description', 'tags', 'ground_z_m')
 DEFAULT_GROUND_Z_M = 0.0
@@ -535,6 +541,11 @@ def builtin_scenario(name: str) -> Scenario:
 def paper_suite() -> list[Scenario]:
     """The scenarios of the paper's Tables I-VIII, in order."""
     return [builtin_scenario(name) for name in PAPER_TABLES]
+
+
+def swarm_suite() -> list[Scenario]:
+    """The built-in multi-vehicle scenarios (``SWARM_SCENARIOS``), in order."""
+    return [builtin_scenario(name) for name in SWARM_SCENARIOS]
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:

@@ -1,0 +1,139 @@
+"""Multi-vehicle flights in process: the closed loop of every vehicle of a test, its run
+record, the seeded multi-vehicle worlds and the swarm suite."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from apf_experiments.backends import run_inprocess, swarm_flight, swarm_record
+from apf_experiments.core.runner import FlightResult, FlightSetup, fly
+from apf_experiments.core.swarm_runner import MAX_VEHICLES, fly_swarm, swarm_outcome
+from apf_experiments.core.swarm_worlds import SPACING_M, VEHICLES, random_swarm_world
+from apf_experiments.record import SWARM_KEYS, VEHICLE_KEYS, RunRecord
+from apf_experiments.suites import Row, load_suite, rows_of
+from apf_msgs_py.core.obstacles import ObstacleSet, cylinder
+from apf_msgs_py.core.progress import Outcome
+from apf_planner.core.fields import Method
+from quad_sim.core.scenario import SWARM_SCENARIOS, builtin_scenario
+
+RADIUS = 0.48
+
+
+def _row(name):
+    scenario = builtin_scenario(name)
+    return Row(scenario, scenario.tests[0], scenario.method)
+
+
+def test_one_vehicle_flies_as_the_single_vehicle_runner():
+    obstacles = ObstacleSet.of([cylinder((2.0, 0.3), 0.3)])
+    setup = FlightSetup(method=Method.ROBUST, record_every_s=0.0)
+    one = fly((0.0, 0.0, 2.0), (5.0, 0.0, 2.0), obstacles, setup)
+    swarm = fly_swarm([(0.0, 0.0, 2.0)], [(5.0, 0.0, 2.0)], obstacles, setup)
+    (v,) = swarm.vehicles
+    assert v.outcome is one.outcome is Outcome.REACHED
+    assert v.time_to_goal_s == one.time_to_goal_s
+    assert v.path_length_m == pytest.approx(one.path_length_m, rel=1e-9)
+    assert v.min_clearance_m == pytest.approx(one.min_clearance_m, rel=1e-9)
+    assert math.isinf(swarm.min_separation_m) and not swarm.agent_collided
+
+
+def test_swap_4_reaches_apart_and_repeats_exactly():
+    row = _row('swap_4')
+    a = swarm_flight(row, record_every_s=0.1)
+    b = swarm_flight(row, record_every_s=0.1)
+    assert a.outcome is Outcome.REACHED and all(v.reached for v in a.vehicles)
+    assert a.min_separation_m > 2.0 * RADIUS and not a.agent_collided
+    for va, vb in zip(a.vehicles, b.vehicles, strict=True):
+        assert np.array_equal(va.trajectory, vb.trajectory)
+    # The separation figure is the closest pair over the recorded samples or closer.
+    traj = np.stack([v.trajectory[:, 1:4] for v in a.vehicles])
+    closest = min(np.linalg.norm(traj[i] - traj[j], axis=1).min()
+                  for i in range(4) for j in range(i + 1, 4))
+    assert a.min_separation_m <= closest + 1e-12
+
+
+def test_point_model_flies_several_vehicles():
+    row = _row('swap_2')
+    res = swarm_flight(row, model='point')
+    assert res.outcome is Outcome.REACHED and res.min_separation_m > 2.0 * RADIUS
+
+
+def test_paper_methods_accept_neighbours():
+    scenario = builtin_scenario('swap_2')
+    res = swarm_flight(Row(scenario, scenario.tests[0], 'new'))
+    assert len(res.vehicles) == 2  # (New APF has no symmetry breaking: head-on it may stall)
+
+
+def test_inputs_are_checked():
+    with pytest.raises(ValueError, match='shape'):
+        fly_swarm(np.zeros((2, 3)), np.zeros((3, 3)), ObstacleSet.of([]))
+    with pytest.raises(ValueError, match='shape'):
+        fly_swarm(np.ones((MAX_VEHICLES + 1, 3)), np.ones((MAX_VEHICLES + 1, 3)),
+                  ObstacleSet.of([]))
+
+
+def _result(outcome):
+    return FlightResult(outcome=outcome, reached=outcome is Outcome.REACHED,
+                        collided=outcome is Outcome.COLLIDED, time_to_goal_s=None,
+                        final_distance_m=0.0, path_length_m=0.0, min_clearance_m=1.0,
+                        final_position=np.zeros(3), trajectory=np.zeros((0, 7)),
+                        sim_time_s=1.0)
+
+
+def test_outcome_of_the_flight_as_a_whole():
+    r, s, c, t, x = (Outcome.REACHED, Outcome.STUCK, Outcome.COLLIDED, Outcome.TIMEOUT,
+                     Outcome.CRASHED)
+    assert swarm_outcome([_result(r), _result(r)], False) is r
+    assert swarm_outcome([_result(r), _result(r)], True) is c  # the separation decides
+    assert swarm_outcome([_result(r), _result(c)], False) is c
+    assert swarm_outcome([_result(c), _result(x)], True) is x
+    assert swarm_outcome([_result(r), _result(t), _result(s)], False) is s
+    assert swarm_outcome([_result(r), _result(t)], False) is t
+
+
+def test_swarm_record_keys_and_round_trip():
+    row = _row('swap_4_pole')
+    run = swarm_record(row, swarm_flight(row))
+    doc = run.to_json()
+    keys = list(doc)
+    assert keys[-5:] == [*SWARM_KEYS, 'ground_impact_m_s']
+    assert doc['vehicles'] == 4 and len(doc['per_vehicle']) == 4
+    assert all(list(v) == list(VEHICLE_KEYS) for v in doc['per_vehicle'])
+    assert doc['reached'] is all(v['reached'] for v in doc['per_vehicle'])
+    assert doc['time_to_goal_s'] == max(v['time_to_goal_s'] for v in doc['per_vehicle'])
+    assert doc['min_clearance_m'] == min(v['min_clearance_m'] for v in doc['per_vehicle'])
+    assert doc['path_length_m'] == pytest.approx(sum(v['path_length_m']
+                                                     for v in doc['per_vehicle']))
+    assert doc['agent_collided'] is (doc['min_separation_m'] < 2.0 * RADIUS)
+    again = RunRecord.from_json(json.loads(json.dumps(doc)))
+    assert again.to_json() == doc and again.is_swarm
+
+
+def test_single_vehicle_records_have_no_swarm_keys():
+    scenario = builtin_scenario('table_i')
+    run = run_inprocess(rows_of([scenario])[:1], '6dof').runs[0]
+    assert not run.is_swarm and not set(SWARM_KEYS) & set(run.to_json())
+
+
+@pytest.mark.parametrize('index', [0, 1, 2])
+def test_random_swarm_worlds_are_seeded_and_spaced(index):
+    world = random_swarm_world(1, index)
+    again = random_swarm_world(1, index)
+    tasks = world.tests[0].vehicles
+    assert VEHICLES[0] <= len(tasks) <= VEHICLES[1]
+    assert [t.start.tolist() for t in tasks] == [t.start.tolist() for t in again.tests[0].vehicles]
+    for key in ('start', 'goal'):
+        pts = np.array([getattr(t, key) for t in tasks])
+        gaps = [np.linalg.norm(pts[i] - pts[j]) for i in range(len(pts))
+                for j in range(i + 1, len(pts))]
+        assert min(gaps) > SPACING_M
+    assert world.tags['generator'] == 'random' and world.name == f'swarm_1_{index:04d}'
+
+
+def test_swarm_suite_is_the_shipped_scenarios_then_the_random_worlds():
+    name, scenarios = load_suite('swarm', seed=1, count=2)
+    assert name == 'swarm'
+    assert [s.name for s in scenarios] == [*SWARM_SCENARIOS, 'swarm_1_0000', 'swarm_1_0001']
+    assert [s.name for s in load_suite('swarm')[1]] == list(SWARM_SCENARIOS)
