@@ -12,17 +12,26 @@ from apf_experiments.bench_core import (
     EVAL_GOAL,
     EVAL_POINT,
     OBSTACLE_FIELD_HALF_WIDTH_M,
+    bench_swarm,
     paper_batch,
     random_obstacles,
 )
-from apf_experiments.bench_results import SEED
+from apf_experiments.bench_results import SEED, BenchConfig
 from apf_msgs_py.core.obstacles import COL_CX, COL_CY, COL_KIND, COL_RADIUS, KIND_CYLINDER
 from quad_sim.core.scenario import paper_suite
 
 
 def test_the_benchmarks_and_their_order() -> None:
     assert list(BENCHMARKS) == ['apf_evals_per_s', 'sim_rtf_single', 'batch_scenario_s_per_s',
-                                'batch_scenario_s_per_s_dt4ms', 'loop_profile_us_per_sim_s']
+                                'batch_scenario_s_per_s_dt4ms', 'swarm_vehicle_s_per_s',
+                                'loop_profile_us_per_sim_s']
+
+
+def test_the_swarm_benchmark_flies_the_16_vehicle_swap_to_its_goals() -> None:
+    result = bench_swarm(BenchConfig(repeats=1))
+    assert result.unit == 'vehicle s / wall s' and result.value > 0.0
+    assert result.details['vehicles'] == 16 and result.details['outcome'] == 'REACHED'
+    assert result.details['min_separation_m'] > 0.96
 
 
 def test_random_obstacles_keep_clear_of_the_evaluation_point_and_goal() -> None:

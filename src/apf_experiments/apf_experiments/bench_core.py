@@ -25,6 +25,7 @@ from apf_experiments.bench_results import (
     best_and_median,
 )
 from apf_experiments.core.runner import FlightSetup, fly, fly_batch
+from apf_experiments.core.swarm_runner import fly_swarm
 from apf_msgs_py.core.obstacles import ObstacleSet, ObstacleSpec, cylinder, min_clearance
 from apf_msgs_py.core.rates import LoopRates
 from apf_msgs_py.core.vehicle import IW1, IW4, POSITION
@@ -268,11 +269,42 @@ def bench_loop_profile(cfg: BenchConfig) -> BenchResult:
         'predicted_rtf_one_core': 1e6 / total})
 
 
+SWARM_SCENARIO = 'swap_16'
+"""The scene of ``swarm_vehicle_s_per_s``: the 16-vehicle antipodal swap."""
+
+
+def bench_swarm(cfg: BenchConfig) -> BenchResult:
+    """Simulated vehicle-seconds per wall second of the 16-vehicle swap in process
+    (:func:`apf_experiments.core.swarm_runner.fly_swarm`, one core: the vehicles of a test
+    share one loop), its scenario's method (``robust``)."""
+    scenario = builtin_scenario(SWARM_SCENARIO)
+    tasks = scenario.tests[0].tasks
+    starts = [t.start for t in tasks]
+    goals = [t.goal for t in tasks]
+    setup = FlightSetup(method=Method.parse(scenario.method), time_limit_s=scenario.time_limit_s,
+                        record_every_s=0.0)
+    first = time.perf_counter()
+    result = fly_swarm(starts, goals, scenario.obstacles, setup)  # compile (or load cache)
+    first_s = time.perf_counter() - first
+    rates = []
+    for _ in range(cfg.repeats):
+        t0 = time.perf_counter()
+        res = fly_swarm(starts, goals, scenario.obstacles, setup)
+        rates.append(len(tasks) * res.sim_time_s / (time.perf_counter() - t0))
+    best, median = best_and_median(rates)
+    return BenchResult(best, 'vehicle s / wall s', {
+        'best': best, 'median': median, 'scenario': SWARM_SCENARIO, 'vehicles': len(tasks),
+        'outcome': result.outcome.name, 'sim_time_s': result.sim_time_s,
+        'min_separation_m': result.min_separation_m, 'first_call_wall_s': first_s,
+    })
+
+
 BENCHMARKS: dict[str, Benchmark] = {
     'apf_evals_per_s': bench_apf_evals,
     'sim_rtf_single': bench_sim_single,
     'batch_scenario_s_per_s': bench_batch,
     'batch_scenario_s_per_s_dt4ms': bench_batch_coarse,
+    'swarm_vehicle_s_per_s': bench_swarm,
     'loop_profile_us_per_sim_s': bench_loop_profile,
 }
 """In-process benchmarks, by JSON key, in the order they run."""

@@ -30,6 +30,7 @@ TARGETS: dict[str, tuple[str | None, float]] = {
     'apf_evals_per_s': ('10', 100_000.0),
     'sim_rtf_single': (None, 50.0),
     'batch_scenario_s_per_s': (None, 20_000.0),
+    'swarm_vehicle_s_per_s': (None, 2_000.0),
     'graph_rtf_fast': (None, 4.0),
     'graph_hostile_on_time_pct': (None, 99.0),
 }

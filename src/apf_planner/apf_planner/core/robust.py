@@ -105,6 +105,7 @@ from apf_planner.core.params import (
     P_RESPONSE,
     P_RIGHT_RANGE,
     P_RIGHT_SPEED,
+    P_RO,
     P_SAFE,
     P_STALL,
     P_STUCK_PROGRESS,
@@ -151,6 +152,8 @@ SIGHT_STEP_M = 0.1
 """Step (m) by which the sub-goal comes closer until the vehicle sees it."""
 HOLDING_SPEED_M_S = 0.1
 """A neighbour slower than this (m/s) holds still: the escape search plans around it."""
+REACH_SLACK_M = 1e-6
+"""Margin (m, or m/s) by which a neighbour beyond every reach is still evaluated."""
 
 
 
@@ -619,7 +622,8 @@ def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
     :func:`robust_command`, bit for bit."""
     if nbrs.shape[0] == 0:
         return robust_command(prm, state, path, t_s, p, goal, rows, vertices)
-    every = with_neighbours(rows, nbrs)
+    near = _neighbours_in_reach(prm, p, nbrs)
+    every = with_neighbours(rows, near)
     holding = 0
     for j in range(nbrs.shape[0]):
         if _norm(nbrs[j, NB_VX], nbrs[j, NB_VX + 1], nbrs[j, NB_VX + 2]) < HOLDING_SPEED_M_S:
@@ -632,10 +636,47 @@ def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
             k += 1
     v = _robust_field(prm, state, path, t_s, p, goal, every, vertices,
                       with_neighbours(rows, still))
-    right_hand(prm, p, v, nbrs)
+    right_hand(prm, p, v, near)
     saturate(v, prm[P_VMAX])
-    swarm_safety_filter(prm, p, goal, v, rows, vertices, nbrs)
+    swarm_safety_filter(prm, p, goal, v, rows, vertices, near)
     return v
+
+
+@numba.njit(cache=True)
+def _neighbours_in_reach(prm, p, nbrs):  # type: ignore[no-untyped-def]
+    """The rows of ``nbrs`` that can change the command at ``p``: within the influence radius
+    of the field, the right-hand rule's range, or giving an active limit of the filter
+    (:func:`neighbour_limit` above ``-max_speed_m_s``). The others contribute exactly nothing,
+    so leaving them out changes no bit of the command, and a vehicle among many neighbours
+    evaluates only the near ones."""
+    safe = prm[P_SAFE]
+    v_max = prm[P_VMAX]
+    keep = np.zeros(nbrs.shape[0], dtype=np.bool_)
+    count = 0
+    for j in range(nbrs.shape[0]):
+        dx = p[0] - nbrs[j, NB_X]
+        dy = p[1] - nbrs[j, NB_X + 1]
+        dz = p[2] - nbrs[j, NB_X + 2]
+        d = _norm(dx, dy, dz)
+        surface = d - nbrs[j, NB_RADIUS]
+        h = surface - safe
+        # (REACH_SLACK_M: a neighbour on the edge of a reach is kept, whatever the rounding)
+        if (surface <= prm[P_RO] + REACH_SLACK_M or h <= prm[P_RIGHT_RANGE] + REACH_SLACK_M
+                or d == 0.0):
+            keep[j] = True
+        else:
+            s = -(dx / d * nbrs[j, NB_VX] + dy / d * nbrs[j, NB_VX + 1]
+                  + dz / d * nbrs[j, NB_VX + 2])
+            keep[j] = neighbour_limit(prm, h, s) > -v_max - REACH_SLACK_M
+        if keep[j]:
+            count += 1
+    out = np.empty((count, nbrs.shape[1]))
+    k = 0
+    for j in range(nbrs.shape[0]):
+        if keep[j]:
+            out[k] = nbrs[j]
+            k += 1
+    return out
 
 
 class RobustPlanner:
