@@ -38,6 +38,7 @@ from apf_msgs_py.core.progress import ProgressRule
 from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_planner.core.params import ApfParams
+from quad_sim.core.params import CRASH_SPEED_M_S
 from quad_sim.core.scenario import Scenario
 
 METHODS = ('khatib', 'virtual', 'new', 'robust')
@@ -77,6 +78,10 @@ FAILURE_TEXT = {
     'timeout': (
         'The vehicle was still moving at the time limit: oscillating between obstacles or '
         'circling a minimum it cannot settle in or leave.'),
+    'crash': (
+        'The flight ended CRASHED: the vehicle touched the ground faster than '
+        f'{CRASH_SPEED_M_S:g} m/s vertically, or its state left what a quadrotor can be in '
+        '(a non-finite value, an impossible speed or body rate).'),
 }
 
 
@@ -343,9 +348,11 @@ class BenchmarkRun:
 def write_report(path: Path, *, run: BenchmarkRun, paper: Sequence[Scenario],
                  worlds: Sequence[Scenario], flights_by_model: dict[str, Flights],
                  figures: dict[str, Path], failure_notes: dict[str, str],
-                 robust_failures: list[tuple[str, RunRecord, Diagnosis]]) -> None:
+                 robust_failures: list[tuple[str, RunRecord, Diagnosis]],
+                 swarm_lines: Sequence[str] = (), swarm_count: int = 0) -> None:
     """``benchmark.md``: what is compared, the verdict, both suites' tables, success against
-    density, the failures and the random worlds."""
+    density, the failures, the random worlds and (``swarm_lines``, from
+    :func:`apf_experiments.report_swarm.swarm_section`) the multi-vehicle flights."""
     radius = QuadrotorParams().vehicle_radius_m
     apf = ApfParams()
     rule = ProgressRule()
@@ -368,7 +375,8 @@ def write_report(path: Path, *, run: BenchmarkRun, paper: Sequence[Scenario],
         f'It took **{timings["total"]:.0f} s** wall on {os.cpu_count() or 1} core(s) '
         f'({platform.python_implementation()} {platform.python_version()}, load average '
         f'{run.load:.1f} at the start): world generation {timings["worlds"]:.0f} s, flights '
-        f'{timings["6dof"]:.0f} s (6-DOF) and {timings["point"]:.0f} s (point), figures and '
+        f'{timings["6dof"]:.0f} s (6-DOF) and {timings["point"]:.0f} s (point), '
+        f'multi-vehicle flights {timings.get("swarm", 0.0):.0f} s, figures and '
         f'diagnoses {timings["figures"]:.0f} s.',
         '',
         '## What is compared',
@@ -484,13 +492,16 @@ def write_report(path: Path, *, run: BenchmarkRun, paper: Sequence[Scenario],
               '`path_slack_m`; else it is drawn again. A failure is therefore the planner\'s, '
               'not the world\'s. The worlds are not tuned to any method beyond that.', '',
               *_world_section(worlds), '',
+              *swarm_lines,
               '## Reproduce', '',
               '```bash',
               f'scripts/ros_env.sh python scripts/benchmark_report.py --seed {run.seed} '
-              f'--count {run.count} --out {run.out}',
+              f'--count {run.count} --swarm-count {swarm_count} --out {run.out}',
               f'scripts/ros_env.sh python scripts/experiments.py --suite random --seed '
               f'{run.seed} --count {run.count} --method robust --json out/robust.json '
               '--markdown out/robust.md',
+              f'scripts/ros_env.sh python scripts/experiments.py --suite swarm --seed '
+              f'{run.seed} --count {swarm_count} --json out/swarm.json --markdown out/swarm.md',
               '```', '']
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text('\n'.join(lines).rstrip() + '\n', encoding='utf-8')
