@@ -7,7 +7,10 @@ and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.co
 the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
 its JSON). Then writes the report: success and collision rates, median time to goal and path ratio
 per suite, per world category and for the moving-obstacle worlds; success against obstacle density;
-a typical failure of each method; and every failure of ``robust`` with a diagnosis. Every number
+a typical failure of each method; and every failure of ``robust`` with a diagnosis. Then, on the
+6-DOF model, every method over the shipped multi-vehicle scenarios and ``--swarm-count``
+multi-vehicle worlds of the seed (``apf_experiments.core.swarm_worlds``): success, agent and
+obstacle collisions, median time and path ratio per number of vehicles. Every number
 and every statement about the numbers in the report is computed here, so the report stays true when
 the code changes: rerun the command.
 
@@ -16,8 +19,8 @@ Example (the command behind ``docs/benchmark.md``)::
     scripts/ros_env.sh python scripts/benchmark_report.py --seed 1 --count 1000 --out docs
 
 Writes ``OUT/benchmark.md``, ``OUT/figures/benchmark/*.png`` and the runs as experiments JSON
-(one file per suite and model, every method in it) to ``--json-dir`` (default
-``out/benchmark``). Exit code 0 on success, 2 on a usage error.
+(one file per suite and model, every method in it; ``swarm_6dof.json`` for the multi-vehicle
+flights) to ``--json-dir`` (default ``out/benchmark``). Exit code 0 on success, 2 on a usage error.
 """
 
 from __future__ import annotations
@@ -32,10 +35,10 @@ import sys
 import time
 
 from apf_experiments.analysis import Diagnosis, diagnose
-from apf_experiments.backends import recorded_flight
+from apf_experiments.backends import recorded_flight, run_swarm_inprocess
 from apf_experiments.core.benchmark import failure_kind
 from apf_experiments.flight_figures import plot_flight
-from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, RunRecord
+from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, SUITE_SWARM, RunRecord, RunsDocument
 from apf_experiments.report_benchmark import (
     METHODS,
     MODELS,
@@ -50,8 +53,9 @@ from apf_experiments.report_benchmark import (
     write_report,
     write_runs_json,
 )
-from apf_experiments.suites import MODEL_TITLES, generate_worlds
-from quad_sim.core.scenario import paper_suite
+from apf_experiments.report_swarm import swarm_section
+from apf_experiments.suites import MODEL_TITLES, Row, generate_swarm_worlds, generate_worlds
+from quad_sim.core.scenario import paper_suite, swarm_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,6 +65,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--seed', type=int, default=1, help='random suite seed (default 1)')
     parser.add_argument('--count', type=int, default=1000,
                         help='random worlds (default 1000)')
+    parser.add_argument('--swarm-count', type=int, default=200,
+                        help='random multi-vehicle worlds of the seed (default 200; 0: only the '
+                             'shipped multi-vehicle scenarios)')
     parser.add_argument('--out', type=Path, default=Path('docs'),
                         help='folder of benchmark.md; figures go to OUT/figures/benchmark')
     parser.add_argument('--json-dir', type=Path, default=Path('out/benchmark'),
@@ -70,6 +77,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         parser.error(f'--seed must be >= 0, got {args.seed}')
     if args.count < 1:
         parser.error(f'--count must be >= 1, got {args.count}')
+    if args.swarm_count < 0:
+        parser.error(f'--swarm-count must be >= 0, got {args.swarm_count}')
     return args
 
 
@@ -145,6 +154,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             say(f'wrote {path}')
 
     t = time.monotonic()
+    swarm_scenarios = [*swarm_suite(), *generate_swarm_worlds(args.seed, args.swarm_count)]
+    swarm_rows = [Row(s, s.tests[0], m) for m in METHODS for s in swarm_scenarios]
+    swarm = run_swarm_inprocess(swarm_rows, '6dof')
+    path = args.json_dir / 'swarm_6dof.json'
+    RunsDocument(suite=SUITE_SWARM, backend='inprocess', model='6dof', runs=tuple(swarm.runs),
+                 seed=args.seed, count=args.swarm_count).write(path)
+    say(f'wrote {path}')
+    say('6dof swarm: ' + ', '.join(
+        f'{m} {sum(r.succeeded for r in swarm.runs if r.method == m)}/{len(swarm_scenarios)}'
+        for m in METHODS))
+    swarm_lines = swarm_section(swarm_rows, swarm.runs, METHODS, '6dof')
+    timings['swarm'] = time.monotonic() - t
+
+    t = time.monotonic()
     for stale in fig_dir.glob('*.png'):  # the folder holds this run's figures only
         stale.unlink()
     figures = {'density': fig_dir / 'density.png'}
@@ -159,7 +182,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                           command=command, revision=revision, load=load,
                                           timings_s=timings),
                  paper=paper, worlds=worlds, flights_by_model=flights_by_model,
-                 figures=figures, failure_notes=failure_notes, robust_failures=failures)
+                 figures=figures, failure_notes=failure_notes, robust_failures=failures,
+                 swarm_lines=swarm_lines, swarm_count=args.swarm_count)
     say(f'wrote {report} and {len(figures)} figures in {fig_dir} '
         f'({timings["total"]:.0f} s)')
     return 0
