@@ -106,7 +106,7 @@ def test_start_up_only_parameters():
     startup = {name for node in NODES for name, (decl, _) in declared(node).items()
                if not decl.spec.runtime}
     assert startup == {'plan_rate_hz', 'setpoint_timeout_s', 'lockstep_setpoint_period_s',
-                       'odom_timeout_s'} | {
+                       'odom_timeout_s', 'neighbours', 'neighbour_radius_m'} | {
         f.name for f in dataclasses.fields(SimParams)}
 
 

@@ -28,6 +28,15 @@ and its escape path), reset by a new goal or a parameter change; it reads the ob
 that the registry estimates from successive marker updates, and the status adds its mode and how
 many escape paths it planned.
 
+Several vehicles: ``neighbours`` names the other vehicles' odometry topics (``/uav2/odom,
+/uav3/odom``). Each is heard as it arrives; at a planning instant the planner takes, of each
+neighbour, the newest sample stamped before its own odometry (one odometry period old in
+lockstep, as the in-process runner has it, so the two fly the same flight), its position and
+velocity, as a moving obstacle of radius ``neighbour_radius_m`` (every method;
+``robust`` shares the braking room and keeps right, :mod:`apf_planner.core.robust`). A
+neighbour not heard for ``NEIGHBOUR_TIMEOUT_S`` of odometry time is left out. Only those
+topics, the vehicle's own odometry, goal and obstacles: no central plan.
+
 Every parameter is declared once, as a field of its dataclass (:data:`PARAMETERS`), with a range
 and a description; ``ros2 param set`` changes the method or a gain at run time, and a value the
 core refuses is refused with its reason. ``plan_rate_hz`` is read at start-up only.
@@ -86,10 +95,22 @@ class PlannerNodeParams:
         'stops with the simulator): said once, state STALE, nothing published until it returns',
         runtime=False)
     """Stale odometry watchdog, wall s (start-up only)."""
+    neighbours: str = param(
+        '', description='other vehicles\' odometry topics, comma-separated (e.g. '
+        '/uav2/odom,/uav3/odom): each a moving obstacle of neighbour_radius_m', runtime=False)
+    """The other vehicles' odometry topics, comma-separated (start-up only; '' for none)."""
+    neighbour_radius_m: float = param(
+        0.48, 0.0, 10.0, 'radius of every neighbour (vehicle radius), m', runtime=False)
+    """m: the neighbours' radius (Corke's quadrotor: 0.48 m)."""
 
     def __post_init__(self) -> None:
         check_declared(self)
         fields.Method.parse(self.method)  # refuses an unknown method, naming the valid ones
+
+    @property
+    def neighbour_topics(self) -> tuple[str, ...]:
+        """``neighbours`` split at commas, blanks dropped."""
+        return tuple(t.strip() for t in self.neighbours.split(',') if t.strip())
 
 
 PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX, ProgressRule),
@@ -103,6 +124,39 @@ WATCHDOG_PERIOD_S = 0.02
 # planner_status states beyond the flight's (FlightState): no odometry, or two sources of it.
 STATE_STALE = 'STALE'
 STATE_CONFLICT = 'CONFLICT'
+NEIGHBOUR_TIMEOUT_S = 1.0
+"""A neighbour whose newest sample is older than this (s of odometry time) is left out."""
+
+
+class Neighbour:
+    """The last two odometry samples heard of one other vehicle (raw, read when planning)."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self.samples: list[tuple[int, bytes]] = []  # (stamp ns, serialized odometry), oldest first
+
+    def hear(self, data: bytes) -> None:
+        stamp = serialized.stamp_ns(data)
+        if stamp is None:
+            return
+        self.samples.append((stamp, bytes(data)))
+        if len(self.samples) > 2:
+            del self.samples[0]
+
+    def before(self, t_ns: int) -> np.ndarray | None:
+        """Position and velocity (6,) of the newest sample stamped before ``t_ns`` (else the
+        oldest kept), None when none is within ``NEIGHBOUR_TIMEOUT_S`` or it is unreadable."""
+        if not self.samples:
+            return None
+        older = [s for s in self.samples if s[0] < t_ns]
+        stamp, data = older[-1] if older else self.samples[0]
+        if abs(t_ns - stamp) > NEIGHBOUR_TIMEOUT_S * 1e9:
+            return None
+        try:
+            _, state = serialized.state_from_serialized_odometry(data)
+        except ValueError:
+            return None
+        return np.concatenate([state[POSITION], state[VELOCITY]])
 
 
 class ApfPlannerNode(ParameterNode):
@@ -158,7 +212,17 @@ class ApfPlannerNode(ParameterNode):
                                  self._on_goal)
         qos.subscribe_user_input(self.hot_path.subscribe, MarkerArray, names.OBSTACLES,
                                  self._on_obstacles, raw=True)
+        own_odom = self.resolve_topic_name(names.ODOM)
+        self._neighbours = [Neighbour(self.resolve_topic_name(t))
+                            for t in self._own.neighbour_topics]
+        self._neighbours = [n for n in self._neighbours if n.topic != own_odom]
+        for neighbour in self._neighbours:
+            self.hot_path.subscribe(Odometry, neighbour.topic, neighbour.hear, qos.STATE,
+                                    raw=True)
+        self._heard = 0
         self._setup_viz()
+        if self._neighbours:
+            self.get_logger().info('neighbours: ' + ', '.join(n.topic for n in self._neighbours))
         self.get_logger().info(
             f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '
             f'on {self.resolve_topic_name(names.GOAL_POSE)}')
@@ -176,6 +240,10 @@ class ApfPlannerNode(ParameterNode):
         min_clearance(obs.rows, obs.vertices, p)
         planner = RobustPlanner()
         planner.command(self._apf_array, 0.0, p, goal, obs)
+        nbrs = np.array([[0.0, 1.0, 2.0, 0.0, 0.0, 0.0, 0.48]])
+        planner.command(self._apf_array, 0.0, p, goal, obs, nbrs)
+        fields.command_with_neighbours(int(fields.Method.NEW), self._apf_array, p, goal,
+                                       obs.rows, obs.vertices, nbrs)
         plan_escape(self._apf_array, planner.state, planner.path, p, goal, obs.rows,
                     obs.vertices)
         self.get_logger().debug(f'kernels ready in {time.perf_counter() - start:.2f} s')
@@ -309,11 +377,17 @@ class ApfPlannerNode(ParameterNode):
             clearance = float(min_clearance(obs.rows, obs.vertices, position))
             self._publish_status(stamp, FlightState.IDLE.name, float('nan'), clearance)
             return
+        nbrs = self._neighbour_rows(conv.stamp_to_ns(stamp))
         if self._method is fields.Method.ROBUST:
             plans = self._robust.escape_plans
-            command = self._robust.command(self._apf_array, t_s, position, self._goal, obs)
+            command = self._robust.command(self._apf_array, t_s, position, self._goal, obs,
+                                           nbrs)
             if self._robust.escape_plans != plans:
                 self._log_escape(t_s)
+        elif nbrs is not None:
+            command = fields.command_with_neighbours(int(self._method), self._apf_array,
+                                                     position, self._goal, obs.rows,
+                                                     obs.vertices, nbrs)
         else:
             command = fields.command(int(self._method), self._apf_array, position, self._goal,
                                      obs.rows, obs.vertices)
@@ -331,6 +405,17 @@ class ApfPlannerNode(ParameterNode):
         if flight is not previous:
             self.get_logger().info(f'{flight.name} at t={t_s:.2f} s, {distance:.3f} m to goal')
         self._publish_status(stamp, flight.name, distance, clearance)
+
+    def _neighbour_rows(self, t_ns: int) -> np.ndarray | None:
+        """The neighbours as heard before ``t_ns`` (K, NB_COLS), None when none is configured;
+        sets the count heard (planner_status ``neighbours``)."""
+        if not self._neighbours:
+            return None
+        heard = [n.before(t_ns) for n in self._neighbours]
+        rows = [np.concatenate([h, [self._own.neighbour_radius_m]]) for h in heard
+                if h is not None]
+        self._heard = len(rows)
+        return np.array(rows) if rows else np.zeros((0, fields.NB_COLS))
 
     def _log_escape(self, t_s: float) -> None:
         path = self._robust.escape_path
@@ -369,6 +454,8 @@ class ApfPlannerNode(ParameterNode):
                           for source, count in sorted(self._refusals.counts.items())]
         if reason:
             status.values.append(KeyValue(key='reason', value=reason))
+        if self._neighbours:
+            status.values.append(KeyValue(key='neighbours', value=str(self._heard)))
         if self._method is fields.Method.ROBUST:
             status.values += [KeyValue(key='robust_mode', value=self._robust.mode),
                               KeyValue(key='escape_plans', value=str(self._robust.escape_plans))]

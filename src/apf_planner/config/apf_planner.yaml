@@ -4,6 +4,8 @@ apf_planner:
   ros__parameters:
     method: new                        # khatib | virtual | virtual_printed | new | robust
     plan_rate_hz: 50.0
+    neighbours: ''                     # other vehicles' odometry topics, comma-separated
+    neighbour_radius_m: 0.48           # their radius (the vehicle radius)
     odom_timeout_s: 0.5                # wall s without odometry: STALE (said once)
     apf:
       attractive_gain_1_s: 1.0         # k_a
