@@ -165,6 +165,12 @@ def test_bad_flags_exit_before_starting_anything(tmp_path: Path) -> None:
     assert proc.returncode == EXIT_GRAPH_FAILED and '--record' in proc.stderr
 
 
+def test_a_multi_vehicle_scenario_is_refused_before_starting_anything() -> None:
+    proc = run_launch('--scenario', 'swap_4', '--fast')
+    assert proc.returncode == 2
+    assert 'swap_4 test 1 lists 4 vehicles' in proc.stderr and 'in process' in proc.stderr
+
+
 def test_the_demo_flight_writes_its_summary(tmp_path: Path) -> None:
     lease = lease_domain()
     try:

@@ -229,6 +229,14 @@ class Launcher:
             self.scenario = resolve_scenario(opt.scenario)
         except (OSError, ValueError) as exc:
             raise UsageError(str(exc)) from None
+        tests = self.scenario.tests
+        test = next((t for t in tests if t.id == opt.test_id), tests[0] if opt.test_id == 0
+                    else None)
+        if test is not None and test.is_swarm:
+            raise UsageError(
+                f'{self.scenario.name} test {test.id} lists {len(test.vehicles)} vehicles: the '
+                'node graph flies one vehicle so far; fly it in process with '
+                'scripts/experiments.py --scenario FILE (or --suite swarm)')
         self.method = opt.method or self.scenario.method
         self.time_limit_s = opt.time_limit_s or self.scenario.time_limit_s
         params = extra_params(opt.params)
