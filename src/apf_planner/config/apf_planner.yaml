@@ -4,6 +4,8 @@ apf_planner:
   ros__parameters:
     method: new                        # khatib | virtual | virtual_printed | new | robust
     plan_rate_hz: 50.0
+    neighbours: ''                     # other vehicles' odometry topics, comma-separated
+    neighbour_radius_m: 0.48           # their radius (the vehicle radius)
     odom_timeout_s: 0.5                # wall s without odometry: STALE (said once)
     apf:
       attractive_gain_1_s: 1.0         # k_a
@@ -24,6 +26,8 @@ apf_planner:
       robust_grid_m: 0.25              # escape grid cell size
       robust_grid_margin_m: 5.0        # escape grid margin around vehicle and goal
       robust_min_altitude_m: 0.3       # lowest z of the escape grid
+      robust_right_hand_m_s: 1.5       # several vehicles: sideways speed of the right-hand rule
+      robust_right_hand_range_m: 4.0   # room beyond the safety radius where the rule acts
     progress:
       goal_tolerance_m: 0.1
       speed_tolerance_m_s: 0.1
