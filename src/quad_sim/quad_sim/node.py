@@ -185,6 +185,7 @@ class QuadSimNode(ParameterNode):
         self._rotor_publishers_conflict = False
         self._resent_ns: int | None = None
 
+        self._warm_up()
         self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
         self._obstacle_pub = self.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
@@ -212,6 +213,18 @@ class QuadSimNode(ParameterNode):
             f'{np.round(position, 3).tolist()}{" (landed)" if landed else ""}, ground z '
             f'{self._ground_z_m:g} m, {len(self._obstacles0)} obstacles, {mode}, '
             f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
+
+    def _warm_up(self) -> None:
+        """Compile (or load from Numba's cache) the stepping kernels before the first odometry,
+        as the planner and the controller do: the first real-time step is then not seconds
+        late, and the compiler's memory (about 50 MB on a cold cache) is taken before anyone
+        measures the node's memory (``scripts/soak.py``)."""
+        state, _ = rk4_steps_ground(self._state.copy(), self._rotor_cmd, self._vehicle_array,
+                                    self._dt_s, self._substeps, self._ground_z_m)
+        state_fault(state)
+        obstacles = self._obstacles0
+        if len(obstacles):
+            min_clearance(obstacles.rows, obstacles.vertices, self._state[POSITION])
 
     def _pick_test(self, test_id: int):  # noqa: ANN202
         tests = self._scenario.tests
