@@ -230,15 +230,17 @@ class Graph:
                 if p.process is not None and p.returncode is not None}
 
     def stop(self) -> dict[str, int | None]:
-        """Stop every node: the controller first (a planner gone before it would leave it an
-        odometry to answer without a setpoint, a lockstep fallback of the shutdown), then one
-        SIGINT to each of the others, so they shut down in parallel, then wait (a second SIGINT
-        would interrupt a node's own clean-up)."""
+        """Stop every node: the simulator first, so that with the physics stopped no node's
+        exit is a fault the others react to (a controller gone first lets the vehicle fall in
+        real time, its ESC timeout; a planner gone first leaves the controller an odometry to
+        answer without a setpoint in lockstep, a fallback), then one SIGINT to each of the
+        others, so they shut down in parallel, then wait (a second SIGINT would interrupt a
+        node's own clean-up)."""
         codes: dict[str, int | None] = {}
-        first = self.nodes.get(names.CONTROLLER_NODE)
+        first = self.nodes.get(names.SIM_NODE)
         if first is not None:
             first.signal(signal.SIGINT)
-            codes[names.CONTROLLER_NODE] = first.wait()
+            codes[names.SIM_NODE] = first.wait()
         rest = {n: p for n, p in self.nodes.items() if n not in codes}
         for p in rest.values():
             p.signal(signal.SIGINT)
