@@ -28,6 +28,7 @@ setup(
     entry_points={
         'console_scripts': [
             'graph_recorder = apf_msgs_py.recorder:main',
+            'component_container = apf_msgs_py.container:main',
         ],
     },
 )

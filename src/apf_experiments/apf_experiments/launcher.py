@@ -35,12 +35,13 @@ import yaml
 
 from apf_experiments.bag_salvage import salvage_bag
 from apf_experiments.flight_monitor import FlightMonitor
+from apf_experiments.launch_swarm import run_swarm, swarm_summary
 from apf_experiments.suites import UsageError
 from apf_experiments.topview import plot_top_view
 from apf_msgs_py import names
 from apf_msgs_py.core.progress import FlightState, classify_outcome
 from apf_msgs_py.core.vehicle import QuadrotorParams
-from apf_msgs_py.launching import Graph
+from apf_msgs_py.launching import Graph, SwarmGraph
 from apf_msgs_py.recorder import prepare_bag_path
 from apf_planner.core.params import ApfParams
 from quad_sim.core.scenario import Scenario
@@ -232,11 +233,17 @@ class Launcher:
         tests = self.scenario.tests
         test = next((t for t in tests if t.id == opt.test_id), tests[0] if opt.test_id == 0
                     else None)
-        if test is not None and test.is_swarm:
-            raise UsageError(
-                f'{self.scenario.name} test {test.id} lists {len(test.vehicles)} vehicles: the '
-                'node graph flies one vehicle so far; fly it in process with '
-                'scripts/experiments.py --scenario FILE (or --suite swarm)')
+        self.swarm = test is not None and test.is_swarm
+        """A multi-vehicle test: every vehicle flies to its own goal (the scenario's)."""
+        self.goals = [] if test is None else [tuple(float(v) for v in t.goal)
+                                              for t in test.tasks]
+        if self.swarm and opt.goal is not None:
+            raise LaunchError(f'--goal: {self.scenario.name} test {test.id} lists '
+                              f'{len(self.goals)} vehicles, each with its own goal (sent by '
+                              'the launcher; send others with send_goal.py --namespace /uavK)')
+        if self.swarm and opt.record is not None:
+            raise LaunchError('--record: the recorder records one vehicle\'s topics so far; a '
+                              'multi-vehicle graph is not recorded yet')
         self.method = opt.method or self.scenario.method
         self.time_limit_s = opt.time_limit_s or self.scenario.time_limit_s
         params = extra_params(opt.params)
@@ -252,8 +259,15 @@ class Launcher:
         log_dir = opt.out / 'logs' if opt.out else None
         if opt.record is not None:
             self._prepare_recording(opt.record)
-        self.graph = Graph(opt.domain_id, sim, planner, params.get(names.CONTROLLER_NODE, {}),
-                           log_dir=log_dir, record_dir=opt.record)
+        self.graph: Graph | SwarmGraph
+        if self.swarm:
+            self.graph = SwarmGraph(opt.domain_id, len(self.goals), sim, planner,
+                                    params.get(names.CONTROLLER_NODE, {}), log_dir=log_dir)
+        else:
+            self.graph = Graph(opt.domain_id, sim, planner,
+                               params.get(names.CONTROLLER_NODE, {}), log_dir=log_dir,
+                               record_dir=opt.record)
+        self.monitors: list[FlightMonitor] = []
         self.monitor: FlightMonitor | None = None
         self.wall0 = time.monotonic()
         self.flight_wall0: float | None = None
@@ -283,6 +297,8 @@ class Launcher:
         # with an RCLError; installed first, this handler is the one rclpy's hands on to.
         signal.signal(signal.SIGTERM, _interrupt)
         rclpy.init()
+        if self.swarm:
+            return self._run_swarm()
         monitor = FlightMonitor('launch_monitor')
         running = self._graph_already_running(monitor)
         if running:
@@ -440,8 +456,23 @@ class Launcher:
               'are readable (rewritten as a closed recording from its complete MCAP records)',
               file=sys.stderr, flush=True)
 
+    def _run_swarm(self) -> int:
+        """A multi-vehicle test (:func:`apf_experiments.launch_swarm.run_swarm`)."""
+        return run_swarm(self)
+
     def summary(self) -> dict[str, object]:
-        """The flight's summary so far (:func:`flight_summary` of the monitor's facts)."""
+        """The flight's summary so far (:func:`flight_summary` of the monitor's facts; several
+        vehicles: :func:`apf_experiments.launch_swarm.swarm_summary`)."""
+        if self.swarm:
+            if not self.monitors:
+                raise RuntimeError('Launcher.summary: the graph was not run')
+            now = time.monotonic()
+            end = self.flight_wall_end if self.flight_wall_end is not None else now
+            start = self.flight_wall0 if self.flight_wall0 is not None else self.wall0
+            return swarm_summary(self.monitors, self.goals, self.scenario.name, self.method,
+                                 wall_time_s=now - self.wall0,
+                                 flight_sim_s=max(m.t_s for m in self.monitors) -
+                                 self.flight_sim0, flight_wall_s=end - start)
         if self.monitor is None:
             raise RuntimeError('Launcher.summary: the graph was not run')
         m = self.monitor
@@ -492,4 +523,18 @@ def plot_trajectory(traj: np.ndarray, scenario: Scenario, goal: np.ndarray | Non
     plot_top_view(path, scenario.obstacles, z_m, path_xy=traj[:, 1:3],
                   start_xy=traj[0, 1:3] if len(traj) else None,
                   goals_xy=[] if goal is None else [goal[:2]], title=title,
+                  influence_m=ApfParams().influence_radius_m, figsize_in=(6.0, 6.0))
+
+
+def plot_trajectories(trajs: list[np.ndarray], scenario: Scenario, goals: list[np.ndarray],
+                      path: Path, title: str) -> None:
+    """Top view of a multi-vehicle flight: every vehicle's path (first start marked), every
+    goal."""
+    z_m = float(goals[0][2]) if goals else scenario.altitude_m
+    gap = np.full((1, 2), np.nan)
+    xy = np.vstack([part for t in trajs for part in (t[:, 1:3], gap)]) if trajs else \
+        np.zeros((0, 2))
+    plot_top_view(path, scenario.obstacles, z_m, path_xy=xy,
+                  start_xy=trajs[0][0, 1:3] if trajs and len(trajs[0]) else None,
+                  goals_xy=[g[:2] for g in goals], title=title,
                   influence_m=ApfParams().influence_radius_m, figsize_in=(6.0, 6.0))

@@ -14,7 +14,9 @@ executor on a background thread for everything else (timers, parameter services,
 (and an optional period, on the steady clock), take every message that is there, call each
 callback, subscription by subscription in the order they were added, each in arrival order.
 :meth:`HotPath.spin_once` does one round, for a caller with a loop of its own (the launcher's
-flight monitor).
+flight monitor). Several nodes in one process (ROS 2 composition, :mod:`apf_msgs_py.container`):
+:func:`spin_hot_paths` serves all their hot paths in one loop (:class:`HotPathGroup`: one wait
+set over all of them) and the rest in one executor; the single-node loop is untouched.
 
 Threads: the hot callbacks all run on one thread, the executor's on another. A node whose
 parameter callbacks change what the hot callbacks read holds a lock in both (the planner); the
@@ -171,20 +173,37 @@ class HotPath:
         self._spin_once(round(timeout_s * 1e9))
 
     def _spin_once(self, timeout_ns: int) -> None:
+        wait_set = self._ready()
+        timeout_ns = self._timeout(timeout_ns)
+        wait_set.clear_entities()
+        self._fill(wait_set)
+        wait_set.wait(timeout_ns)
+        self._serve()
+
+    def _ready(self) -> Any:
+        """The wait set, built (again) if a subscription was added since."""
         if self._wait_set is None:
             if self._destroyed:
                 raise RuntimeError('HotPath: used after destroy()')
             self._prepare()
-        wait_set = self._wait_set
-        period = self._period_ns
-        if period is not None:
-            timeout_ns = max(0, min(timeout_ns, self._next_ns - time.monotonic_ns()))
-        wait_set.clear_entities()
+        return self._wait_set
+
+    def _timeout(self, timeout_ns: int) -> int:
+        """``timeout_ns``, or less: no later than the next period."""
+        if self._period_ns is not None:
+            return max(0, min(timeout_ns, self._next_ns - time.monotonic_ns()))
+        return timeout_ns
+
+    def _fill(self, wait_set: Any) -> None:
+        """Add the subscriptions and the guard conditions to ``wait_set``."""
         for handle, _, _, _ in self._served:
             wait_set.add_subscription(handle)
         for guard in self._guards:
             wait_set.add_guard_condition(guard)
-        wait_set.wait(timeout_ns)
+
+    def _serve(self) -> None:
+        """Take and hand on every message there is (a burst per subscription at most), then
+        the period if it is due."""
         exclusive = self._exclusive
         for handle, msg_type, raw, callback in self._served:
             # At most a burst per round, so that a subscription whose messages come faster than
@@ -201,6 +220,7 @@ class HotPath:
                     continue
                 self.message_info = taken[1]
                 callback(taken[0])
+        period = self._period_ns
         if period is not None:
             now = time.monotonic_ns()
             if now >= self._next_ns:
@@ -276,6 +296,63 @@ class HotPath:
         self._wake.destroy()
 
 
+class HotPathGroup:
+    """The hot paths of several nodes (one process, ROS 2 composition) served by one loop on
+    one thread: one wait set over every node's subscriptions and guard conditions, the
+    shortest wait any of their periods allows, then each node's messages and period in the
+    order the nodes were given (:meth:`HotPath._serve`, the same as a node's own loop). The
+    nodes share one context. A single node is served by its own :meth:`HotPath.run`."""
+
+    def __init__(self, paths: list[HotPath]) -> None:
+        if not paths:
+            raise ValueError('HotPathGroup needs at least one HotPath')
+        contexts = {id(p._node.context) for p in paths}
+        if len(contexts) != 1:
+            raise ValueError('HotPathGroup: the nodes must share one context')
+        self._paths = list(paths)
+        self._wait_set: Any = None
+        self._sizes: tuple[int, ...] = ()
+
+    def wake(self) -> None:
+        """Make :meth:`run` look at its stop condition now (from any thread)."""
+        self._paths[0].wake()
+
+    def run(self, stop: Callable[[], bool] = lambda: False) -> None:
+        """Serve every node's subscriptions until the context shuts down or ``stop()``."""
+        context = self._paths[0]._node.context
+        max_wait_ns = round(MAX_WAIT_S * 1e9)
+        while context.ok() and not stop():
+            self.spin_once_ns(max_wait_ns)
+
+    def spin_once_ns(self, timeout_ns: int) -> None:
+        """One round: wait up to ``timeout_ns`` (no later than any node's next period), then
+        serve every node."""
+        paths = self._paths
+        for p in paths:
+            p._ready()
+        sizes = tuple(len(p._served) for p in paths)
+        if self._wait_set is None or sizes != self._sizes:
+            self._sizes = sizes
+            self._wait_set = _rclpy.WaitSet(
+                sum(sizes), sum(len(p._guards) for p in paths), 0, 0, 0, 0,
+                paths[0]._node.context.handle)
+        wait_set = self._wait_set
+        for p in paths:
+            timeout_ns = p._timeout(timeout_ns)
+        wait_set.clear_entities()
+        for p in paths:
+            p._fill(wait_set)
+        wait_set.wait(timeout_ns)
+        for p in paths:
+            p._serve()
+
+    def destroy(self) -> None:
+        """Release every node's loop (before the nodes are destroyed)."""
+        self._wait_set = None
+        for p in self._paths:
+            p.destroy()
+
+
 class CommandAttribution:
     """Which commands on an exclusive, ``attributed`` input are this node's own driver's, while
     the input has several publishers (:meth:`HotPath.subscribe`).
@@ -343,8 +420,24 @@ def spin_hot_path(node: Node) -> None:
     with a ``SingleThreadedExecutor`` on a background thread. Returns or raises as
     ``rclpy.spin`` would (``ExternalShutdownException`` when the context shuts down)."""
     hot: HotPath = node.hot_path  # type: ignore[attr-defined]
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+    _spin(hot, [node])
+
+
+def spin_hot_paths(nodes: list[Node]) -> None:
+    """Spin several nodes of one process (composition): their hot paths in one loop on this
+    thread (:class:`HotPathGroup`), everything else in one ``SingleThreadedExecutor`` on a
+    background thread. One node: exactly :func:`spin_hot_path`."""
+    if len(nodes) == 1:
+        spin_hot_path(nodes[0])
+        return
+    _spin(HotPathGroup([n.hot_path for n in nodes]), nodes)  # type: ignore[attr-defined]
+
+
+def _spin(hot: HotPath | HotPathGroup, nodes: list[Node]) -> None:
+    context = nodes[0].context
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
     failures: list[BaseException] = []
 
     def serve() -> None:
@@ -356,7 +449,7 @@ def spin_hot_path(node: Node) -> None:
             failures.append(exc)
             hot.wake()
 
-    thread = threading.Thread(target=serve, name=f'{node.get_name()}_executor', daemon=True)
+    thread = threading.Thread(target=serve, name=f'{nodes[0].get_name()}_executor', daemon=True)
     thread.start()
     try:
         hot.run(stop=lambda: bool(failures))
@@ -366,5 +459,5 @@ def spin_hot_path(node: Node) -> None:
         hot.destroy()
     if failures:
         raise failures[0]
-    if not rclpy.ok(context=node.context):
+    if not rclpy.ok(context=context):
         raise ExternalShutdownException()

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 import fcntl
+import json
 import os
 from pathlib import Path
 import signal
@@ -244,3 +245,141 @@ class Graph:
             p.signal(signal.SIGINT)
         codes.update({n: p.wait() for n, p in rest.items()})
         return {n: codes[n] for n in self.nodes}
+
+
+CONTAINER_EXECUTABLE = ('apf_msgs_py', 'component_container')
+"""The process that carries several nodes (:mod:`apf_msgs_py.container`)."""
+VEHICLES_PER_CONTAINER = 2
+"""Default composition of a multi-vehicle graph: the planners and controllers of this many
+vehicles share one process (docs/design.md §8)."""
+
+
+@dataclass
+class ContainerProcess(NodeProcess):
+    """Several nodes in one child process (:mod:`apf_msgs_py.container`); ``spec`` lists them
+    (node, namespace, params, remap), written to ``spec_path`` when it starts."""
+
+    spec: list[dict[str, object]] = field(default_factory=list)
+    spec_path: Path | None = None
+
+    def command(self) -> list[str]:
+        package, executable = CONTAINER_EXECUTABLE
+        exe = Path(get_package_prefix(package)) / 'lib' / package / executable
+        assert self.spec_path is not None
+        return [str(exe), '--spec', str(self.spec_path)]
+
+    def start(self, env: Mapping[str, str]) -> None:
+        assert self.spec_path is not None
+        self.spec_path.parent.mkdir(parents=True, exist_ok=True)
+        self.spec_path.write_text(json.dumps(self.spec, indent=1) + '\n')
+        super().start(env)
+
+
+def vehicle_groups(count: int, per_process: int = VEHICLES_PER_CONTAINER) -> list[list[int]]:
+    """Vehicles 0..count-1 in consecutive groups of ``per_process``."""
+    return [list(range(k, min(count, k + per_process))) for k in range(0, count, per_process)]
+
+
+@dataclass
+class SwarmGraph:
+    """A multi-vehicle graph on one ROS domain: one simulator (every vehicle, topics under
+    ``/uavK``) and, per vehicle, a planner (its ``neighbours`` the other vehicles' odometry)
+    and a controller in that vehicle's namespace, carried by containers (``groups``: the
+    vehicles whose nodes share a process; ``alone``: ``(vehicle, node)`` pairs that get a
+    process of their own, so that a test can kill one node). The interface of :class:`Graph`
+    (``nodes`` are the processes)."""
+
+    domain_id: int
+    vehicles: int
+    sim_params: dict[str, object] = field(default_factory=dict)
+    planner_params: dict[str, object] = field(default_factory=dict)
+    controller_params: dict[str, object] = field(default_factory=dict)
+    log_dir: Path | None = None
+    groups: list[list[int]] | None = None
+    alone: frozenset[tuple[int, str]] = frozenset()
+    nodes: dict[str, NodeProcess] = field(default_factory=dict)
+    record_dir: Path | None = None
+    """Recording is not offered for a multi-vehicle graph yet (always None)."""
+
+    def __post_init__(self) -> None:
+        if self.vehicles < 2:
+            raise ValueError(f'SwarmGraph needs 2 vehicles or more, got {self.vehicles}')
+        self.env = ros_environment(self.domain_id)
+        lockstep = bool(self.sim_params.get('lockstep'))
+        sim: dict[str, object] = {}
+        controller: dict[str, object] = {'use_sim_time': True}
+        if lockstep:
+            rate = float(self.planner_params.get('plan_rate_hz', DEFAULT_RATES.plan_rate_hz))
+            controller['lockstep_setpoint_period_s'] = 1.0 / rate
+            # Each vehicle's odometry: its planner, its controller, the flight monitor and the
+            # other vehicles' planners.
+            sim['lockstep_min_subscribers'] = 3 + self.vehicles - 1
+        self.nodes[names.SIM_NODE] = NodeProcess(
+            names.SIM_NODE, {**sim, **self.sim_params}, log_path=self._log(names.SIM_NODE))
+        groups = self.groups or vehicle_groups(self.vehicles)
+        self.placement: dict[tuple[int, str], str] = {}
+        """(vehicle, node) -> the process that carries it."""
+        for group in groups:
+            entries = []
+            for k in group:
+                for node in (names.PLANNER_NODE, names.CONTROLLER_NODE):
+                    entry = self._entry(k, node, controller)
+                    if (k, node) in self.alone:
+                        name = f'uav{k + 1}_{node}'
+                        self._container(name, [entry])
+                        self.placement[(k, node)] = name
+                    else:
+                        entries.append(entry)
+            if entries:
+                name = 'vehicles_' + '_'.join(str(k + 1) for k in group)
+                self._container(name, entries)
+                for k in group:
+                    for node in (names.PLANNER_NODE, names.CONTROLLER_NODE):
+                        self.placement.setdefault((k, node), name)
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+
+    def _log(self, name: str) -> Path | None:
+        return None if self.log_dir is None else self.log_dir / f'{name}.log'
+
+    def _entry(self, k: int, node: str, controller: dict[str, object]) -> dict[str, object]:
+        ns = names.vehicle_namespace(k)
+        if node == names.PLANNER_NODE:
+            others = ','.join(names.vehicle_namespace(j) + '/' + names.ODOM
+                              for j in range(self.vehicles) if j != k)
+            params = {'use_sim_time': True, 'neighbours': others, **self.planner_params}
+            return {'node': node, 'namespace': ns, 'params': params,
+                    'remap': {names.OBSTACLES: '/' + names.OBSTACLES}}
+        return {'node': node, 'namespace': ns,
+                'params': {**controller, **self.controller_params}}
+
+    def _container(self, name: str, entries: list[dict[str, object]]) -> None:
+        spec_dir = self.log_dir if self.log_dir is not None else Path(tempfile.mkdtemp(
+            prefix='apf_swarm_'))
+        self.nodes[name] = ContainerProcess(name, log_path=self._log(name), spec=entries,
+                                            spec_path=spec_dir / f'{name}.json')
+
+    def log_of(self, k: int, node: str) -> str:
+        """What vehicle ``k``'s ``node`` has logged so far (its lines in its process's log)."""
+        path = self.nodes[self.placement[(k, node)]].log_path
+        if path is None or not path.exists():
+            return ''
+        tag = f'[{names.vehicle_namespace(k).lstrip("/")}.{node}]'
+        return '\n'.join(line for line in path.read_text().splitlines() if tag in line)
+
+    def start(self, only: Sequence[str] | None = None) -> None:
+        """Start the processes (all, or those named in ``only``)."""
+        for name in (only or list(self.nodes)):
+            self.nodes[name].start(self.env)
+
+    def dead(self) -> dict[str, int]:
+        """The processes that have exited, with their exit codes."""
+        return {n: p.returncode for n, p in self.nodes.items()
+                if p.process is not None and p.returncode is not None}
+
+    def stop(self) -> dict[str, int | None]:
+        """One SIGINT to every vehicle process, then to the simulator; then wait."""
+        order = [n for n in self.nodes if n != names.SIM_NODE] + [names.SIM_NODE]
+        for n in order:
+            self.nodes[n].signal(signal.SIGINT)
+        return {n: self.nodes[n].wait() for n in order}

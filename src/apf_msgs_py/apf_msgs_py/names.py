@@ -31,3 +31,14 @@ SIM_NODE = 'quad_sim'
 PLANNER_NODE = 'apf_planner'
 CONTROLLER_NODE = 'quad_controller'
 RECORDER_NODE = 'graph_recorder'
+
+
+def vehicle_namespace(index: int) -> str:
+    """The namespace of vehicle ``index`` (0-based) of a multi-vehicle graph: ``/uav1``..."""
+    return f'/uav{index + 1}'
+
+
+def vehicle_prefix(index: int) -> str:
+    """The simulator's topic prefix of vehicle ``index`` (0-based): ``uav1/``, ... (relative,
+    so that ``uav1/odom`` is ``/uav1/odom`` from the root namespace)."""
+    return f'uav{index + 1}/'

@@ -53,6 +53,7 @@ a lockstep period.
 from __future__ import annotations
 
 from collections import deque
+import math
 import sys
 import time
 from typing import Any
@@ -117,8 +118,182 @@ def resolve_scenario(name_or_path: str) -> Scenario:
     return load_scenario(name_or_path)
 
 
+class SimVehicle:
+    """One simulated vehicle: its state, its topics (``prefix``: '' for the only vehicle of a
+    single-vehicle test, ``uavK/`` for vehicle K of a multi-vehicle one), its rotor command and
+    its one-driver bookkeeping. The node owns time, obstacles and the loop."""
+
+    def __init__(self, node: QuadSimNode, index: int, prefix: str, position: np.ndarray,
+                 yaw_rad: float, landed: bool) -> None:
+        self.node = node
+        self.index = index
+        self.prefix = prefix
+        self.label = prefix.rstrip('/') or 'vehicle'
+        vehicle = node._vehicle
+        self.state = initial_state(position, yaw_rad, vehicle, landed)
+        self.rotor_cmd = np.zeros(4) if landed else np.full(4, vehicle.hover_rotor_speed_rad_s)
+        self.vehicle_state = ''
+        self.impact_m_s: float | None = None
+        self.crash_reason = ''
+        self.collided = False
+        self.answered = False             # the current odometry has its rotor command
+        self.last_command_t_ns: int | None = None   # simulated time of the last command
+        self.esc_cut = False
+        # One driver: several publishers on its cmd_rotor_speeds; lockstep: the stamp of an
+        # odometry sent again (one controller may answer it twice).
+        self.rotor_publishers_conflict = False
+        self.resent_ns: int | None = None
+        self.odom_pub = node.create_publisher(Odometry, prefix + names.ODOM, qos.STATE)
+        self.status_pub = node.create_publisher(DiagnosticArray, prefix + names.SIM_STATUS,
+                                                qos.LATCHED)
+        self.odom_writer = serialized.OdometryWriter()
+        self.rotor_sub = node.hot_path.subscribe(
+            JointState, prefix + names.CMD_ROTOR_SPEEDS, self.on_rotor_speeds, qos.COMMAND,
+            raw=True, exclusive=True, attributed=True, on_conflict=self.on_rotor_conflict)
+        self.attribution = CommandAttribution(node.hot_path, self.rotor_sub.topic_name)
+
+    def log_prefix(self) -> str:
+        return f'{self.label}: ' if self.prefix else ''
+
+    def on_rotor_speeds(self, data: bytes) -> None:
+        # A refused command (unreadable, negative, beyond ROTOR_COMMAND_BOUND_FACTOR x the
+        # rotor limit) changes nothing: the motors keep the last valid command. Within the
+        # bound, a speed saturates at the rotor limits, as an ESC does.
+        node = self.node
+        lo, hi = node._vehicle.min_rotor_speed_rad_s, node._vehicle.max_rotor_speed_rad_s
+        topic = self.prefix + names.CMD_ROTOR_SPEEDS
+        try:
+            answered_ns, speeds = serialized.rotor_speeds_from_serialized(data)
+            bounded, saturated = conv.bounded_rotor_speeds(speeds, lo, hi)
+        except ValueError as exc:
+            node._refusals.refuse(topic, reason_key(str(exc)),
+                                  f'{self.log_prefix()}rotor command refused, keeping the '
+                                  f'previous one: {exc}')
+            return
+        if self.rotor_publishers_conflict and not self.attributed(answered_ns):
+            return
+        if saturated:
+            node._refusals.refuse(f'{topic} saturated', 'saturated',
+                                  f'{self.log_prefix()}rotor command '
+                                  f'{np.round(speeds, 1).tolist()} saturated at '
+                                  f'[{lo:g}, {hi:g}] rad/s')
+        self.rotor_cmd = bounded
+        self.attribution.acted(answered_ns)
+        self.last_command_t_ns = node._t_ns
+        if answered_ns == node._t_ns and not self.answered:
+            self.answered = True
+            node._vehicle_answered()
+
+    def on_rotor_conflict(self, conflict: bool) -> None:
+        """Several publishers on this vehicle's cmd_rotor_speeds (True), or one again."""
+        self.rotor_publishers_conflict = conflict
+        if not conflict:
+            self.attribution.reset()
+
+    def attributed(self, answered_ns: int) -> bool:
+        """Several publishers: whether a valid command answering ``answered_ns`` is this
+        vehicle's controller's; says once when two controllers are proven."""
+        ok, proof = self.attribution.attribute(answered_ns, newest_ns=self.node._t_ns,
+                                               repeated_ok=answered_ns == self.resent_ns)
+        if proof:
+            self.node.get_logger().error(
+                f'{self.log_prefix()}two controllers drive this vehicle ({proof}); acting on '
+                f'no rotor command until one publisher is left on {self.attribution.topic}')
+        return ok
+
+    def esc_check(self) -> None:
+        """Real time: rotors whose command stopped coming for ``esc_timeout_s`` of simulated
+        time are commanded to 0 (armed by the first command), until commands come back."""
+        last = self.last_command_t_ns
+        if last is None:
+            return
+        node = self.node
+        lost = node._t_ns - last >= node._esc_timeout_ns
+        if lost and not self.esc_cut:
+            self.esc_cut = True
+            node.get_logger().error(
+                f'{self.log_prefix()}ESC timeout: no rotor command for '
+                f'{node._esc_timeout_ns * 1e-9:g} s at t={node.t_s:.3f} s (last at '
+                f't={last * 1e-9:.3f} s); rotors commanded to 0 rad/s, the vehicle falls')
+        elif not lost and self.esc_cut:
+            self.esc_cut = False
+            node.get_logger().warning(f'{self.log_prefix()}rotor commands back at '
+                                      f't={node.t_s:.3f} s')
+        if self.esc_cut:
+            self.rotor_cmd = np.zeros(4)
+
+    def step(self) -> None:
+        """One odometry period of physics (nothing for a crashed vehicle: it lies where it
+        ended)."""
+        if self.vehicle_state == CRASHED:
+            return
+        node = self.node
+        state, impact = rk4_steps_ground(self.state, self.rotor_cmd, node._vehicle_array,
+                                         node._dt_s, node._substeps, node._ground_z_m)
+        fault = FAULT_NONE if impact == impact else state_fault(state)  # (NaN: no impact)
+        if fault == FAULT_NONE:
+            self.state = state
+        if impact == impact:
+            self.crash(f'ground impact at {impact:.2f} m/s vertical, above the crash speed '
+                       f'{CRASH_SPEED_M_S:g} m/s', impact)
+        elif fault != FAULT_NONE:
+            self.crash(f'{FAULT_NAMES[fault]} (state {np.round(state, 3).tolist()}); the '
+                       'last physical state is kept', None)
+        else:
+            self.update_vehicle_state()
+
+    def crash(self, reason: str, impact_m_s: float | None) -> None:
+        self.impact_m_s = impact_m_s
+        self.crash_reason = reason
+        self.node.get_logger().error(f'{self.log_prefix()}CRASHED at t={self.node.t_s:.3f} s: '
+                                     f'{reason}; the simulator stops integrating it')
+        self.set_vehicle_state(CRASHED)
+
+    def update_vehicle_state(self) -> None:
+        self.set_vehicle_state(LANDED if self.state[IZ] <= self.node._ground_z_m else FLYING)
+
+    def set_vehicle_state(self, state: str) -> None:
+        """Publish ``sim_status`` when the vehicle's state changes (latched: a late subscriber
+        hears the last one)."""
+        if state == self.vehicle_state:
+            return
+        node = self.node
+        self.vehicle_state = state
+        level = DiagnosticStatus.ERROR if state == CRASHED else DiagnosticStatus.OK
+        impact = '' if self.impact_m_s is None else f'{self.impact_m_s:.4f}'
+        status = DiagnosticStatus(
+            level=level, name=node.get_fully_qualified_name(),
+            hardware_id=names.SIM_NODE + ('/' + self.label if self.prefix else ''),
+            message=self.crash_reason or state.lower(),
+            values=[KeyValue(key='state', value=state),
+                    KeyValue(key='ground_impact_m_s', value=impact),
+                    KeyValue(key='ground_z_m', value=f'{node._ground_z_m:g}'),
+                    KeyValue(key='reason', value=self.crash_reason),
+                    KeyValue(key='t_s', value=f'{node.t_s:.3f}')])
+        self.status_pub.publish(DiagnosticArray(
+            header=Header(stamp=conv.s_to_stamp(node.t_s), frame_id=names.WORLD_FRAME),
+            status=[status]))
+
+    def check_collision(self, obstacles: ObstacleSet) -> None:
+        node = self.node
+        radius = node._vehicle.vehicle_radius_m
+        clearance = float(min_clearance(obstacles.rows, obstacles.vertices,
+                                        self.state[POSITION]))
+        if clearance < radius and not self.collided:
+            self.collided = True
+            node.get_logger().error(
+                f'{self.log_prefix()}COLLISION at t={node.t_s:.3f} s: vehicle centre '
+                f'{clearance:.3f} m from an obstacle surface, inside its radius {radius:.2f} m')
+        elif clearance >= radius:
+            self.collided = False
+
+    def publish_odometry(self) -> None:
+        self.odom_pub.publish(self.odom_writer.write(self.state, self.node._t_ns))
+
+
 class QuadSimNode(ParameterNode):
-    """Thin ROS wrapper of :mod:`quad_sim.core.dynamics`."""
+    """Thin ROS wrapper of :mod:`quad_sim.core.dynamics`: one vehicle, or every vehicle of a
+    multi-vehicle test, each under its own namespace (:class:`SimVehicle`)."""
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(names.SIM_NODE, **node_kwargs)
@@ -138,21 +313,20 @@ class QuadSimNode(ParameterNode):
             raise ParameterValueError(f'scenario {params.scenario!r}: {exc}') from None
         test = self._pick_test(params.test_id)
         start = params.start_position
-        position = np.array(start, dtype=float) if len(start) == 3 else test.start
+        if test.is_swarm and len(start) == 3:
+            raise ParameterValueError(
+                f'start_position {list(start)}: test {test.id} lists {len(test.vehicles)} '
+                'vehicles, each with its start; start_position applies to one vehicle only')
+        positions = [np.array(start, dtype=float)] if len(start) == 3 else \
+            [np.array(t.start, dtype=float) for t in test.tasks]
         self._vehicle = QuadrotorParams(motor_time_constant_s=params.motor_time_constant_s)
         self._vehicle_array = self._vehicle.as_array()
         self._ground_z_m = self._scenario.ground_z_m
-        if not position[2] >= self._ground_z_m:
-            raise ParameterValueError(
-                f'start_position z {position[2]:g} m lies below the scenario\'s ground at '
-                f'ground_z_m={self._ground_z_m:g} m')
-        landed = self._scenario.starts_landed(position)
-        self._state = initial_state(position, params.start_yaw_rad, self._vehicle, landed)
-        self._rotor_cmd = np.zeros(4) if landed else np.full(
-            4, self._vehicle.hover_rotor_speed_rad_s)
-        self._vehicle_state = ''
-        self._impact_m_s: float | None = None
-        self._crash_reason = ''
+        for position in positions:
+            if not position[2] >= self._ground_z_m:
+                raise ParameterValueError(
+                    f'start_position z {position[2]:g} m lies below the scenario\'s ground at '
+                    f'ground_z_m={self._ground_z_m:g} m')
         self._period_s = params.odom_period_s
         self._substeps = params.substeps
         self._step_ns = round(self._period_s * 1e9)
@@ -168,30 +342,20 @@ class QuadSimNode(ParameterNode):
         # every round(odom_rate_hz / clock_rate_hz)-th odometry (50 Hz: every fifth one, between
         # the planning instants, see _publish_state).
         self._clock_every = max(1, round(odom_rate_hz / clock_rate_hz))
-        self._collided = False
         # Refused and saturated rotor commands: a line a second per reason at most, counted.
         self._refusals = ThrottledLog(self.get_logger().error)
         self._last_publish_wall_ns = 0
         self._latencies_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
-        # Real time: the pace (never ahead of the controller's answers) and the ESC timeout.
+        # Real time: the pace (never ahead of the controllers' answers) and the ESC timeout.
         self._pace = RealTimePace(rtf, params.real_time_answer_wait_s)
-        self._answered = False            # the current odometry has its rotor command
-        self._tick_pending = False        # a tick waits for that answer
+        self._tick_pending = False        # a tick waits for the answers
         self._esc_timeout_ns = round(params.esc_timeout_s * 1e9)
-        self._last_command_t_ns: int | None = None   # simulated time of the last command
-        self._esc_cut = False
-        # One driver (see the module docstring): several publishers on cmd_rotor_speeds;
-        # lockstep: the stamp of an odometry sent again (one controller may answer it twice).
-        self._rotor_publishers_conflict = False
-        self._resent_ns: int | None = None
+        # Several vehicles: the pairs within twice the radius now, the closest pair ever.
+        self._touching: set[tuple[int, int]] = set()
+        self.min_separation_m = math.inf
 
-        self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
         self._obstacle_pub = self.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
-        self._status_pub = self.create_publisher(DiagnosticArray, names.SIM_STATUS, qos.LATCHED)
-        # Odometry out and rotor commands in travel as serialized bytes (apf_msgs_py.serialized):
-        # the message objects cost most of a lockstep period.
-        self._odom_writer = serialized.OdometryWriter()
         # The stepping loop: rotor commands and the stepping period (lockstep: the resend check;
         # real time: one odometry period per tick) on the main thread, apart from the executor
         # (which serves only the parameter services here), so all of the simulation runs on one
@@ -199,17 +363,22 @@ class QuadSimNode(ParameterNode):
         self.hot_path = HotPath(
             self, period_s=self._resend_s if self._lockstep else self._period_s / rtf,
             on_period=self._resend if self._lockstep else self._tick)
-        self._rotor_sub = self.hot_path.subscribe(
-            JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds, qos.COMMAND, raw=True,
-            exclusive=True, attributed=True, on_conflict=self._on_rotor_conflict)
-        self._attribution = CommandAttribution(self.hot_path, self._rotor_sub.topic_name)
+        prefixes = [names.vehicle_prefix(k) for k in range(len(positions))] \
+            if test.is_swarm else ['']
+        self.vehicles = [
+            SimVehicle(self, k, prefix, position, params.start_yaw_rad,
+                       self._scenario.starts_landed(position))
+            for k, (prefix, position) in enumerate(zip(prefixes, positions, strict=True))]
         self._publish_obstacles()
-        self._update_vehicle_state()
+        for v in self.vehicles:
+            v.update_vehicle_state()
         self._publish_state()
         mode = 'lockstep' if self._lockstep else f'real time x{rtf:g}'
+        starts = '; '.join(
+            f'{v.log_prefix()}start {np.round(v.state[POSITION], 3).tolist()}'
+            f'{" (landed)" if v.vehicle_state == LANDED else ""}' for v in self.vehicles)
         self.get_logger().info(
-            f'scenario {self._scenario.name!r} test {test.id}: start '
-            f'{np.round(position, 3).tolist()}{" (landed)" if landed else ""}, ground z '
+            f'scenario {self._scenario.name!r} test {test.id}: {starts}, ground z '
             f'{self._ground_z_m:g} m, {len(self._obstacles0)} obstacles, {mode}, '
             f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
 
@@ -228,27 +397,42 @@ class QuadSimNode(ParameterNode):
         """Simulated time, s."""
         return self._t_ns * 1e-9
 
+    @property
+    def vehicle_state(self) -> str:
+        """The (first) vehicle's ``FLYING``, ``LANDED`` or ``CRASHED``."""
+        return self.vehicles[0].vehicle_state
+
     # --- stepping ----------------------------------------------------------------------------
 
+    def _all_answered(self) -> bool:
+        return all(v.answered for v in self.vehicles)
+
+    def _vehicle_answered(self) -> None:
+        """A vehicle's controller answered the current odometry: once every one has, time
+        goes on (lockstep) or the waiting tick goes (real time)."""
+        if not self._all_answered():
+            return
+        now = time.monotonic_ns()
+        self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)
+        if self._lockstep and self._listening():
+            self._advance()
+        elif not self._lockstep:
+            self._pace.answered(now)
+            if self._tick_pending:
+                self._advance_real_time()
+
     def _tick(self) -> None:
-        """Real-time mode: one odometry period with the latest rotor command, once the
+        """Real-time mode: one odometry period with the latest rotor commands, once every
         controller has answered the current odometry (:class:`RealTimePace`)."""
-        if self._pace.may_advance(time.monotonic_ns(), self._answered):
+        if self._pace.may_advance(time.monotonic_ns(), self._all_answered()):
             self._advance_real_time()
         else:
             self._tick_pending = True
 
-    def _answered_in_real_time(self) -> None:
-        """Real time: the current odometry has its rotor command; a waiting tick goes now."""
-        self._answered = True
-        self._pace.answered(time.monotonic_ns())
-        if self._tick_pending:
-            self._advance_real_time()
-
     def _advance_real_time(self) -> None:
         self._tick_pending = False
-        self._esc_check()
-        self._answered = False
+        for v in self.vehicles:
+            v.esc_check()
         self._advance()
         report = self._pace.advanced(time.monotonic_ns(), self._t_ns)
         # (rclpy's logger wants one severity per call site.)
@@ -257,146 +441,43 @@ class QuadSimNode(ParameterNode):
         elif report is not None:
             self.get_logger().warning(report.text())
 
-    def _esc_check(self) -> None:
-        """Real time: rotors whose command stopped coming for ``esc_timeout_s`` of simulated
-        time are commanded to 0 (armed by the first command), until commands come back."""
-        last = self._last_command_t_ns
-        if last is None:
-            return
-        lost = self._t_ns - last >= self._esc_timeout_ns
-        if lost and not self._esc_cut:
-            self._esc_cut = True
-            self.get_logger().error(
-                f'ESC timeout: no rotor command for {self._esc_timeout_ns * 1e-9:g} s at '
-                f't={self.t_s:.3f} s (last at t={last * 1e-9:.3f} s); rotors commanded to '
-                '0 rad/s, the vehicle falls')
-        elif not lost and self._esc_cut:
-            self._esc_cut = False
-            self.get_logger().warning(f'rotor commands back at t={self.t_s:.3f} s')
-        if self._esc_cut:
-            self._rotor_cmd = np.zeros(4)
-
-    def _on_rotor_speeds(self, data: bytes) -> None:
-        # A refused command (unreadable, negative, beyond ROTOR_COMMAND_BOUND_FACTOR x the
-        # rotor limit) changes nothing: the motors keep the last valid command. Within the
-        # bound, a speed saturates at the rotor limits, as an ESC does.
-        lo, hi = self._vehicle.min_rotor_speed_rad_s, self._vehicle.max_rotor_speed_rad_s
-        try:
-            answered_ns, speeds = serialized.rotor_speeds_from_serialized(data)
-            bounded, saturated = conv.bounded_rotor_speeds(speeds, lo, hi)
-        except ValueError as exc:
-            self._refusals.refuse(names.CMD_ROTOR_SPEEDS, reason_key(str(exc)),
-                                  f'rotor command refused, keeping the previous one: {exc}')
-            return
-        if self._rotor_publishers_conflict and not self._attributed(answered_ns):
-            return
-        if saturated:
-            self._refusals.refuse('cmd_rotor_speeds saturated', 'saturated',
-                                  f'rotor command {np.round(speeds, 1).tolist()} saturated at '
-                                  f'[{lo:g}, {hi:g}] rad/s')
-        self._rotor_cmd = bounded
-        self._attribution.acted(answered_ns)
-        self._last_command_t_ns = self._t_ns
-        if answered_ns == self._t_ns:
-            now = time.monotonic_ns()
-            self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)
-            if self._lockstep and self._listening():
-                self._advance()
-            elif not self._lockstep:
-                self._answered_in_real_time()
-
-    def _on_rotor_conflict(self, conflict: bool) -> None:
-        """Several publishers on cmd_rotor_speeds (True), or one again (False)."""
-        self._rotor_publishers_conflict = conflict
-        if not conflict:
-            self._attribution.reset()
-
-    def _attributed(self, answered_ns: int) -> bool:
-        """Several publishers: whether a valid command answering ``answered_ns`` is this
-        simulator's controller's (the rule in the module docstring); says once when two
-        controllers are proven."""
-        ok, proof = self._attribution.attribute(answered_ns, newest_ns=self._t_ns,
-                                                repeated_ok=answered_ns == self._resent_ns)
-        if proof:
-            self.get_logger().error(
-                f'two controllers drive this vehicle ({proof}); acting on no rotor command '
-                f'until one publisher is left on {self._attribution.topic}')
-        return ok
-
     def _listening(self) -> bool:
-        """Lockstep: whether ``lockstep_min_subscribers`` listen to odometry (checked until
-        they first do; the resend brings the first odometry back meanwhile)."""
+        """Lockstep: whether ``lockstep_min_subscribers`` listen to every vehicle's odometry
+        (checked until they first do; the resend brings the first odometry back meanwhile)."""
         if not self._all_listening:
-            self._all_listening = self._odom_pub.get_subscription_count() >= self._min_listeners
+            self._all_listening = all(v.odom_pub.get_subscription_count() >= self._min_listeners
+                                      for v in self.vehicles)
             if self._all_listening:
                 self.get_logger().info(
                     f'{self._min_listeners} subscriber(s) on odometry: simulated time starts')
         return self._all_listening
 
     def _resend(self) -> None:
-        """Lockstep mode: send the current odometry again if nobody has answered it."""
-        if time.monotonic_ns() - self._last_publish_wall_ns >= self._resend_s * 1e9:
-            self._resent_ns = self._t_ns
-            self._publish_state()
+        """Lockstep mode: send the current odometry again to every vehicle whose controller
+        has not answered it (to every vehicle while simulated time waits for its listeners)."""
+        if time.monotonic_ns() - self._last_publish_wall_ns < self._resend_s * 1e9:
+            return
+        if self._all_answered():
+            if self._listening():
+                self._advance()
+                return
+            for v in self.vehicles:
+                v.answered = False
+        waiting = [v for v in self.vehicles if not v.answered]
+        for v in waiting:
+            v.resent_ns = self._t_ns
+        self._publish_state(waiting)
 
     def _advance(self) -> None:
-        if self._vehicle_state != CRASHED:  # a crashed vehicle lies where it ended
-            state, impact = rk4_steps_ground(self._state, self._rotor_cmd, self._vehicle_array,
-                                             self._dt_s, self._substeps, self._ground_z_m)
-            fault = FAULT_NONE if impact == impact else state_fault(state)  # (NaN: no impact)
-            if fault == FAULT_NONE:
-                self._state = state
-            self._t_ns += self._step_ns
-            if impact == impact:
-                self._crash(f'ground impact at {impact:.2f} m/s vertical, above the crash speed '
-                            f'{CRASH_SPEED_M_S:g} m/s', impact)
-            elif fault != FAULT_NONE:
-                self._crash(f'{FAULT_NAMES[fault]} (state {np.round(state, 3).tolist()}); the '
-                            f'last physical state is kept', None)
-            else:
-                self._update_vehicle_state()
-        else:
-            self._t_ns += self._step_ns
+        for v in self.vehicles:
+            v.step()
+            v.answered = False
+        self._t_ns += self._step_ns
         step = self._t_ns // self._step_ns
         if self._moving and step % self._obstacle_every == 0:
             self._publish_obstacles()
         self._check_collision()
         self._publish_state()
-
-    def _crash(self, reason: str, impact_m_s: float | None) -> None:
-        self._impact_m_s = impact_m_s
-        self._crash_reason = reason
-        self.get_logger().error(f'CRASHED at t={self.t_s:.3f} s: {reason}; the simulator stops '
-                                'integrating')
-        self._set_vehicle_state(CRASHED)
-
-    def _update_vehicle_state(self) -> None:
-        self._set_vehicle_state(LANDED if self._state[IZ] <= self._ground_z_m else FLYING)
-
-    def _set_vehicle_state(self, state: str) -> None:
-        """Publish ``sim_status`` when the vehicle's state changes (latched: a late subscriber
-        hears the last one)."""
-        if state == self._vehicle_state:
-            return
-        self._vehicle_state = state
-        level = DiagnosticStatus.ERROR if state == CRASHED else DiagnosticStatus.OK
-        impact = '' if self._impact_m_s is None else f'{self._impact_m_s:.4f}'
-        status = DiagnosticStatus(
-            level=level, name=self.get_fully_qualified_name(), hardware_id=names.SIM_NODE,
-            message=self._crash_reason or state.lower(),
-            values=[KeyValue(key='state', value=state),
-                    KeyValue(key='ground_impact_m_s', value=impact),
-                    KeyValue(key='ground_z_m', value=f'{self._ground_z_m:g}'),
-                    KeyValue(key='reason', value=self._crash_reason),
-                    KeyValue(key='t_s', value=f'{self.t_s:.3f}')])
-        self._status_pub.publish(DiagnosticArray(
-            header=Header(stamp=conv.s_to_stamp(self.t_s), frame_id=names.WORLD_FRAME),
-            status=[status]))
-
-    @property
-    def vehicle_state(self) -> str:
-        """``FLYING``, ``LANDED`` or ``CRASHED``."""
-        return self._vehicle_state
 
     # --- outputs -----------------------------------------------------------------------------
 
@@ -421,29 +502,45 @@ class QuadSimNode(ParameterNode):
 
     def _check_collision(self) -> None:
         obstacles = self._current_obstacles()
-        if not len(obstacles):
-            return
-        clearance = float(min_clearance(obstacles.rows, obstacles.vertices, self._state[POSITION]))
-        if clearance < self._vehicle.vehicle_radius_m and not self._collided:
-            self._collided = True
-            self.get_logger().error(
-                f'COLLISION at t={self.t_s:.3f} s: vehicle centre {clearance:.3f} m from an '
-                f'obstacle surface, inside its radius {self._vehicle.vehicle_radius_m:.2f} m')
-        elif clearance >= self._vehicle.vehicle_radius_m:
-            self._collided = False
+        if len(obstacles):
+            for v in self.vehicles:
+                v.check_collision(obstacles)
+        if len(self.vehicles) > 1:
+            self._check_separation()
 
-    def _publish_state(self) -> None:
+    def _check_separation(self) -> None:
+        """Several vehicles: say when two come within twice the vehicle radius (once per
+        contact), and keep the closest centre-to-centre distance."""
+        limit = 2.0 * self._vehicle.vehicle_radius_m
+        p = np.stack([v.state[POSITION] for v in self.vehicles])
+        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+        n = len(self.vehicles)
+        iu = np.triu_indices(n, 1)
+        self.min_separation_m = min(self.min_separation_m, float(d[iu].min()))
+        for i, j in zip(*iu, strict=True):
+            pair = (int(i), int(j))
+            if d[i, j] < limit and pair not in self._touching:
+                self._touching.add(pair)
+                self.get_logger().error(
+                    f'VEHICLE COLLISION at t={self.t_s:.3f} s: {self.vehicles[i].label} and '
+                    f'{self.vehicles[j].label} {d[i, j]:.3f} m apart, within twice the radius '
+                    f'{limit:.2f} m')
+            elif d[i, j] >= limit:
+                self._touching.discard(pair)
+
+    def _publish_state(self, vehicles: list[SimVehicle] | None = None) -> None:
         # Half a /clock period off the planning instants (the multiples of clock_every steps at
         # the defaults): every node handles /clock in its executor thread, and at a planning
         # instant the planner and the controller have better things to do with the GIL.
         if (self._t_ns // self._step_ns + self._clock_every // 2) % self._clock_every == 0:
             self._clock_pub.publish(ClockMsg(clock=conv.ns_to_stamp(self._t_ns)))
-        data = self._odom_writer.write(self._state, self._t_ns)
         self._last_publish_wall_ns = time.monotonic_ns()
-        self._odom_pub.publish(data)
+        for v in self.vehicles if vehicles is None else vehicles:
+            v.publish_odometry()
 
     def latency_report(self) -> str:
-        """Odometry publish to rotor command receipt, wall time: median and p99, ms."""
+        """Odometry publish to the last rotor command of that step, wall time: median and p99,
+        ms."""
         if not self._latencies_ms:
             return 'latency: no answered odometry'
         lat = np.asarray(self._latencies_ms)
@@ -460,6 +557,9 @@ class QuadSimNode(ParameterNode):
         if unattributed:
             print(f'[quad_sim] rotor commands not acted on (several publishers): {unattributed}',
                   file=sys.stderr, flush=True)
+        if len(self.vehicles) > 1:
+            print(f'[quad_sim] {len(self.vehicles)} vehicles: min separation '
+                  f'{self.min_separation_m:.3f} m', file=sys.stderr, flush=True)
         if not self._lockstep:
             pace = self._pace
             print(f'[quad_sim] real time x{pace.target_rtf:g}: achieved '

@@ -350,7 +350,12 @@ class SwarmResult:
 
 def swarm_outcome(vehicles: Sequence[FlightResult], agent_collided: bool) -> Outcome:
     """The outcome of the flight as a whole (see the module docstring)."""
-    outcomes = [v.outcome for v in vehicles]
+    return swarm_outcome_of([v.outcome for v in vehicles], agent_collided)
+
+
+def swarm_outcome_of(outcomes: Sequence[Outcome], agent_collided: bool) -> Outcome:
+    """The outcome of the flight as a whole from each vehicle's (the graph's launcher judges
+    with this rule too)."""
     if Outcome.CRASHED in outcomes:
         return Outcome.CRASHED
     if agent_collided or Outcome.COLLIDED in outcomes:
