@@ -120,3 +120,86 @@ class GraphHarness:
         if self.lockstep and names.PLANNER_NODE not in self.ever_killed:
             assert fallbacks == 0, (f'{fallbacks} lockstep fallback(s) with a live planner; '
                                     f'logs in {self.graph.log_dir}')
+
+
+class SwarmHarness:
+    """A running multi-vehicle graph (:class:`SwarmGraph`: one simulator, each vehicle's
+    planner and controller in ``/uavK``) and one probe per vehicle in its namespace.
+
+    ``alone``: ``(vehicle, node)`` pairs in a process of their own, so that :meth:`kill` can
+    kill that node alone. At :meth:`close` a lockstep graph fails if the controller of a
+    vehicle whose planner was never killed fell back."""
+
+    def __init__(self, log_dir: Path, scenario: str, vehicles: int,
+                 planner: dict | None = None, alone: frozenset = frozenset(),
+                 lockstep: bool = True) -> None:
+        from apf_experiments.launch_swarm import vehicle_monitor
+        from apf_msgs_py.launching import SwarmGraph
+
+        self.lease = lease_domain()
+        self.domain_id = self.lease.domain_id
+        self.graph = SwarmGraph(self.domain_id, vehicles,
+                                {'scenario': scenario, 'lockstep': lockstep},
+                                {'workspace.ground_z_m': 0.0, **(planner or {})}, {},
+                                log_dir=log_dir, alone=alone)
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.probes = [vehicle_monitor(k, 'test_probe', context=self.context)
+                       for k in range(vehicles)]
+        self.killed: set[str] = set()
+        self.planners_killed: set[int] = set()
+        self.lockstep = lockstep
+
+    def start(self) -> None:
+        """Start the processes and wait until every vehicle's loop runs."""
+        self.graph.start()
+        self.wait_for(lambda: all(p.odom_count > 0 and bool(p.status.state)
+                                  for p in self.probes), CONNECT_TIMEOUT_S,
+                      'every vehicle to connect')
+
+    def spin(self, timeout_s: float) -> None:
+        self.probes[0].spin_once(timeout_s)
+        for p in self.probes[1:]:
+            p.spin_once(0.0)
+
+    def wait_for(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+        """Spin the probes until ``predicate()`` holds (fail after ``timeout_s`` wall s, or at
+        once if a process died that was not killed)."""
+        deadline = time.monotonic() + timeout_s
+        while not predicate():
+            dead = {n: rc for n, rc in self.graph.dead().items() if n not in self.killed}
+            if dead:
+                raise AssertionError(f'while waiting for {what}: process(es) died {dead}; '
+                                     f'logs in {self.graph.log_dir}')
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout_s:g} s waiting for {what}; '
+                                     f'logs in {self.graph.log_dir}')
+            self.spin(0.05)
+
+    def kill_planner(self, k: int) -> None:
+        """SIGKILL vehicle ``k``'s planner (it must have been placed ``alone``)."""
+        name = self.graph.placement[(k, names.PLANNER_NODE)]
+        assert self.graph.nodes[name].spec == [e for e in self.graph.nodes[name].spec
+                                               if e['node'] == names.PLANNER_NODE], \
+            f'{name} carries more than the planner of vehicle {k}'
+        self.killed.add(name)
+        self.planners_killed.add(k)
+        self.graph.nodes[name].kill()
+
+    def lockstep_fallbacks(self, k: int) -> int:
+        """Odometry answered without the planner's setpoint by vehicle ``k``'s controller."""
+        return self.graph.log_of(k, names.CONTROLLER_NODE).count('lockstep fallback')
+
+    def close(self) -> None:
+        fallbacks = {k: self.lockstep_fallbacks(k) for k in range(len(self.probes))}
+        try:
+            self.graph.stop()
+        finally:
+            for p in self.probes:
+                p.destroy_node()
+            rclpy.try_shutdown(context=self.context)
+            self.lease.release()
+        if self.lockstep:
+            live = {k: n for k, n in fallbacks.items() if k not in self.planners_killed and n}
+            assert not live, (f'lockstep fallback(s) with a live planner {live}; logs in '
+                              f'{self.graph.log_dir}')
