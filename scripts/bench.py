@@ -22,8 +22,9 @@ JSON keys read by other tools (top level): ``apf_evals_per_s`` (object keyed by 
 "2", "10", "100", "1000"), ``sim_rtf_single``, ``batch_scenario_s_per_s``. ``details`` holds the
 per-benchmark measurements, ``environment`` the machine and library versions. Graph keys:
 ``graph_rtf_fast``, ``graph_latency_p99_ms`` (planner RViz topics on, the default),
-``graph_latency_p99_ms_viz_off`` (off), ``graph_latency_p99_ms_recording`` (with --record) and
-``graph_hostile_on_time_pct`` (setpoints on time under a hostile flood of every input topic).
+``graph_latency_p99_ms_viz_off`` (off), ``graph_latency_p99_ms_recording`` (with --record),
+``graph_hostile_on_time_pct`` (setpoints on time under a hostile flood of every input topic) and
+``graph_rtf_swarm4`` (the 4-vehicle swap through the graph in lockstep, reported).
 """
 
 from __future__ import annotations

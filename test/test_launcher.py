@@ -27,6 +27,7 @@ from apf_experiments.launcher import (
     progress_line,
     summary_line,
 )
+from apf_experiments.record import SWARM_KEYS, VEHICLE_KEYS
 from apf_msgs_py.core.progress import FlightState, ProgressRule
 from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_planner.core.fields import Method
@@ -165,10 +166,29 @@ def test_bad_flags_exit_before_starting_anything(tmp_path: Path) -> None:
     assert proc.returncode == EXIT_GRAPH_FAILED and '--record' in proc.stderr
 
 
-def test_a_multi_vehicle_scenario_is_refused_before_starting_anything() -> None:
-    proc = run_launch('--scenario', 'swap_4', '--fast')
-    assert proc.returncode == 2
-    assert 'swap_4 test 1 lists 4 vehicles' in proc.stderr and 'in process' in proc.stderr
+def test_a_multi_vehicle_scenario_takes_its_own_goals_and_no_recording(tmp_path: Path) -> None:
+    proc = run_launch('--scenario', 'swap_4', '--fast', '--goal', '1', '1', '2')
+    assert proc.returncode == 1 and 'swap_4 test 1 lists 4 vehicles' in proc.stderr
+    proc = run_launch('--scenario', 'swap_4', '--fast', '--record', str(tmp_path / 'bag'))
+    assert proc.returncode == 1 and 'not recorded yet' in proc.stderr
+
+
+def test_the_swap_4_flight_writes_the_multi_vehicle_summary(tmp_path: Path) -> None:
+    lease = lease_domain()
+    try:
+        proc = run_launch('--scenario', 'swap_4', '--fast', '--exit-on-reached', '--timeout',
+                          str(LAUNCH_WALL_S - 60), '--out', str(tmp_path), '--domain-id',
+                          str(lease.domain_id), timeout_s=LAUNCH_WALL_S)
+    finally:
+        lease.release()
+    assert proc.returncode == EXIT_REACHED, f'{proc.stdout}\n{proc.stderr}'
+    s = json.loads((tmp_path / 'summary.json').read_text())
+    assert list(s) == SUMMARY_KEYS[:-1] + list(SWARM_KEYS) + SUMMARY_KEYS[-1:]
+    assert s['vehicles'] == 4 and s['outcome'] == 'REACHED' and s['reached'] is True
+    assert s['agent_collided'] is False and s['min_separation_m'] > 2 * VEHICLE_RADIUS_M
+    assert [list(v) for v in s['per_vehicle']] == [list(VEHICLE_KEYS)] * 4
+    assert s['time_to_goal_s'] == max(v['time_to_goal_s'] for v in s['per_vehicle'])
+    assert (tmp_path / 'trajectory.png').exists()
 
 
 def test_the_demo_flight_writes_its_summary(tmp_path: Path) -> None:

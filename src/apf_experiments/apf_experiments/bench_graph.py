@@ -20,6 +20,7 @@ from typing import Any
 from apf_experiments.bench_core import DEMO_SCENARIO
 from apf_experiments.bench_results import BenchConfig, Benchmark, BenchResult, best_and_median
 from apf_experiments.core.runner import FlightSetup, fly
+from apf_experiments.core.swarm_runner import fly_swarm
 from apf_experiments.hostile import RATE_HZ, start_hostile
 from apf_msgs_py.launching import ros_environment
 from apf_planner.core.fields import Method
@@ -141,6 +142,49 @@ def bench_graph_rtf_fast(launch_script: Path, cfg: BenchConfig) -> BenchResult:
         'in_process_path_length_m': ref.path_length_m})
 
 
+SWARM_SCENARIO = 'swap_4'
+"""The multi-vehicle graph benchmark's scene: the 4-vehicle antipodal swap (robust)."""
+
+
+def launch_swarm(launch_script: Path, out: Path, *flags: str) -> dict[str, Any]:
+    """Run ``launch_script`` on :data:`SWARM_SCENARIO` (each vehicle flies to its own goal);
+    return its summary."""
+    cmd = [sys.executable, str(launch_script), '--scenario', SWARM_SCENARIO, '--domain-id',
+           str(GRAPH_DOMAIN_ID), '--out', str(out), *flags]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=LAUNCH_WALL_S)
+    summary_path = out / 'summary.json'
+    if not summary_path.exists():
+        raise RuntimeError(f'launch.py wrote no summary (exit {proc.returncode}):\n'
+                           f'{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}')
+    return dict(json.loads(summary_path.read_text()))
+
+
+def bench_graph_rtf_swarm4(launch_script: Path, cfg: BenchConfig) -> BenchResult:
+    """Simulated s per wall s of the 4-vehicle swap through the graph in lockstep (one
+    simulator, the vehicles' planners and controllers in two containers), and its outcome,
+    last arrival and separation against the in-process swarm runner: the best of
+    ``cfg.graph_runs`` launches. Reported (no target)."""
+    sc = builtin_scenario(SWARM_SCENARIO)
+    tasks = sc.tests[0].tasks
+    ref = fly_swarm([t.start for t in tasks], [t.goal for t in tasks], sc.obstacles,
+                    FlightSetup(method=Method.parse(sc.method), time_limit_s=sc.time_limit_s))
+    runs = []
+    for _ in range(cfg.graph_runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            s = launch_swarm(launch_script, Path(tmp), '--fast', '--exit-on-reached')
+        runs.append({'rtf': s['flight_sim_s'] / s['flight_wall_s'], 'outcome': s['outcome'],
+                     'time_to_goal_s': s['time_to_goal_s'],
+                     'min_separation_m': s['min_separation_m'],
+                     'flight_sim_s': s['flight_sim_s'], 'flight_wall_s': s['flight_wall_s']})
+    best, median = best_and_median([r['rtf'] for r in runs])
+    return BenchResult(best, 'simulated s / wall s', {
+        'best': best, 'median': median, 'runs': runs,
+        'in_process_outcome': ref.outcome.value,
+        'outcomes_equal': all(r['outcome'] == ref.outcome.value for r in runs),
+        'in_process_time_to_goal_s': ref.time_to_goal_s,
+        'in_process_min_separation_m': ref.min_separation_m})
+
+
 def _latency(launch_script: Path, cfg: BenchConfig, *flags: str) -> BenchResult:
     """p99 of the simulator's odometry-to-rotor-command latency over a real-time flight: the
     median over ``cfg.graph_runs`` launches (a tail is what is measured; a best-of would hide
@@ -226,13 +270,15 @@ def bench_graph_latency_recording(launch_script: Path, cfg: BenchConfig) -> Benc
 
 
 GRAPH_BENCHMARK_NAMES = ('graph_rtf_fast', 'graph_latency_p99_ms', 'graph_latency_p99_ms_viz_off',
-                         'graph_latency_p99_ms_recording', 'graph_hostile_on_time_pct')
+                         'graph_latency_p99_ms_recording', 'graph_hostile_on_time_pct',
+                         'graph_rtf_swarm4')
 """The graph benchmarks' JSON keys, in the order they run."""
 
 
 def graph_benchmarks(launch_script: Path) -> dict[str, Benchmark]:
     """The graph benchmarks by JSON key, each running ``launch_script`` (``scripts/launch.py``)."""
     benches = (bench_graph_rtf_fast, bench_graph_latency, bench_graph_latency_viz_off,
-               bench_graph_latency_recording, bench_graph_hostile_on_time)
+               bench_graph_latency_recording, bench_graph_hostile_on_time,
+               bench_graph_rtf_swarm4)
     return {name: functools.partial(bench, launch_script)
             for name, bench in zip(GRAPH_BENCHMARK_NAMES, benches, strict=True)}
