@@ -18,7 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from apf_msgs_py import qos
-from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
+from apf_msgs_py.hot_path import CommandAttribution, HotPath, HotPathGroup, spin_hot_path
 
 WAIT_S = 10.0
 PERIOD_S = 0.01
@@ -269,3 +269,32 @@ def test_command_attribution_follows_one_driver_and_finds_a_second_out():
     # One stamp answered twice, in sequence: two drivers too.
     ok, proof = _command(a, info, 180, 15)
     assert not ok and 'two answers to the state of t=0.000 s' in proof
+
+
+def test_a_group_serves_several_nodes_hot_paths_in_one_loop(context):
+    """Composition: two listener nodes of one process, each with its HotPath (one with a
+    period), served by one HotPathGroup; each hears its own topic, the period runs."""
+    talker = Node('talker', context=context)
+    one = Node('one', namespace='/uav1', context=context)
+    two = Node('two', namespace='/uav2', context=context)
+    pub1 = talker.create_publisher(String, '/uav1/a', qos.STATE)
+    pub2 = talker.create_publisher(String, '/uav2/a', qos.STATE)
+    heard: list[tuple[str, str]] = []
+    ticks: list[int] = []
+    hot1 = HotPath(one)
+    hot2 = HotPath(two, period_s=PERIOD_S, on_period=lambda: ticks.append(1))
+    hot1.subscribe(String, 'a', lambda m: heard.append(('uav1', m.data)), qos.STATE)
+    hot2.subscribe(String, 'a', lambda m: heard.append(('uav2', m.data)), qos.STATE)
+    group = HotPathGroup([hot1, hot2])
+    try:
+        until(lambda: pub1.get_subscription_count() and pub2.get_subscription_count(),
+              lambda: time.sleep(0.01), 'the listeners to match')
+        pub1.publish(String(data='x'))
+        pub2.publish(String(data='y'))
+        until(lambda: len(heard) == 2 and len(ticks) >= 3,
+              lambda: group.spin_once_ns(50_000_000), 'both messages and the period')
+        assert sorted(heard) == [('uav1', 'x'), ('uav2', 'y')]
+    finally:
+        group.destroy()
+        for n in (one, two, talker):
+            n.destroy_node()

@@ -274,3 +274,14 @@ def test_update_viz_params():
     assert viz.update_viz_params(current, [Parameter('viz.path_rate_hz', value=0.0)])[0] is None
     refused, reason = viz.update_viz_params(current, [Parameter('viz.path_max_poses', value=1)])
     assert refused is None and 'path_max_poses' in reason
+
+
+def test_a_vehicles_markers_carry_its_namespace() -> None:
+    obstacles = scene()
+    plain = viz.planner_markers(STAMP, VEHICLE, GOAL, obstacles, R_O_M, GOAL_TOLERANCE_M, None,
+                                'TRACKING')
+    named = viz.planner_markers(STAMP, VEHICLE, GOAL, obstacles, R_O_M, GOAL_TOLERANCE_M, None,
+                                'TRACKING', vehicle='uav2')
+    assert named.markers[0].action == Marker.DELETEALL and named.markers[0].ns == ''
+    assert [m.ns for m in named.markers[1:]] == [f'uav2/{m.ns}' for m in plain.markers[1:]]
+    assert named.markers[-1].text == 'uav2 TRACKING'

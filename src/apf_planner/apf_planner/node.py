@@ -538,7 +538,8 @@ class ApfPlannerNode(ParameterNode):
         self._markers_pub.publish(viz.planner_markers(
             stamp, position, self._goal, obs, self._apf.influence_radius_m,
             self._monitor.rule.goal_tolerance_m, terms, text,
-            self._robust.escape_path if robust else None))
+            self._robust.escape_path if robust else None,
+            vehicle=self.get_namespace().strip('/').replace('/', '_')))
 
     def _check_viz_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy type)
         return set_result(viz.update_viz_params(self._viz, params)[1])

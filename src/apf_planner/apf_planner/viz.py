@@ -227,11 +227,14 @@ def state_text(state: str, method: str, distance_m: float, clearance_m: float) -
 def planner_markers(stamp: Time, position: np.ndarray, goal: np.ndarray | None,
                     obstacles: geo.ObstacleSet, influence_radius_m: float,
                     goal_tolerance_m: float, terms: VelocityTerms | None,
-                    text: str, escape_path: np.ndarray | None = None) -> MarkerArray:
+                    text: str, escape_path: np.ndarray | None = None,
+                    vehicle: str = '') -> MarkerArray:
     """The ``planner_markers`` array (see the module docstring) at vehicle ``position`` (3,) m.
 
     ``goal`` (3,) m or None, ``terms`` None when there is no goal (no arrows then), radii m,
-    ``escape_path`` (K, 3) m way points or None.
+    ``escape_path`` (K, 3) m way points or None. ``vehicle`` (the node's namespace without
+    slashes, ``uav1``; '' for a graph of one vehicle) prefixes every marker namespace
+    (``uav1/goal``), so that a tool showing several vehicles' markers together tells them apart.
     """
     p = np.asarray(position, dtype=np.float64)
     clear = Marker()
@@ -264,4 +267,9 @@ def planner_markers(stamp: Time, position: np.ndarray, goal: np.ndarray | None,
     m.scale.z = TEXT_HEIGHT_M
     m.text = text
     markers.append(m)
+    if vehicle:
+        for m in markers[1:]:
+            m.ns = f'{vehicle}/{m.ns}'
+        text_marker = markers[-1]
+        text_marker.text = f'{vehicle} {text_marker.text}'
     return MarkerArray(markers=markers)
