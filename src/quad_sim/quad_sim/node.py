@@ -5,6 +5,15 @@ Publishes ``odom`` (nav_msgs/Odometry) at ``odom_rate_hz``, the world's ``obstac
 ``/clock`` (rosgraph_msgs/Clock, the simulation time every other node can follow with
 ``use_sim_time``). Subscribes ``cmd_rotor_speeds`` (sensor_msgs/JointState).
 
+Several vehicles: a test that lists ``vehicles`` is simulated whole in this one node, vehicle K
+(1-based) with its topics under ``uavK/`` (``/uavK/odom``, ``/uavK/cmd_rotor_speeds``,
+``/uavK/sim_status``; obstacles and ``/clock`` once), each a :class:`SimVehicle` with what is
+said below of "the vehicle": its own rotor command and one-driver attribution, ESC timeout,
+crash and ground state. Lockstep advances when every vehicle's controller has answered the
+current odometry, real time ticks once every one has (or the answer wait runs out); two
+vehicles within twice the radius are reported (``VEHICLE COLLISION``), and the closest pair
+at exit. A single-vehicle test is one vehicle with no prefix, as before.
+
 The ground (the scenario's ``ground_z_m``) stops the vehicle (:mod:`quad_sim.core.dynamics`); a
 start on it starts landed with idle rotors. ``sim_status`` (diagnostic_msgs/DiagnosticArray,
 latched) says the vehicle's state, ``FLYING``, ``LANDED`` or ``CRASHED``, once at start and at
