@@ -305,6 +305,7 @@ class SwarmGraph:
         if self.vehicles < 2:
             raise ValueError(f'SwarmGraph needs 2 vehicles or more, got {self.vehicles}')
         self.env = ros_environment(self.domain_id)
+        self._spec_tmp: tempfile.TemporaryDirectory[str] | None = None
         lockstep = bool(self.sim_params.get('lockstep'))
         sim: dict[str, object] = {}
         controller: dict[str, object] = {'use_sim_time': True}
@@ -354,8 +355,12 @@ class SwarmGraph:
                 'params': {**controller, **self.controller_params}}
 
     def _container(self, name: str, entries: list[dict[str, object]]) -> None:
-        spec_dir = self.log_dir if self.log_dir is not None else Path(tempfile.mkdtemp(
-            prefix='apf_swarm_'))
+        if self.log_dir is not None:
+            spec_dir = self.log_dir
+        else:  # no log folder: the specs go to a temporary one, removed by stop()
+            if self._spec_tmp is None:
+                self._spec_tmp = tempfile.TemporaryDirectory(prefix='apf_swarm_')
+            spec_dir = Path(self._spec_tmp.name)
         self.nodes[name] = ContainerProcess(name, log_path=self._log(name), spec=entries,
                                             spec_path=spec_dir / f'{name}.json')
 
@@ -382,4 +387,8 @@ class SwarmGraph:
         order = [n for n in self.nodes if n != names.SIM_NODE] + [names.SIM_NODE]
         for n in order:
             self.nodes[n].signal(signal.SIGINT)
-        return {n: self.nodes[n].wait() for n in order}
+        codes = {n: self.nodes[n].wait() for n in order}
+        if self._spec_tmp is not None:
+            self._spec_tmp.cleanup()
+            self._spec_tmp = None
+        return codes
