@@ -385,11 +385,15 @@ class SwarmGraph:
                 if p.process is not None and p.returncode is not None}
 
     def stop(self) -> dict[str, int | None]:
-        """One SIGINT to every vehicle process, then to the simulator; then wait."""
-        order = [n for n in self.nodes if n != names.SIM_NODE] + [names.SIM_NODE]
-        for n in order:
+        """The simulator first (as :meth:`Graph.stop`, for the same reason), then one SIGINT
+        to every vehicle process; then wait."""
+        sim = self.nodes[names.SIM_NODE]
+        sim.signal(signal.SIGINT)
+        codes = {names.SIM_NODE: sim.wait()}
+        rest = [n for n in self.nodes if n != names.SIM_NODE]
+        for n in rest:
             self.nodes[n].signal(signal.SIGINT)
-        codes = {n: self.nodes[n].wait() for n in order}
+        codes.update({n: self.nodes[n].wait() for n in rest})
         if self._spec_tmp is not None:
             self._spec_tmp.cleanup()
             self._spec_tmp = None

@@ -330,10 +330,19 @@ class ApfPlannerNode(ParameterNode):
                                      'more than one publisher on odom; not planning')
 
     def _odom_returned(self, stamp_ns: int | None) -> None:
-        """Odometry after a stale spell: say so once, and plan afresh from it."""
+        """Odometry after a stale spell: say so once. A simulator that started again (its
+        time went back) is planned for afresh; one that only paused (a loaded machine, a slow
+        lockstep step) is planned for as if nothing happened, so a fast flight stays the
+        in-process flight whatever the load."""
         self._odom_stale = False
+        last = self._last_odom_stamp
+        restarted = stamp_ns is not None and last is not None and \
+            stamp_ns < conv.stamp_to_ns(last)
         at = '' if stamp_ns is None else f' at t={stamp_ns * 1e-9:.3f} s'
-        self.get_logger().warning(f'odometry back{at}: planning again')
+        self.get_logger().warning(f'odometry back{at}: ' + (
+            'its time started again, planning afresh' if restarted else 'planning again'))
+        if not restarted:
+            return
         with self._lock:
             self._next_plan_s = -np.inf
             self._robust.reset()
@@ -538,7 +547,8 @@ class ApfPlannerNode(ParameterNode):
         self._markers_pub.publish(viz.planner_markers(
             stamp, position, self._goal, obs, self._apf.influence_radius_m,
             self._monitor.rule.goal_tolerance_m, terms, text,
-            self._robust.escape_path if robust else None))
+            self._robust.escape_path if robust else None,
+            vehicle=self.get_namespace().strip('/').replace('/', '_')))
 
     def _check_viz_parameters(self, params: list[Parameter]):  # noqa: ANN202 (rclpy type)
         return set_result(viz.update_viz_params(self._viz, params)[1])

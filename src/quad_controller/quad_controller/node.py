@@ -216,12 +216,20 @@ class QuadControllerNode(ParameterNode):
         self._answer(data)
 
     def _odom_returned(self, data: bytes) -> None:
-        """Odometry after a stale spell: say so once and forget what came before it."""
+        """Odometry after a stale spell: say so once. A simulator that started again (its
+        time went back) is answered afresh, forgetting what came before; one that only paused
+        (a loaded machine) is answered as if nothing happened, so a fast flight stays the
+        in-process flight whatever the load."""
         self._odom_stale = False
         t_ns = serialized.stamp_ns(data)
+        restarted = t_ns is not None and self._last_t_s is not None and \
+            t_ns * 1e-9 < self._last_t_s
         at = '' if t_ns is None else f' at t={t_ns * 1e-9:.3f} s'
-        self.get_logger().warning(f'odometry back{at}: starting afresh, holding until the '
-                                  'next setpoint')
+        if not restarted:
+            self.get_logger().warning(f'odometry back{at}')
+            return
+        self.get_logger().warning(f'odometry back{at}, its time started again: starting '
+                                  'afresh, holding until the next setpoint')
         self._expect_ns = self._waiting = None
         self._setpoint_t_s = self._hold = self._yaw_ref = self._last_t_s = None
         self._attribution.forget()
