@@ -272,7 +272,7 @@ def test_sim_int_override_at_start_up_and_start_up_only_refusal(context):
         assert node.params.odom_rate_hz == 500.0 and type(node.params.odom_rate_hz) is float
         assert node._period_s == pytest.approx(0.002) and node._substeps == 2
         assert node.params.start_position == (1.0, 2.0, 3.0)
-        assert node._state[0:3].tolist() == [1.0, 2.0, 3.0]
+        assert node.vehicles[0].state[0:3].tolist() == [1.0, 2.0, 3.0]
         for name, value in (('physics_dt_s', 5.0), ('odom_rate_hz', 100), ('lockstep', True),
                             ('scenario', 'table_i')):
             assert remote.set(name, value) == (False, STARTUP_ONLY_REASON.format(name=name))
