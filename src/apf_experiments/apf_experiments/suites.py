@@ -11,9 +11,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from apf_experiments.core.worlds import random_world
 from apf_experiments.progress_bar import ProgressBar
 from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, RunRecord, finite_or_none, vec3
+from apf_experiments.world_cache import cached_world
 from quad_sim.core.scenario import (
     Scenario,
     ScenarioTest,
@@ -138,11 +138,12 @@ def load_suite(suite: str | None, *, scenario_files: Sequence[Path] = (), seed: 
 
 
 def generate_worlds(seed: int, count: int) -> list[Scenario]:
-    """Worlds ``0 .. count - 1`` of the random generator, with a progress bar."""
+    """Worlds ``0 .. count - 1`` of the random generator (through the world cache,
+    :mod:`apf_experiments.world_cache`), with a progress bar."""
     bar = ProgressBar(count, 'random worlds ')
     worlds = []
     for k in range(count):
-        worlds.append(random_world(seed, k))
+        worlds.append(cached_world(seed, k))
         bar.advance(1, str(worlds[-1].tags['category']))
     bar.close()
     return worlds
