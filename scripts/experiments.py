@@ -53,6 +53,12 @@ robust method's grid searches, 0 for the other methods, null when the ROS graph 
 speed, m/s, of the ground impact that crashed the flight, null when it did not crash on the
 ground (a CRASHED run with null left the physically possible states instead).
 
+``--workers N`` flies the in-process rows on a local Dask cluster of N worker processes and
+``--scheduler ADDRESS`` on an existing one (``dask scheduler`` prints the address,
+``tcp://host:8786``; ``dask worker ADDRESS`` joins a machine to it), in blocks of 64 flights;
+random worlds are generated on the workers too. The JSON is the serial run's, byte for byte
+(``apf_experiments.distributed``).
+
 Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run, 2 on
 a usage or scenario error.
 """
@@ -60,7 +66,7 @@ a usage or scenario error.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 import shlex
 import shutil
@@ -75,6 +81,7 @@ from apf_experiments.backends import (
     run_inprocess,
     run_ros,
 )
+from apf_experiments.distributed import Engine, EngineError, run_random, run_rows
 from apf_experiments.flight_figures import make_plots
 from apf_experiments.record import RunsDocument
 from apf_experiments.report_paper import write_markdown
@@ -114,6 +121,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                              'the report (e.g. a --backend ros run)')
     parser.add_argument('--jobs', type=int, default=2,
                         help='ros backend: graphs flown at the same time (default 2, at most 4)')
+    engine = parser.add_mutually_exclusive_group()
+    engine.add_argument('--workers', type=int, metavar='N',
+                        help='inprocess backend: fly on a local Dask cluster of N worker '
+                             'processes (default: serial, in this process)')
+    engine.add_argument('--scheduler', metavar='ADDRESS',
+                        help='inprocess backend: fly on the Dask cluster whose scheduler is at '
+                             'ADDRESS (tcp://host:8786, as dask scheduler prints it)')
     parser.add_argument('--ros-out', type=Path, metavar='DIR',
                         help='ros backend: keep each flight\'s summary and node logs here '
                              '(default: a temporary folder, kept only if a flight fails)')
@@ -129,6 +143,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
             parser.error(f'--seed must be >= 0, got {args.seed}')
         if args.count < 1:
             parser.error(f'--count must be >= 1, got {args.count}')
+    if args.workers is not None and args.workers < 1:
+        parser.error(f'--workers must be >= 1, got {args.workers}')
+    if args.backend == 'ros' and (args.workers is not None or args.scheduler is not None):
+        parser.error('--workers and --scheduler go with --backend inprocess')
     if not 1 <= args.jobs <= 4:
         parser.error(f'--jobs must lie in [1, 4], got {args.jobs}')
     if args.backend == 'ros' and args.model != '6dof':
@@ -148,11 +166,42 @@ def command_line(argv: Sequence[str] | None) -> str:
     return 'python scripts/experiments.py ' + ' '.join(shlex.quote(w) for w in words)
 
 
+def on_engine(args: argparse.Namespace) -> bool:
+    """Whether the flights go to a Dask engine (``--workers`` or ``--scheduler``)."""
+    return args.workers is not None or args.scheduler is not None
+
+
 def load_rows(args: argparse.Namespace) -> tuple[str, list[Scenario], list[Row]]:
-    """``(suite name, scenarios, rows)``; raises UsageError for unreadable or invalid files."""
+    """``(suite name, scenarios, rows)``; raises UsageError for unreadable or invalid files.
+    Random worlds flown on a Dask engine are generated there: none here."""
+    if args.suite == 'random' and on_engine(args):
+        return 'random', [], []
     suite, scenarios = load_suite(args.suite, scenario_files=args.scenario or (),
                                   seed=args.seed, count=args.count)
     return suite, scenarios, rows_of(scenarios, args.method)
+
+
+def fly_on_engine(args: argparse.Namespace, suite: str, scenarios: list[Scenario],
+                  rows: list[Row], model_runs: list[ModelRun],
+                  say: Callable[[str], None]) -> tuple[list[Scenario], list[Row]]:
+    """Every model's flights on the Dask engine of ``--workers`` or ``--scheduler``, appended
+    to ``model_runs``; returns the scenarios and rows (random worlds come back from the workers
+    only when a report or figures need them)."""
+    keep = args.markdown is not None or args.plots is not None
+    with Engine(workers=args.workers, scheduler=args.scheduler) as engine:
+        say(f'engine: {engine.describe()}')
+        for model in (('6dof', 'point') if args.model == 'both' else (args.model,)):
+            if suite == 'random':
+                run, worlds = run_random(engine, args.seed, args.count, model, args.method,
+                                         keep_worlds=keep and not scenarios)
+                scenarios = scenarios or worlds
+            else:
+                run = run_rows(engine, rows, model)
+            model_runs.append(run)
+            say(run_summary_line(run))
+    if suite == 'random':
+        rows = rows_of(scenarios, args.method)
+    return scenarios, rows
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -177,7 +226,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     code = 0
     model_runs: list[ModelRun] = []
-    if args.backend == 'inprocess':
+    if on_engine(args):
+        try:
+            scenarios, rows = fly_on_engine(args, suite, scenarios, rows, model_runs,
+                                            say)
+        except EngineError as exc:
+            say(f'experiments.py: error: {exc}')
+            return 1
+    elif args.backend == 'inprocess':
         for model in (('6dof', 'point') if args.model == 'both' else (args.model,)):
             model_runs.append(run_inprocess(rows, model))
             say(run_summary_line(model_runs[-1]))

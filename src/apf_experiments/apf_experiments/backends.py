@@ -69,22 +69,36 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> 
     finals: list[np.ndarray | None] = []
     for lo in range(0, len(rows), chunk):
         part = rows[lo:lo + chunk]
-        results = fly_batch(
-            np.array([r.test.start for r in part]), np.array([r.test.goal for r in part]),
-            [r.scenario.obstacles for r in part], setup,
-            methods=[Method.parse(r.method) for r in part],
-            time_limits_s=[r.scenario.time_limit_s for r in part],
-            grounds_z_m=[r.scenario.ground_z_m for r in part])
-        for row, res in zip(part, results, strict=True):
-            runs.append(row.record(
-                reached=res.reached, outcome=res.outcome.value,
-                time_to_goal_s=res.time_to_goal_s, final_distance_m=res.final_distance_m,
-                path_length_m=res.path_length_m, min_clearance_m=res.min_clearance_m,
-                collided=res.collided, escape_plans=res.escape_plans,
-                final_position=res.final_position, ground_impact_m_s=res.ground_impact_m_s))
-            finals.append(res.final_position)
+        records, positions = fly_rows(part, setup)
+        runs.extend(records)
+        finals.extend(positions)
         bar.advance(len(part), f'{part[-1].scenario.name}')
     return ModelRun('inprocess', model, runs, bar.close(), finals)
+
+
+def fly_rows(rows: Sequence[Row], setup: FlightSetup
+             ) -> tuple[list[RunRecord], list[np.ndarray | None]]:
+    """The run records and final positions of ``rows`` flown in one ``fly_batch`` call with
+    ``setup``'s model, gains and rates (each row's own method, time limit and ground). A
+    flight's result does not depend on the flights beside it, so any split of the rows into
+    calls gives the same records."""
+    results = fly_batch(
+        np.array([r.test.start for r in rows]), np.array([r.test.goal for r in rows]),
+        [r.scenario.obstacles for r in rows], setup,
+        methods=[Method.parse(r.method) for r in rows],
+        time_limits_s=[r.scenario.time_limit_s for r in rows],
+        grounds_z_m=[r.scenario.ground_z_m for r in rows])
+    runs: list[RunRecord] = []
+    finals: list[np.ndarray | None] = []
+    for row, res in zip(rows, results, strict=True):
+        runs.append(row.record(
+            reached=res.reached, outcome=res.outcome.value,
+            time_to_goal_s=res.time_to_goal_s, final_distance_m=res.final_distance_m,
+            path_length_m=res.path_length_m, min_clearance_m=res.min_clearance_m,
+            collided=res.collided, escape_plans=res.escape_plans,
+            final_position=res.final_position, ground_impact_m_s=res.ground_impact_m_s))
+        finals.append(res.final_position)
+    return runs, finals
 
 
 def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:

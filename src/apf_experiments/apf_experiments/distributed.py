@@ -1,0 +1,326 @@
+"""Experiments on Dask: the in-process flights of :mod:`apf_experiments.backends`, in blocks, on a
+local cluster of worker processes or on an existing Dask cluster, with the same run records, in
+the same order, as a serial run.
+
+An :class:`Engine` is one of three things, with the same code above it:
+
+- serial (``Engine()``): every block in this process, one after another;
+- a local cluster (``Engine(workers=N)``): ``N`` worker processes of one thread each
+  (``distributed.LocalCluster``), each flying with ``max(1, cores // N)`` numba threads;
+- an existing cluster (``Engine(scheduler='tcp://host:8786')``, the address that ``dask
+  scheduler`` prints), whose workers were started with ``dask worker tcp://host:8786``.
+
+A task is a :class:`FlightBlock`: up to :data:`BLOCK_FLIGHTS` flights (the runner's lane count,
+the size at which one ``fly_block`` call is most efficient), either worlds ``lo .. hi - 1`` of a
+random-generator seed (the worker generates them, through its own world cache) or explicit rows
+(scenario objects travel with the task). The worker flies them with
+:func:`apf_experiments.backends.fly_rows` and sends the run records back as data
+(:class:`BlockResult`): nothing is written to or read from a shared file system. A flight's
+result does not depend on the flights beside it, nor on the machine (the kernels are
+deterministic), so the records of all blocks, put back in block order, are those of the serial
+run. Each result carries the worker's :func:`fingerprint` (a hash of the project's source and of
+the numpy and numba versions); a worker with other code than the client is refused, not merged.
+Dask re-runs the tasks of a worker that dies on the others (``distributed``'s
+``allowed-failures``); tasks are pure, so a re-run gives the same records.
+
+The progress bar counts flights as the blocks come back from all workers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, fields, replace
+from functools import lru_cache
+import hashlib
+import importlib
+import logging
+import os
+from pathlib import Path
+import socket
+import time
+from types import TracebackType
+from typing import Any
+
+import numba
+import numpy as np
+
+from apf_experiments.backends import ModelRun, fly_rows
+from apf_experiments.core.runner import FlightSetup, Model
+from apf_experiments.progress_bar import ProgressBar
+from apf_experiments.record import RunRecord
+from apf_experiments.suites import Row, rows_of
+from apf_experiments.world_cache import cached_world
+from apf_planner.core.params import ApfParams
+from quad_sim.core.dynamics import LANES
+from quad_sim.core.scenario import Scenario
+
+BLOCK_FLIGHTS = LANES
+"""Flights per task: one full block of the runner's lanes (64). On one numba thread a block of
+64 flights flies about 1.4 times as many flights per second as blocks of 8, and a task of 64
+robust flights takes about a second, against a few milliseconds of scheduling."""
+PROJECT_PACKAGES = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim',
+                    'apf_experiments')
+APF_FIELDS = frozenset(f.name for f in fields(ApfParams))
+
+
+class EngineError(RuntimeError):
+    """The cluster cannot give results identical to a serial run (or cannot be reached)."""
+
+
+@dataclass(frozen=True)
+class FlightBlock:
+    """One task: worlds ``lo .. hi - 1`` of ``seed`` (generated on the worker), or ``rows``."""
+
+    index: int
+    """The block's place in the run: results are put back in this order."""
+    model: str
+    """``6dof`` or ``point``."""
+    method: str | None = None
+    """Random worlds: the method every world is flown with (None: the world's own)."""
+    apf: tuple[tuple[str, float], ...] = ()
+    """Gains that differ from ``ApfParams()``: ``(field name, value)`` pairs."""
+    seed: int | None = None
+    lo: int = 0
+    hi: int = 0
+    rows: tuple[Row, ...] = ()
+    keep_worlds: bool = False
+    """Random worlds: send the generated scenarios back with the records."""
+
+    @property
+    def flights(self) -> int:
+        return self.hi - self.lo if self.seed is not None else len(self.rows)
+
+
+@dataclass(frozen=True)
+class BlockResult:
+    """What a worker sends back for a :class:`FlightBlock`: data only."""
+
+    index: int
+    runs: tuple[RunRecord, ...]
+    final_positions: tuple[np.ndarray | None, ...]
+    worlds: tuple[Scenario, ...]
+    """The generated worlds when the block asked for them, else empty."""
+    fingerprint: str
+    worker: str
+    """``host:pid`` of the process that flew the block."""
+    generate_s: float
+    """Wall time the worker spent getting the block's worlds, s."""
+    fly_s: float
+    """Wall time the worker spent flying, s."""
+
+
+@lru_cache(maxsize=1)
+def fingerprint() -> str:
+    """A hash of every Python source file of the project's packages (as this process imports
+    them) and of the numpy and numba versions: equal on two machines that fly alike."""
+    digest = hashlib.sha256(f'numpy {np.__version__} numba {numba.__version__}\n'.encode())
+    for name in PROJECT_PACKAGES:
+        module = importlib.import_module(name)
+        if module.__file__ is None:
+            raise EngineError(f'package {name} has no source folder')
+        folder = Path(module.__file__).parent
+        for path in sorted(folder.rglob('*.py')):
+            if '__pycache__' not in path.parts:
+                digest.update(str(path.relative_to(folder)).encode())
+                digest.update(b'\0' + path.read_bytes() + b'\0')
+    return digest.hexdigest()[:16]
+
+
+def apf_params(overrides: Iterable[tuple[str, float]]) -> ApfParams:
+    """``ApfParams()`` with ``overrides`` ((field name, value) pairs) applied."""
+    changes = dict(overrides)
+    unknown = sorted(set(changes) - APF_FIELDS)
+    if unknown:
+        raise ValueError(f'unknown ApfParams field(s): {", ".join(unknown)}')
+    return replace(ApfParams(), **changes) if changes else ApfParams()
+
+
+def fly_block_task(block: FlightBlock) -> BlockResult:
+    """Fly one block (this runs on a worker; also in process for a serial engine)."""
+    t0 = time.perf_counter()
+    worlds: list[Scenario] = []
+    if block.seed is not None:
+        worlds = [cached_world(block.seed, k) for k in range(block.lo, block.hi)]
+        rows = rows_of(worlds, block.method)
+    else:
+        rows = list(block.rows)
+    t1 = time.perf_counter()
+    setup = FlightSetup(model=Model(block.model), record_every_s=0.0,
+                        apf=apf_params(block.apf))
+    runs, finals = fly_rows(rows, setup) if rows else ([], [])
+    return BlockResult(
+        index=block.index, runs=tuple(runs), final_positions=tuple(finals),
+        worlds=tuple(worlds) if block.keep_worlds else (), fingerprint=fingerprint(),
+        worker=f'{socket.gethostname()}:{os.getpid()}', generate_s=t1 - t0,
+        fly_s=time.perf_counter() - t1)
+
+
+def random_blocks(seed: int, count: int, model: str, method: str | None = None, *,
+                  apf: Sequence[tuple[str, float]] = (), size: int = BLOCK_FLIGHTS,
+                  keep_worlds: bool = False, first_index: int = 0) -> list[FlightBlock]:
+    """Worlds ``0 .. count - 1`` of ``seed`` in blocks of ``size``."""
+    return [FlightBlock(index=first_index + i, model=model, method=method, apf=tuple(apf),
+                        seed=seed, lo=lo, hi=min(count, lo + size), keep_worlds=keep_worlds)
+            for i, lo in enumerate(range(0, count, size))]
+
+
+def row_blocks(rows: Sequence[Row], model: str, *, apf: Sequence[tuple[str, float]] = (),
+               size: int = BLOCK_FLIGHTS, first_index: int = 0) -> list[FlightBlock]:
+    """``rows`` in blocks of ``size`` (the scenarios travel with the tasks)."""
+    return [FlightBlock(index=first_index + i, model=model, apf=tuple(apf),
+                        rows=tuple(rows[lo:lo + size]))
+            for i, lo in enumerate(range(0, len(rows), size))]
+
+
+@dataclass
+class EngineStats:
+    """What the last :meth:`Engine.run` cost."""
+
+    blocks: int = 0
+    flights: int = 0
+    wall_s: float = 0.0
+    generate_s: float = 0.0
+    """Sum over the blocks of the workers' world generation time, s."""
+    fly_s: float = 0.0
+    """Sum over the blocks of the workers' flying time, s."""
+    workers: dict[str, int] | None = None
+    """Blocks flown per worker (``host:pid``)."""
+
+
+class Engine:
+    """Where blocks of flights run: serial, a local Dask cluster or an existing one (see the
+    module docstring). Use it as a context manager; it closes what it started."""
+
+    def __init__(self, workers: int | None = None, scheduler: str | None = None,
+                 numba_threads: int | None = None):
+        if workers is not None and scheduler is not None:
+            raise ValueError('give workers (a local cluster) or scheduler (an existing one), '
+                             'not both')
+        if workers is not None and workers < 1:
+            raise ValueError(f'workers must be >= 1, got {workers}')
+        self.workers = workers
+        self.scheduler = scheduler
+        cores = os.cpu_count() or 1
+        self.numba_threads = numba_threads or (max(1, cores // workers) if workers else None)
+        self.stats = EngineStats()
+        self._cluster: Any = None
+        self._client: Any = None
+
+    @property
+    def serial(self) -> bool:
+        return self.workers is None and self.scheduler is None
+
+    def describe(self) -> str:
+        if self.serial:
+            return 'serial (in process)'
+        if self.workers is not None:
+            return (f'local Dask cluster of {self.workers} worker process(es), '
+                    f'{self.numba_threads} numba thread(s) each')
+        workers = len(self._client.scheduler_info().get('workers', {})) if self._client else 0
+        return f'Dask cluster at {self.scheduler} ({workers} worker(s))'
+
+    def __enter__(self) -> Engine:
+        if self.serial:
+            return self
+        from distributed import Client, LocalCluster
+
+        if self.workers is not None:
+            self._cluster = LocalCluster(
+                n_workers=self.workers, threads_per_worker=1, processes=True,
+                dashboard_address=':0', silence_logs=logging.ERROR,
+                env={'NUMBA_NUM_THREADS': str(self.numba_threads)})
+            self._client = Client(self._cluster)
+        else:
+            try:
+                self._client = Client(self.scheduler, timeout='20s')
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise EngineError(f'cannot reach the Dask scheduler at {self.scheduler!r}: '
+                                  f'{exc}') from exc
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def run(self, blocks: Sequence[FlightBlock], label: str) -> list[BlockResult]:
+        """Every block, results in block order (``index``); a bar counts the flights."""
+        order = {b.index: k for k, b in enumerate(blocks)}
+        if len(order) != len(blocks):
+            raise ValueError('block indices must be distinct')
+        total = sum(b.flights for b in blocks)
+        bar = ProgressBar(total, label)
+        results: list[BlockResult | None] = [None] * len(blocks)
+        t0 = time.perf_counter()
+        for res in self._results(blocks):
+            results[order[res.index]] = res
+            bar.advance(len(res.runs), f'block {res.index} ({res.worker})')
+        bar.close()
+        done = [r for r in results if r is not None]
+        if len(done) != len(blocks):
+            raise EngineError(f'{len(blocks) - len(done)} block(s) came back without a result')
+        mine = fingerprint()
+        for r in done:
+            if r.fingerprint != mine:
+                raise EngineError(
+                    f'worker {r.worker} runs other project code or libraries than this client '
+                    f'(fingerprint {r.fingerprint}, here {mine}): install the same commit, '
+                    'numpy and numba on every worker')
+        counts: dict[str, int] = {}
+        for r in done:
+            counts[r.worker] = counts.get(r.worker, 0) + 1
+        self.stats = EngineStats(blocks=len(done), flights=sum(len(r.runs) for r in done),
+                                 wall_s=time.perf_counter() - t0,
+                                 generate_s=sum(r.generate_s for r in done),
+                                 fly_s=sum(r.fly_s for r in done), workers=counts)
+        return done
+
+    def _results(self, blocks: Sequence[FlightBlock]) -> Iterable[BlockResult]:
+        if self._client is None:
+            for block in blocks:
+                yield fly_block_task(block)
+            return
+        from distributed import as_completed
+
+        futures = [self._client.submit(fly_block_task, b, pure=False) for b in blocks]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        finally:
+            for future in futures:
+                future.cancel()
+
+
+def records_of(results: Sequence[BlockResult]) -> tuple[list[RunRecord],
+                                                        list[np.ndarray | None]]:
+    """The run records and final positions of ``results``, in their order."""
+    runs = [r for res in results for r in res.runs]
+    finals = [p for res in results for p in res.final_positions]
+    return runs, finals
+
+
+def run_random(engine: Engine, seed: int, count: int, model: str, method: str | None = None,
+               *, keep_worlds: bool = False) -> tuple[ModelRun, list[Scenario]]:
+    """Worlds ``0 .. count - 1`` of ``seed``, generated and flown on ``engine``: the
+    :class:`ModelRun` of ``backends.run_inprocess`` over the same rows (and the worlds, when
+    ``keep_worlds``)."""
+    t0 = time.perf_counter()
+    results = engine.run(random_blocks(seed, count, model, method, keep_worlds=keep_worlds),
+                         f'dask {model:5s}')
+    runs, finals = records_of(results)
+    worlds = [w for res in results for w in res.worlds]
+    return ModelRun('inprocess', model, runs, time.perf_counter() - t0, finals), worlds
+
+
+def run_rows(engine: Engine, rows: Sequence[Row], model: str) -> ModelRun:
+    """``rows`` flown on ``engine``: the :class:`ModelRun` of ``backends.run_inprocess``."""
+    t0 = time.perf_counter()
+    runs, finals = records_of(engine.run(row_blocks(rows, model), f'dask {model:5s}'))
+    return ModelRun('inprocess', model, runs, time.perf_counter() - t0, finals)

@@ -1,0 +1,163 @@
+"""The Dask engine (apf_experiments.distributed): a distributed run gives the serial run's records,
+byte for byte and in the same order, on a local cluster, on an existing one, and when a worker
+dies in the middle."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+import dataclasses
+import importlib.util
+import logging
+import os
+from pathlib import Path
+import signal
+import time
+
+from distributed import Client, LocalCluster
+import pytest
+
+from apf_experiments import distributed as engine_mod
+from apf_experiments.backends import run_inprocess
+from apf_experiments.distributed import (
+    Engine,
+    EngineError,
+    fly_block_task,
+    random_blocks,
+    records_of,
+    row_blocks,
+    run_random,
+)
+from apf_experiments.suites import rows_of
+from apf_experiments.world_cache import cached_world
+from quad_sim.core.scenario import paper_suite
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _experiments():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location('experiments_script',
+                                                  ROOT / 'scripts' / 'experiments.py')
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope='module', autouse=True)
+def own_world_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """A world cache of this module's own (the workers inherit the variable)."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv('APF_WORLD_CACHE_DIR', str(tmp_path_factory.mktemp('world_cache')))
+    yield
+    mp.undo()
+
+
+@pytest.fixture(scope='module')
+def cluster(own_world_cache: None) -> Iterator[Engine]:
+    with Engine(workers=2) as engine:
+        yield engine
+
+
+def test_random_suite_json_is_the_serial_one_on_two_local_workers(tmp_path: Path) -> None:
+    """experiments.py --workers 2 writes the serial run's JSON, byte for byte (70 worlds: a
+    block of 64 and one of 6)."""
+    experiments = _experiments()
+    common = ['--suite', 'random', '--seed', '2', '--count', '70', '--model', 'point']
+    assert experiments.main([*common, '--json', str(tmp_path / 'serial.json')]) == 0
+    assert experiments.main([*common, '--workers', '2',
+                             '--json', str(tmp_path / 'dask.json')]) == 0
+    serial = (tmp_path / 'serial.json').read_bytes()
+    assert serial == (tmp_path / 'dask.json').read_bytes()
+    assert serial.count(b'"scenario"') == 70
+
+
+def test_small_blocks_come_back_in_order(cluster: Engine) -> None:
+    """6-DOF flights in blocks of 3 over both workers: the serial records, in order."""
+    worlds = [cached_world(1, k) for k in range(9)]
+    serial = run_inprocess(rows_of(worlds), '6dof')
+    results = cluster.run(random_blocks(1, 9, '6dof', size=3), 'test')
+    runs, finals = records_of(results)
+    assert runs == serial.runs
+    assert [f.tobytes() for f in finals] == [f.tobytes() for f in serial.final_positions]
+    assert [r.index for r in results] == [0, 1, 2]
+    assert cluster.stats.flights == 9 and cluster.stats.blocks == 3
+
+
+def test_paper_rows_travel_with_their_tasks(cluster: Engine) -> None:
+    rows = rows_of(paper_suite(), 'robust')[:10]
+    serial = run_inprocess(rows, 'point')
+    runs, _ = records_of(cluster.run(row_blocks(rows, 'point', size=4), 'test'))
+    assert runs == serial.runs
+
+
+def test_gains_reach_the_workers(cluster: Engine) -> None:
+    """A block's ApfParams overrides change the flights the same way serially and on a worker."""
+    blocks = random_blocks(1, 4, 'point', 'new', apf=[('influence_radius_m', 2.0)], size=2)
+    distributed, _ = records_of(cluster.run(blocks, 'test'))
+    serial, _ = records_of([fly_block_task(b) for b in blocks])
+    default, _ = records_of([fly_block_task(dataclasses.replace(b, apf=())) for b in blocks])
+    assert distributed == serial
+    assert distributed != default
+
+
+def test_an_existing_cluster_by_its_address(tmp_path: Path) -> None:
+    """--scheduler takes the address the cluster prints (tcp://host:port)."""
+    experiments = _experiments()
+    common = ['--suite', 'random', '--seed', '3', '--count', '6', '--model', 'point']
+    assert experiments.main([*common, '--json', str(tmp_path / 'serial.json')]) == 0
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=':0', silence_logs=logging.ERROR) as local:
+        address = local.scheduler_address
+        assert address.startswith('tcp://')
+        assert experiments.main([*common, '--scheduler', address,
+                                 '--json', str(tmp_path / 'remote.json')]) == 0
+    assert (tmp_path / 'serial.json').read_bytes() == (tmp_path / 'remote.json').read_bytes()
+
+
+def test_a_worker_that_dies_has_its_blocks_flown_again(cluster: Engine) -> None:
+    blocks = random_blocks(1, 24, '6dof', size=3)
+    serial, _ = records_of([fly_block_task(b) for b in blocks])
+    client: Client = cluster._client
+    pids = client.run(os.getpid)
+    futures = [client.submit(fly_block_task, b, pure=False) for b in blocks]
+    deadline = time.monotonic() + 60.0
+    victim = None
+    while victim is None and time.monotonic() < deadline:
+        for address, keys in client.processing().items():
+            if keys:
+                victim = pids[address]
+                break
+        time.sleep(0.01)
+    assert victim is not None
+    os.kill(victim, signal.SIGKILL)
+    results = sorted(client.gather(futures), key=lambda r: r.index)
+    runs, _ = records_of(results)
+    assert runs == serial
+
+
+def test_a_worker_with_other_code_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    def foreign(block):  # type: ignore[no-untyped-def]
+        return dataclasses.replace(fly_block_task(block), fingerprint='0' * 16)
+
+    monkeypatch.setattr(engine_mod, 'fly_block_task', foreign)
+    with pytest.raises(EngineError, match='other project code'):
+        Engine().run(random_blocks(1, 1, 'point'), 'test')
+
+
+def test_serial_engine_and_options() -> None:
+    with Engine() as engine:
+        run, worlds = run_random(engine, 1, 3, 'point', keep_worlds=True)
+        assert engine.serial and 'serial' in engine.describe()
+    assert [w.name for w in worlds] == [cached_world(1, k).name for k in range(3)]
+    assert run.runs == run_inprocess(rows_of(worlds), 'point').runs
+    with pytest.raises(ValueError, match='not both'):
+        Engine(workers=2, scheduler='tcp://127.0.0.1:8786')
+    with pytest.raises(ValueError, match='unknown ApfParams'):
+        fly_block_task(dataclasses.replace(random_blocks(1, 1, 'point')[0],
+                                           apf=(('no_such_gain', 1.0),)))
+
+
+def test_an_unreachable_scheduler_is_a_clear_error() -> None:
+    with pytest.raises(EngineError, match='cannot reach the Dask scheduler'):
+        with Engine(scheduler='tcp://127.0.0.1:9'):
+            pass
