@@ -152,7 +152,7 @@ def test_serial_engine_and_options() -> None:
     assert run.runs == run_inprocess(rows_of(worlds), 'point').runs
     with pytest.raises(ValueError, match='not both'):
         Engine(workers=2, scheduler='tcp://127.0.0.1:8786')
-    with pytest.raises(ValueError, match='unknown ApfParams'):
+    with pytest.raises(ValueError, match='unknown ApfParams field'):
         fly_block_task(dataclasses.replace(random_blocks(1, 1, 'point')[0],
                                            apf=(('no_such_gain', 1.0),)))
 

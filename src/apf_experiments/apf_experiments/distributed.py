@@ -39,7 +39,7 @@ from pathlib import Path
 import socket
 import time
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 import numba
 import numpy as np
@@ -50,6 +50,7 @@ from apf_experiments.progress_bar import ProgressBar
 from apf_experiments.record import RunRecord
 from apf_experiments.suites import Row, rows_of
 from apf_experiments.world_cache import cached_world
+from apf_msgs_py.core.progress import ProgressRule
 from apf_planner.core.params import ApfParams
 from quad_sim.core.dynamics import LANES
 from quad_sim.core.scenario import Scenario
@@ -60,7 +61,7 @@ BLOCK_FLIGHTS = LANES
 robust flights takes about a second, against a few milliseconds of scheduling."""
 PROJECT_PACKAGES = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim',
                     'apf_experiments')
-APF_FIELDS = frozenset(f.name for f in fields(ApfParams))
+T = TypeVar('T')
 
 
 class EngineError(RuntimeError):
@@ -79,6 +80,8 @@ class FlightBlock:
     """Random worlds: the method every world is flown with (None: the world's own)."""
     apf: tuple[tuple[str, float], ...] = ()
     """Gains that differ from ``ApfParams()``: ``(field name, value)`` pairs."""
+    rule: tuple[tuple[str, float], ...] = ()
+    """Progress-rule values that differ from ``ProgressRule()``: ``(field name, value)``."""
     seed: int | None = None
     lo: int = 0
     hi: int = 0
@@ -126,13 +129,13 @@ def fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
-def apf_params(overrides: Iterable[tuple[str, float]]) -> ApfParams:
-    """``ApfParams()`` with ``overrides`` ((field name, value) pairs) applied."""
+def overridden(base: T, overrides: Iterable[tuple[str, float]]) -> T:
+    """The dataclass ``base`` with ``overrides`` ((field name, value) pairs) applied."""
     changes = dict(overrides)
-    unknown = sorted(set(changes) - APF_FIELDS)
+    unknown = sorted(set(changes) - {f.name for f in fields(base)})  # type: ignore[arg-type]
     if unknown:
-        raise ValueError(f'unknown ApfParams field(s): {", ".join(unknown)}')
-    return replace(ApfParams(), **changes) if changes else ApfParams()
+        raise ValueError(f'unknown {type(base).__name__} field(s): {", ".join(unknown)}')
+    return replace(base, **changes) if changes else base  # type: ignore[type-var]
 
 
 def fly_block_task(block: FlightBlock) -> BlockResult:
@@ -146,7 +149,8 @@ def fly_block_task(block: FlightBlock) -> BlockResult:
         rows = list(block.rows)
     t1 = time.perf_counter()
     setup = FlightSetup(model=Model(block.model), record_every_s=0.0,
-                        apf=apf_params(block.apf))
+                        apf=overridden(ApfParams(), block.apf),
+                        rule=overridden(ProgressRule(), block.rule))
     runs, finals = fly_rows(rows, setup) if rows else ([], [])
     return BlockResult(
         index=block.index, runs=tuple(runs), final_positions=tuple(finals),
@@ -156,18 +160,21 @@ def fly_block_task(block: FlightBlock) -> BlockResult:
 
 
 def random_blocks(seed: int, count: int, model: str, method: str | None = None, *,
-                  apf: Sequence[tuple[str, float]] = (), size: int = BLOCK_FLIGHTS,
-                  keep_worlds: bool = False, first_index: int = 0) -> list[FlightBlock]:
+                  apf: Sequence[tuple[str, float]] = (), rule: Sequence[tuple[str, float]] = (),
+                  size: int = BLOCK_FLIGHTS, keep_worlds: bool = False,
+                  first_index: int = 0) -> list[FlightBlock]:
     """Worlds ``0 .. count - 1`` of ``seed`` in blocks of ``size``."""
     return [FlightBlock(index=first_index + i, model=model, method=method, apf=tuple(apf),
-                        seed=seed, lo=lo, hi=min(count, lo + size), keep_worlds=keep_worlds)
+                        rule=tuple(rule), seed=seed, lo=lo, hi=min(count, lo + size),
+                        keep_worlds=keep_worlds)
             for i, lo in enumerate(range(0, count, size))]
 
 
 def row_blocks(rows: Sequence[Row], model: str, *, apf: Sequence[tuple[str, float]] = (),
-               size: int = BLOCK_FLIGHTS, first_index: int = 0) -> list[FlightBlock]:
+               rule: Sequence[tuple[str, float]] = (), size: int = BLOCK_FLIGHTS,
+               first_index: int = 0) -> list[FlightBlock]:
     """``rows`` in blocks of ``size`` (the scenarios travel with the tasks)."""
-    return [FlightBlock(index=first_index + i, model=model, apf=tuple(apf),
+    return [FlightBlock(index=first_index + i, model=model, apf=tuple(apf), rule=tuple(rule),
                         rows=tuple(rows[lo:lo + size]))
             for i, lo in enumerate(range(0, len(rows), size))]
 
