@@ -137,7 +137,8 @@ def test_a_spec_error_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 
 def test_the_paper_suite_and_progress_rule() -> None:
     spec = parse_spec({'method': 'new', 'model': 'point', 'suite': 'paper',
-                       'grid': {'progress.goal_tolerance_m': [1.0, 0.1]}})
+                       'grid': {'progress.goal_tolerance_m': [1.0],
+                                'progress.speed_tolerance_m_s': [1.0, 0.1]}})
     with Engine() as engine:
         doc = run_sweep(spec, engine)
     assert [c['flights'] for c in doc['combinations']] == [48, 48]
