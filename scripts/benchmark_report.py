@@ -15,6 +15,11 @@ Example (the command behind ``docs/benchmark.md``)::
 
     scripts/ros_env.sh python scripts/benchmark_report.py --seed 1 --count 1000 --out docs
 
+``--workers N`` flies on a local Dask cluster of N worker processes, ``--scheduler ADDRESS`` on an
+existing one (``tcp://host:8786``, as ``dask scheduler`` prints it); the worlds are then generated
+on the workers and the run records are those of a serial run (``apf_experiments.distributed``).
+The diagnosed re-flights of the failures stay in this process.
+
 Writes ``OUT/benchmark.md``, ``OUT/figures/benchmark/*.png`` and the runs as experiments JSON
 (one file per suite and model, every method in it) to ``--json-dir`` (default
 ``out/benchmark``). Exit code 0 on success, 2 on a usage error.
@@ -34,6 +39,7 @@ import time
 from apf_experiments.analysis import Diagnosis, diagnose
 from apf_experiments.backends import recorded_flight
 from apf_experiments.core.benchmark import failure_kind
+from apf_experiments.distributed import Engine
 from apf_experiments.flight_figures import plot_flight
 from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, RunRecord
 from apf_experiments.report_benchmark import (
@@ -44,6 +50,7 @@ from apf_experiments.report_benchmark import (
     benchmark_rows,
     failure_item,
     fly_all,
+    fly_all_on_engine,
     git_revision,
     plot_density,
     typical_failure,
@@ -51,7 +58,7 @@ from apf_experiments.report_benchmark import (
     write_runs_json,
 )
 from apf_experiments.suites import MODEL_TITLES, generate_worlds
-from quad_sim.core.scenario import paper_suite
+from quad_sim.core.scenario import Scenario, paper_suite
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -65,7 +72,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='folder of benchmark.md; figures go to OUT/figures/benchmark')
     parser.add_argument('--json-dir', type=Path, default=Path('out/benchmark'),
                         help='where the runs go as experiments JSON (default out/benchmark)')
+    engine = parser.add_mutually_exclusive_group()
+    engine.add_argument('--workers', type=int, metavar='N',
+                        help='fly on a local Dask cluster of N worker processes')
+    engine.add_argument('--scheduler', metavar='ADDRESS',
+                        help='fly on the Dask cluster at ADDRESS (tcp://host:8786)')
     args = parser.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        parser.error(f'--workers must be >= 1, got {args.workers}')
     if args.seed < 0:
         parser.error(f'--seed must be >= 0, got {args.seed}')
     if args.count < 1:
@@ -114,6 +128,16 @@ def robust_failures(flights_by_model: dict[str, Flights]) -> list[tuple[str, Run
     return found
 
 
+def report_model(args: argparse.Namespace, flights: Flights) -> None:
+    """Say how each method did and write the model's runs JSON."""
+    for suite in (SUITE_PAPER, SUITE_RANDOM):
+        ok = [sum(r.succeeded for r in flights.suite(suite, m)) for m in METHODS]
+        say(f'{flights.model} {suite}: ' + ', '.join(f'{m} {k}/{len(flights.suite(suite, m))}'
+                                                     for m, k in zip(METHODS, ok, strict=True)))
+    for path in write_runs_json(args.json_dir, flights, args.seed, args.count):
+        say(f'wrote {path}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.monotonic()
     args = parse_args(argv)
@@ -126,23 +150,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         ' '.join(shlex.quote(w) for w in words)
     timings: dict[str, float] = {}
 
-    t = time.monotonic()
-    worlds = generate_worlds(args.seed, args.count)
-    timings['worlds'] = time.monotonic() - t
     paper = paper_suite()
-    rows = benchmark_rows(paper, worlds)
+    on_engine = args.workers is not None or args.scheduler is not None
+    worlds: list[Scenario] | None = None
+    if not on_engine:
+        t = time.monotonic()
+        worlds = generate_worlds(args.seed, args.count)
+        timings['worlds'] = time.monotonic() - t
+        rows = benchmark_rows(paper, worlds)
 
     flights_by_model: dict[str, Flights] = {}
-    for model in MODELS:
-        flights = fly_all(rows, model)
-        flights_by_model[model] = flights
-        timings[model] = flights.wall_s
-        for suite in (SUITE_PAPER, SUITE_RANDOM):
-            ok = [sum(r.succeeded for r in flights.suite(suite, m)) for m in METHODS]
-            say(f'{model} {suite}: ' + ', '.join(f'{m} {k}/{len(flights.suite(suite, m))}'
-                                                  for m, k in zip(METHODS, ok, strict=True)))
-        for path in write_runs_json(args.json_dir, flights, args.seed, args.count):
-            say(f'wrote {path}')
+    with Engine(workers=args.workers, scheduler=args.scheduler) as engine:
+        for model in MODELS:
+            if on_engine:
+                say(f'engine: {engine.describe()}')
+                flights, worlds = fly_all_on_engine(engine, paper, args.seed, args.count,
+                                                    model, worlds)
+            else:
+                flights = fly_all(rows, model)
+            flights_by_model[model] = flights
+            timings[model] = flights.wall_s
+            report_model(args, flights)
+    assert worlds is not None
 
     t = time.monotonic()
     for stale in fig_dir.glob('*.png'):  # the folder holds this run's figures only

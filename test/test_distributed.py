@@ -27,6 +27,7 @@ from apf_experiments.distributed import (
     row_blocks,
     run_random,
 )
+from apf_experiments.report_benchmark import benchmark_rows, fly_all, fly_all_on_engine
 from apf_experiments.suites import rows_of
 from apf_experiments.world_cache import cached_world
 from quad_sim.core.scenario import paper_suite
@@ -161,3 +162,15 @@ def test_an_unreachable_scheduler_is_a_clear_error() -> None:
     with pytest.raises(EngineError, match='cannot reach the Dask scheduler'):
         with Engine(scheduler='tcp://127.0.0.1:9'):
             pass
+
+
+def test_the_benchmark_reports_flights_on_the_engine(cluster: Engine) -> None:
+    """benchmark_report.py --workers: every method on the paper rows and the worlds, the serial
+    records in the serial order, the worlds generated on the workers."""
+    paper = paper_suite()
+    worlds = [cached_world(1, k) for k in range(3)]
+    serial = fly_all(benchmark_rows(paper, worlds), 'point')
+    flights, kept = fly_all_on_engine(cluster, paper, 1, 3, 'point')
+    assert flights.runs == serial.runs
+    assert [w.name for w in kept] == [w.name for w in worlds]
+    assert [r.scenario.name for r in flights.rows] == [r.scenario.name for r in serial.rows]

@@ -28,6 +28,7 @@ from apf_experiments.core.benchmark import (
     summarize,
 )
 from apf_experiments.core.worlds import CATEGORIES, CATEGORY_WEIGHTS, WorldParams
+from apf_experiments.distributed import Engine, random_blocks, records_of, row_blocks
 from apf_experiments.plotting import pyplot
 from apf_experiments.prose import physics_rate_text, range_text, rate_text, world_volume_text
 from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, RunRecord, RunsDocument
@@ -117,6 +118,25 @@ def fly_all(rows: list[Row], model: str) -> Flights:
     t0 = time.monotonic()
     result = run_inprocess(rows, model, chunk=CHUNK_PER_THREAD * numba.get_num_threads())
     return Flights(model, rows, result.runs, time.monotonic() - t0)
+
+
+def fly_all_on_engine(engine: Engine, paper: Sequence[Scenario], seed: int, count: int,
+                      model: str, worlds: Sequence[Scenario] | None = None
+                      ) -> tuple[Flights, list[Scenario]]:
+    """The flights of :func:`fly_all` over ``benchmark_rows(paper, worlds)`` on a Dask engine,
+    the same records in the same order; the random worlds are generated on the workers (the
+    first method's blocks send them back unless ``worlds`` are given). Returns the flights and
+    the worlds."""
+    t0 = time.monotonic()
+    paper_rows = [Row(s, test, m) for m in METHODS for s in paper for test in s.tests]
+    blocks = row_blocks(paper_rows, model)
+    for k, method in enumerate(METHODS):
+        blocks += random_blocks(seed, count, model, method, first_index=len(blocks),
+                                keep_worlds=worlds is None and k == 0)
+    results = engine.run(blocks, f'dask {model:5s}')
+    runs, _ = records_of(results)
+    kept = list(worlds) if worlds is not None else [w for r in results for w in r.worlds]
+    return Flights(model, benchmark_rows(paper, kept), runs, time.monotonic() - t0), kept
 
 
 def write_runs_json(folder: Path, flights: Flights, seed: int, count: int) -> list[Path]:
