@@ -24,6 +24,9 @@ per-benchmark measurements, ``environment`` the machine and library versions. Gr
 ``graph_rtf_fast``, ``graph_latency_p99_ms`` (planner RViz topics on, the default),
 ``graph_latency_p99_ms_viz_off`` (off), ``graph_latency_p99_ms_recording`` (with --record) and
 ``graph_hostile_on_time_pct`` (setpoints on time under a hostile flood of every input topic).
+Sweep keys (``apf_experiments.bench_sweep``): ``sweep_flights_per_s`` (robust flights per wall s
+on 1000 seed-1 worlds, 6-DOF, world generation included, serial), ``sweep_flights_per_s_workers2``
+(the same on a local Dask cluster of two workers) and ``sweep_workers2_ratio`` (their ratio).
 """
 
 from __future__ import annotations

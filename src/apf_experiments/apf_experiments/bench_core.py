@@ -24,6 +24,11 @@ from apf_experiments.bench_results import (
     BenchResult,
     best_and_median,
 )
+from apf_experiments.bench_sweep import (
+    bench_sweep_ratio,
+    bench_sweep_serial,
+    bench_sweep_workers2,
+)
 from apf_experiments.core.runner import FlightSetup, fly, fly_batch
 from apf_msgs_py.core.obstacles import ObstacleSet, ObstacleSpec, cylinder, min_clearance
 from apf_msgs_py.core.rates import LoopRates
@@ -274,5 +279,8 @@ BENCHMARKS: dict[str, Benchmark] = {
     'batch_scenario_s_per_s': bench_batch,
     'batch_scenario_s_per_s_dt4ms': bench_batch_coarse,
     'loop_profile_us_per_sim_s': bench_loop_profile,
+    'sweep_flights_per_s': bench_sweep_serial,
+    'sweep_flights_per_s_workers2': bench_sweep_workers2,
+    'sweep_workers2_ratio': bench_sweep_ratio,
 }
 """In-process benchmarks, by JSON key, in the order they run."""

@@ -32,6 +32,7 @@ TARGETS: dict[str, tuple[str | None, float]] = {
     'batch_scenario_s_per_s': (None, 20_000.0),
     'graph_rtf_fast': (None, 4.0),
     'graph_hostile_on_time_pct': (None, 99.0),
+    'sweep_workers2_ratio': (None, 1.8),
 }
 """Target per benchmark: (entry of a keyed result or None, minimum value)."""
 MAX_TARGETS: dict[str, float] = {'graph_latency_p99_ms': 3.0}
@@ -51,10 +52,15 @@ class BenchConfig:
     batch_size: int = BATCH_SIZE
     graph_runs: int = 3
     """Launches per graph benchmark (RTF: the best is reported; latency: the median p99)."""
+    sweep_count: int = 1000
+    """Worlds of ``sweep_flights_per_s`` (seed 1, robust, 6-DOF)."""
+    sweep_repeats: int = 2
+    """Repeats of the sweep measurements (each one serial and one two-worker run)."""
 
     @classmethod
     def quick(cls) -> BenchConfig:
-        return cls(repeats=2, apf_calls=50_000, single_flights=5, graph_runs=1)
+        return cls(repeats=2, apf_calls=50_000, single_flights=5, graph_runs=1,
+                   sweep_count=200, sweep_repeats=1)
 
 
 @dataclass
