@@ -164,8 +164,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for model in MODELS:
             if on_engine:
                 say(f'engine: {engine.describe()}')
+                generated = worlds is None
                 flights, worlds = fly_all_on_engine(engine, paper, args.seed, args.count,
                                                     model, worlds)
+                if generated:  # on the workers, within the first model's flights
+                    timings['worlds'] = engine.stats.generate_s
             else:
                 flights = fly_all(rows, model)
             flights_by_model[model] = flights
