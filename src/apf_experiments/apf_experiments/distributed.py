@@ -6,7 +6,8 @@ An :class:`Engine` is one of three things, with the same code above it:
 
 - serial (``Engine()``): every block in this process, one after another;
 - a local cluster (``Engine(workers=N)``): ``N`` worker processes of one thread each
-  (``distributed.LocalCluster``), each flying with ``max(1, cores // N)`` numba threads;
+  (``distributed.LocalCluster``), each flying with ``max(1, cores // N)`` numba threads (set in
+  each task: :func:`fly_block_task`);
 - an existing cluster (``Engine(scheduler='tcp://host:8786')``, the address that ``dask
   scheduler`` prints), whose workers were started with ``dask worker tcp://host:8786``.
 
@@ -138,8 +139,14 @@ def overridden(base: T, overrides: Iterable[tuple[str, float]]) -> T:
     return replace(base, **changes) if changes else base  # type: ignore[type-var]
 
 
-def fly_block_task(block: FlightBlock) -> BlockResult:
-    """Fly one block (this runs on a worker; also in process for a serial engine)."""
+def fly_block_task(block: FlightBlock, numba_threads: int | None = None) -> BlockResult:
+    """Fly one block (this runs on a worker; also in process for a serial engine), on at most
+    ``numba_threads`` numba threads (None: numba's own number, all cores unless
+    ``NUMBA_NUM_THREADS`` says less). The count is set here, in the thread that flies, rather
+    than through the worker's environment: numba reads ``NUMBA_NUM_THREADS`` when it is first
+    imported, which in a spawned worker can be before the Nanny sets the worker's variables."""
+    if numba_threads is not None:
+        numba.set_num_threads(max(1, min(numba_threads, numba.config.NUMBA_NUM_THREADS)))
     t0 = time.perf_counter()
     worlds: list[Scenario] = []
     if block.seed is not None:
@@ -234,8 +241,7 @@ class Engine:
         if self.workers is not None:
             self._cluster = LocalCluster(
                 n_workers=self.workers, threads_per_worker=1, processes=True,
-                dashboard_address=':0', silence_logs=logging.ERROR,
-                env={'NUMBA_NUM_THREADS': str(self.numba_threads)})
+                dashboard_address=':0', silence_logs=logging.ERROR)
             self._client = Client(self._cluster)
         else:
             try:
@@ -296,7 +302,8 @@ class Engine:
             return
         from distributed import as_completed
 
-        futures = [self._client.submit(fly_block_task, b, pure=False) for b in blocks]
+        futures = [self._client.submit(fly_block_task, b, self.numba_threads, pure=False)
+                   for b in blocks]
         try:
             for future in as_completed(futures):
                 yield future.result()
