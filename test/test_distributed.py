@@ -65,11 +65,12 @@ def test_random_suite_json_is_the_serial_one_on_two_local_workers(tmp_path: Path
     experiments = _experiments()
     common = ['--suite', 'random', '--seed', '2', '--count', '70', '--model', 'point']
     assert experiments.main([*common, '--json', str(tmp_path / 'serial.json')]) == 0
-    assert experiments.main([*common, '--workers', '2',
-                             '--json', str(tmp_path / 'dask.json')]) == 0
+    assert experiments.main([*common, '--workers', '2', '--json', str(tmp_path / 'dask.json'),
+                             '--markdown', str(tmp_path / 'dask.md')]) == 0
     serial = (tmp_path / 'serial.json').read_bytes()
     assert serial == (tmp_path / 'dask.json').read_bytes()
     assert serial.count(b'"scenario"') == 70
+    assert '70' in (tmp_path / 'dask.md').read_text()  # the worlds came back for the report
 
 
 def test_small_blocks_come_back_in_order(cluster: Engine) -> None:
