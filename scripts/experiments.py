@@ -59,7 +59,8 @@ ground (a CRASHED run with null left the physically possible states instead).
 random worlds are generated on the workers too. The JSON is the serial run's, byte for byte
 (``apf_experiments.distributed``).
 
-Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run, 2 on
+Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run or the
+Dask cluster failed (unreachable, or a worker with other code), 2 on
 a usage or scenario error.
 """
 
@@ -96,7 +97,8 @@ LAUNCH_SCRIPT = Path(__file__).resolve().parent / 'launch.py'
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description=__doc__.split('\n\n')[0],
-        epilog='Exit code: 0 all flights ran, 1 a ROS flight could not run, 2 usage error.')
+        epilog='Exit code: 0 all flights ran, 1 a ROS flight could not run (or the Dask '
+               'cluster failed), 2 usage error.')
     source = parser.add_mutually_exclusive_group()
     source.add_argument('--suite', choices=SUITES,
                         help='a built-in suite: paper (Tables I-VIII, the default) or random')
