@@ -12,6 +12,12 @@ configuration and shared):
   worlds generated on the workers), the cluster's start-up excluded (it is in the details);
 - ``sweep_workers2_ratio``: the second over the first (target >= 1.8 on two cores).
 
+Each repeat also records the CPU seconds per flight (the serial process's, the workers'
+summed), which other jobs on the machine change far less than the wall time: the serial run
+flies on one core (its chunks of 8 flights make one numba block), so ``1 / cpu_s_per_flight`` of
+the serial run and ``2 / cpu_s_per_flight`` of the two workers are what an idle two-core machine
+would give.
+
 The world cache is off (``APF_WORLD_CACHE=0``) while they run, so every world is generated: the
 figures include world generation at its full cost. The load average before and after each
 measurement is in the details, since other jobs on the machine change these figures most.
@@ -55,13 +61,15 @@ def _no_world_cache() -> Any:
 
 def _serial(count: int) -> dict[str, Any]:
     load = _load()
+    c0 = time.process_time()
     t0 = time.perf_counter()
     worlds = generate_worlds(SWEEP_SEED, count)
     t1 = time.perf_counter()
     run = run_inprocess(rows_of(worlds), '6dof')
     wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     return {'flights_per_s': count / wall, 'wall_s': wall, 'worlds_s': t1 - t0,
-            'load_before': load, 'load_after': _load(),
+            'cpu_s_per_flight': cpu / count, 'load_before': load, 'load_after': _load(),
             'succeeded': sum(r.succeeded for r in run.runs)}
 
 
@@ -75,6 +83,7 @@ def _workers(count: int, workers: int) -> dict[str, Any]:
         stats = engine.stats
     return {'flights_per_s': count / wall, 'wall_s': wall, 'cluster_start_s': t1 - t0,
             'worker_generate_s': stats.generate_s, 'worker_fly_s': stats.fly_s,
+            'cpu_s_per_flight': stats.cpu_s / count,
             'blocks': stats.blocks, 'load_before': load, 'load_after': _load(),
             'succeeded': sum(r.succeeded for r in run.runs)}
 

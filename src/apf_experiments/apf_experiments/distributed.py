@@ -57,9 +57,10 @@ from quad_sim.core.dynamics import LANES
 from quad_sim.core.scenario import Scenario
 
 BLOCK_FLIGHTS = LANES
-"""Flights per task: one full block of the runner's lanes (64). On one numba thread a block of
-64 flights flies about 1.4 times as many flights per second as blocks of 8, and a task of 64
-robust flights takes about a second, against a few milliseconds of scheduling."""
+"""Flights per task: one full block of the runner's lanes (64), which numba flies on one thread.
+A task of 64 robust 6-DOF flights costs about a CPU second (about 15 ms a flight, plus about
+15 ms a world to generate it when it is not cached), against about 6 ms of scheduling and
+transfer per task measured on a local cluster: under 1 %."""
 PROJECT_PACKAGES = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim',
                     'apf_experiments')
 T = TypeVar('T')
@@ -111,6 +112,9 @@ class BlockResult:
     """Wall time the worker spent getting the block's worlds, s."""
     fly_s: float
     """Wall time the worker spent flying, s."""
+    cpu_s: float = 0.0
+    """CPU time of the worker's process during the block (generation and flights), s: what
+    the block costs whatever else the machine runs."""
 
 
 @lru_cache(maxsize=1)
@@ -147,6 +151,7 @@ def fly_block_task(block: FlightBlock, numba_threads: int | None = None) -> Bloc
     imported, which in a spawned worker can be before the Nanny sets the worker's variables."""
     if numba_threads is not None:
         numba.set_num_threads(max(1, min(numba_threads, numba.config.NUMBA_NUM_THREADS)))
+    c0 = time.process_time()
     t0 = time.perf_counter()
     worlds: list[Scenario] = []
     if block.seed is not None:
@@ -163,7 +168,7 @@ def fly_block_task(block: FlightBlock, numba_threads: int | None = None) -> Bloc
         index=block.index, runs=tuple(runs), final_positions=tuple(finals),
         worlds=tuple(worlds) if block.keep_worlds else (), fingerprint=fingerprint(),
         worker=f'{socket.gethostname()}:{os.getpid()}', generate_s=t1 - t0,
-        fly_s=time.perf_counter() - t1)
+        fly_s=time.perf_counter() - t1, cpu_s=time.process_time() - c0)
 
 
 def random_blocks(seed: int, count: int, model: str, method: str | None = None, *,
@@ -197,6 +202,8 @@ class EngineStats:
     """Sum over the blocks of the workers' world generation time, s."""
     fly_s: float = 0.0
     """Sum over the blocks of the workers' flying time, s."""
+    cpu_s: float = 0.0
+    """Sum over the blocks of the workers' CPU time, s."""
     workers: dict[str, int] | None = None
     """Blocks flown per worker (``host:pid``)."""
 
@@ -292,7 +299,8 @@ class Engine:
         self.stats = EngineStats(blocks=len(done), flights=sum(len(r.runs) for r in done),
                                  wall_s=time.perf_counter() - t0,
                                  generate_s=sum(r.generate_s for r in done),
-                                 fly_s=sum(r.fly_s for r in done), workers=counts)
+                                 fly_s=sum(r.fly_s for r in done),
+                                 cpu_s=sum(r.cpu_s for r in done), workers=counts)
         return done
 
     def _results(self, blocks: Sequence[FlightBlock]) -> Iterable[BlockResult]:
