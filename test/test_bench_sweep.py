@@ -33,4 +33,5 @@ def test_three_keys_from_one_small_measurement(monkeypatch: pytest.MonkeyPatch) 
     assert ratio.value == pytest.approx(workers.value / serial_result.value)
     run = workers.details['repeats'][0]
     assert run['succeeded'] == 4 and run['blocks'] == 1 and run['cluster_start_s'] > 0
+    assert run['warm_up_s'] > 0
     assert {'load_before', 'load_after', 'worlds_s'} <= set(serial_result.details['repeats'][0])

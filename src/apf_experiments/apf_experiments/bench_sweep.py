@@ -9,7 +9,9 @@ configuration and shared):
   --count N`` flies it without ``--workers`` (worlds generated in process, then
   ``backends.run_inprocess``);
 - ``sweep_flights_per_s_workers2``: the same flights on ``Engine(workers=2)`` (blocks of 64,
-  worlds generated on the workers), the cluster's start-up excluded (it is in the details);
+  worlds generated on the workers), the cluster's start-up and one warm-up flight per worker
+  (numba loading its kernels, which the serial run also does before it is timed) excluded (both
+  are in the details);
 - ``sweep_workers2_ratio``: the second over the first (target >= 1.8 on two cores).
 
 Each repeat also records the CPU seconds per flight (the serial process's, the workers'
@@ -77,11 +79,14 @@ def _workers(count: int, workers: int) -> dict[str, Any]:
     load = _load()
     t0 = time.perf_counter()
     with Engine(workers=workers) as engine:
+        tw = time.perf_counter()
+        engine.warm_up()  # load the numba kernels in each worker, as the serial run did
         t1 = time.perf_counter()
         run, _ = run_random(engine, SWEEP_SEED, count, '6dof')
         wall = time.perf_counter() - t1
         stats = engine.stats
-    return {'flights_per_s': count / wall, 'wall_s': wall, 'cluster_start_s': t1 - t0,
+    return {'flights_per_s': count / wall, 'wall_s': wall, 'cluster_start_s': tw - t0,
+            'warm_up_s': t1 - tw,
             'worker_generate_s': stats.generate_s, 'worker_fly_s': stats.fly_s,
             'cpu_s_per_flight': stats.cpu_s / count,
             'blocks': stats.blocks, 'load_before': load, 'load_after': _load(),

@@ -270,6 +270,15 @@ class Engine:
             self._cluster.close()
             self._cluster = None
 
+    def warm_up(self, model: str = '6dof') -> None:
+        """Fly one flight in every worker process (serial: in this one), so that numba's
+        compiled kernels are loaded (or compiled) before anything is timed."""
+        block = random_blocks(0, 1, model)[0]
+        if self._client is None:
+            fly_block_task(block)
+        else:
+            self._client.run(fly_block_task, block, self.numba_threads)
+
     def run(self, blocks: Sequence[FlightBlock], label: str) -> list[BlockResult]:
         """Every block, results in block order (``index``); a bar counts the flights."""
         order = {b.index: k for k, b in enumerate(blocks)}
