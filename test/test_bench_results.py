@@ -22,7 +22,7 @@ from apf_experiments.bench_results import (
 )
 
 HEADLINE_KEYS = ('apf_evals_per_s', 'sim_rtf_single', 'batch_scenario_s_per_s', 'graph_rtf_fast',
-                 'graph_latency_p99_ms', 'graph_hostile_on_time_pct')
+                 'graph_latency_p99_ms', 'graph_hostile_on_time_pct', 'sweep_workers2_ratio')
 """Keys of out/bench.json that other tools (the README's figures) read."""
 
 
