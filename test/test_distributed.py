@@ -175,3 +175,12 @@ def test_the_benchmark_reports_flights_on_the_engine(cluster: Engine) -> None:
     assert flights.runs == serial.runs
     assert [w.name for w in kept] == [w.name for w in worlds]
     assert [r.scenario.name for r in flights.rows] == [r.scenario.name for r in serial.rows]
+
+
+def test_multi_vehicle_rows_fly_in_the_swarm_loop_on_a_worker(cluster: Engine) -> None:
+    from quad_sim.core.scenario import swarm_suite
+
+    rows = rows_of(swarm_suite()[:2], 'robust')
+    serial = run_inprocess(rows, 'point')
+    runs, _ = records_of(cluster.run(row_blocks(rows, 'point', size=1), 'test'))
+    assert runs == serial.runs

@@ -45,7 +45,7 @@ from typing import Any, TypeVar
 import numba
 import numpy as np
 
-from apf_experiments.backends import ModelRun, fly_rows
+from apf_experiments.backends import ModelRun, fly_rows, run_inprocess
 from apf_experiments.core.runner import FlightSetup, Model
 from apf_experiments.progress_bar import ProgressBar
 from apf_experiments.record import RunRecord
@@ -160,10 +160,16 @@ def fly_block_task(block: FlightBlock, numba_threads: int | None = None) -> Bloc
     else:
         rows = list(block.rows)
     t1 = time.perf_counter()
-    setup = FlightSetup(model=Model(block.model), record_every_s=0.0,
-                        apf=overridden(ApfParams(), block.apf),
-                        rule=overridden(ProgressRule(), block.rule))
-    runs, finals = fly_rows(rows, setup) if rows else ([], [])
+    if any(r.test.is_swarm for r in rows):  # multi-vehicle rows: the swarm runner's loop
+        if block.apf or block.rule:
+            raise ValueError('gain overrides are not applied to multi-vehicle rows')
+        mixed = run_inprocess(rows, block.model)
+        runs, finals = list(mixed.runs), list(mixed.final_positions)
+    else:
+        setup = FlightSetup(model=Model(block.model), record_every_s=0.0,
+                            apf=overridden(ApfParams(), block.apf),
+                            rule=overridden(ProgressRule(), block.rule))
+        runs, finals = fly_rows(rows, setup) if rows else ([], [])
     return BlockResult(
         index=block.index, runs=tuple(runs), final_positions=tuple(finals),
         worlds=tuple(worlds) if block.keep_worlds else (), fingerprint=fingerprint(),
