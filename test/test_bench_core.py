@@ -24,7 +24,8 @@ from quad_sim.core.scenario import paper_suite
 def test_the_benchmarks_and_their_order() -> None:
     assert list(BENCHMARKS) == ['apf_evals_per_s', 'sim_rtf_single', 'batch_scenario_s_per_s',
                                 'batch_scenario_s_per_s_dt4ms', 'swarm_vehicle_s_per_s',
-                                'loop_profile_us_per_sim_s']
+                                'loop_profile_us_per_sim_s', 'sweep_flights_per_s',
+                                'sweep_flights_per_s_workers2', 'sweep_workers2_ratio']
 
 
 def test_the_swarm_benchmark_flies_the_16_vehicle_swap_to_its_goals() -> None:
