@@ -1,0 +1,142 @@
+"""The simulated LiDAR's beam layout, declared once (numpy, no ROS).
+
+The simulator casts these beams (:mod:`quad_sim.core.lidar`) and the planner's local map
+(:mod:`apf_planner.core.local_map`) bins a cloud into the same beams to clear the free space it
+saw through, so the layout is part of the contract.
+
+The defaults are a **Velodyne VLP-16 ("Puck")** as its datasheet gives it (Velodyne LiDAR,
+VLP-16 User Manual and datasheet 63-9229): 16 channels over a vertical field of view of
++-15 deg (2 deg apart), 360 deg horizontally, spinning at 10 Hz (5-20 Hz), where its azimuth
+resolution is 0.2 deg (1800 columns, about 288,000 points/s single return), range up to 100 m,
+range accuracy "up to +-3 cm (typical)", modelled here as Gaussian noise of sigma 0.03 m (the
++-3 cm read as one standard deviation, the pessimistic reading). The datasheet gives no minimum
+range: 0.5 m is this project's choice, just outside the vehicle's own 0.48 m radius (a real
+driver masks self-returns of the airframe the same way).
+
+Mounting: at the vehicle's centre, axes those of ``base_link`` (FLU); channel ``k`` has the
+elevation ``vertical_min_deg + k * spacing`` and column ``j`` the azimuth
+``horizontal_min_deg + j * 360/columns`` (counter-clockwise from the body's x axis). A whole
+scan is taken at one instant (no motion distortion over the spin).
+
+The paper's point obstacles (radius 0: vertical lines and points) have no surface for a beam to
+hit; the sensor sees each as a cylinder or sphere of ``point_obstacle_radius_m`` (0.1 m, a thin
+pole). Clearances and collisions are still measured to the paper's radius-0 geometry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from apf_msgs_py.core.parameters import check_declared, param
+
+# Indices of LidarSpec.as_array() (one prefix, L_).
+L_RATE = 0
+L_CHANNELS = 1
+L_VMIN = 2       # rad
+L_VMAX = 3       # rad
+L_COLUMNS = 4
+L_HMIN = 5       # rad
+L_HFOV = 6       # rad
+L_RMIN = 7
+L_RMAX = 8
+L_SIGMA = 9
+L_POINT_R = 10
+L_SEED = 11
+L_SIZE = 12
+
+
+@dataclass(frozen=True)
+class LidarSpec:
+    """A multi-channel spinning LiDAR (defaults: Velodyne VLP-16 at 10 Hz, see the module
+    docstring). Each field is also the simulator's ``lidar.*`` parameter."""
+
+    rate_hz: float = param(10.0, 0.5, 50.0, 'scan rate, Hz of simulated time (VLP-16: 5-20)',
+                           runtime=False)
+    channels: int = param(16, 1, 256, 'number of channels (beams stacked vertically)',
+                          runtime=False)
+    vertical_min_deg: float = param(-15.0, -90.0, 90.0, 'elevation of the lowest channel, deg',
+                                    runtime=False)
+    vertical_max_deg: float = param(15.0, -90.0, 90.0, 'elevation of the highest channel, deg',
+                                    runtime=False)
+    columns: int = param(1800, 1, 8192, 'azimuth steps per scan (1800: 0.2 deg)',
+                         runtime=False)
+    horizontal_min_deg: float = param(-180.0, -360.0, 360.0,
+                                      'azimuth of the first column, deg', runtime=False)
+    horizontal_fov_deg: float = param(360.0, 0.1, 360.0, 'horizontal field of view, deg',
+                                      runtime=False)
+    min_range_m: float = param(0.5, 0.0, 10.0, 'returns nearer than this are dropped, m',
+                               runtime=False)
+    max_range_m: float = param(100.0, 0.1, 1000.0, 'no return beyond this range, m',
+                               runtime=False)
+    range_noise_m: float = param(0.03, 0.0, 1.0, 'range noise, one standard deviation, m',
+                                 runtime=False)
+    point_obstacle_radius_m: float = param(
+        0.1, 0.001, 1.0, 'radius the sensor gives the paper\'s radius-0 point obstacles, m',
+        runtime=False)
+    seed: int = param(0, 0, 2**31 - 1, 'seed of the range noise', runtime=False)
+
+    def __post_init__(self) -> None:
+        check_declared(self, 'lidar')
+        if not self.vertical_min_deg <= self.vertical_max_deg:
+            raise ValueError('lidar.vertical_min_deg must be <= lidar.vertical_max_deg, got '
+                             f'{self.vertical_min_deg} > {self.vertical_max_deg}')
+        if not self.min_range_m < self.max_range_m:
+            raise ValueError('lidar.min_range_m must be < lidar.max_range_m')
+
+    @property
+    def period_s(self) -> float:
+        """Simulated time between two scans, s."""
+        return 1.0 / self.rate_hz
+
+    @property
+    def rays(self) -> int:
+        """Beams per scan (channels x columns)."""
+        return self.channels * self.columns
+
+    def as_array(self) -> np.ndarray:
+        """Packed for the kernels (``L_*``; angles in rad)."""
+        out = np.empty(L_SIZE)
+        out[L_RATE] = self.rate_hz
+        out[L_CHANNELS] = self.channels
+        out[L_VMIN] = math.radians(self.vertical_min_deg)
+        out[L_VMAX] = math.radians(self.vertical_max_deg)
+        out[L_COLUMNS] = self.columns
+        out[L_HMIN] = math.radians(self.horizontal_min_deg)
+        out[L_HFOV] = math.radians(self.horizontal_fov_deg)
+        out[L_RMIN] = self.min_range_m
+        out[L_RMAX] = self.max_range_m
+        out[L_SIGMA] = self.range_noise_m
+        out[L_POINT_R] = self.point_obstacle_radius_m
+        out[L_SEED] = self.seed
+        return out
+
+
+def beam_angles(spec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(elevations (channels,), azimuths (columns,))`` of the beams, rad (plain numpy; the
+    kernels compute the same values inline)."""
+    k = int(spec[L_CHANNELS])
+    c = int(spec[L_COLUMNS])
+    el = np.array([channel_elevation(spec, i) for i in range(k)])
+    az = spec[L_HMIN] + np.arange(c) * column_step(spec)
+    return el, az
+
+
+def channel_elevation(spec: np.ndarray, k: int) -> float:
+    """Elevation of channel ``k``, rad."""
+    n = int(spec[L_CHANNELS])
+    if n == 1:
+        return float(0.5 * (spec[L_VMIN] + spec[L_VMAX]))
+    return float(spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (n - 1))
+
+
+def column_step(spec: np.ndarray) -> float:
+    """Azimuth between two columns, rad: the field of view over the columns (360 deg wraps, so
+    the last column is not the first again)."""
+    fov = float(spec[L_HFOV])
+    c = int(spec[L_COLUMNS])
+    if fov >= 2.0 * math.pi - 1e-12 or c == 1:
+        return fov / c
+    return fov / (c - 1)

@@ -1,0 +1,420 @@
+"""A simulated multi-channel spinning LiDAR: exact ray casting against the scene (numba, no ROS).
+
+Every beam of the layout (:class:`apf_msgs_py.core.lidar_spec.LidarSpec`, defaults a Velodyne
+VLP-16 at 10 Hz: 16 x 1800 beams) is cast from the vehicle's centre along its direction in
+``base_link`` rotated into ``odom`` by the vehicle's attitude, against every obstacle shape of the
+packed set (:mod:`apf_msgs_py.core.obstacles`: spheres, capped or unbounded vertical cylinders,
+yawed boxes, extruded polygons) and the ground plane ``z = ground_z``. A beam returns its
+**nearest** hit, so whatever lies behind a nearer surface is hidden (occlusion). A hit nearer
+than ``min_range_m`` or farther than ``max_range_m`` (after noise) is no return; a beam that hits
+nothing is no return. Range noise is Gaussian (``range_noise_m``), drawn from a counter-based
+hash of (seed, scan index, beam), so a scan is the same on every run and in every thread.
+
+The paper's radius-0 obstacles are cast with ``point_obstacle_radius_m``.
+
+Culling (exact, only to save time): a beam is tested against an obstacle only if its column's
+azimuth band in ``odom`` (from three of its beams, widened by a margin) overlaps the wedge the
+obstacle's horizontal bounding circle subtends, and the obstacle is within range. The tests pin
+every shape against an oracle with the culling in place.
+
+Kernels: :func:`scan_ranges` (the range image, channels x columns, ``inf`` = no return),
+:func:`ranges_to_points` (the cloud in ``base_link``); :class:`Lidar` wraps them for Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from apf_msgs_py.core.lidar_spec import (
+    L_CHANNELS,
+    L_COLUMNS,
+    L_HFOV,
+    L_HMIN,
+    L_POINT_R,
+    L_RMAX,
+    L_RMIN,
+    L_SEED,
+    L_SIGMA,
+    L_VMAX,
+    L_VMIN,
+    LidarSpec,
+)
+from apf_msgs_py.core.obstacles import (
+    COL_CX,
+    COL_CY,
+    COL_CZ,
+    COL_HX,
+    COL_HY,
+    COL_HZ,
+    COL_KIND,
+    COL_RADIUS,
+    COL_VCOUNT,
+    COL_VSTART,
+    COL_YAW,
+    COL_ZMAX,
+    COL_ZMIN,
+    KIND_BOX,
+    KIND_CYLINDER,
+    KIND_SPHERE,
+    ObstacleSet,
+    as_finite_vector,
+)
+
+AZIMUTH_MARGIN_RAD = 0.01
+"""Extra width (rad) of a column's azimuth band in the culling (its three sampled beams bound
+the band up to the curvature of the beam arc, far below this)."""
+_EPS = 1e-12
+
+
+@numba.njit(cache=True)
+def _splitmix(x):  # type: ignore[no-untyped-def]
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+@numba.njit(cache=True)
+def gaussian(seed, scan, ray):  # type: ignore[no-untyped-def]
+    """A standard normal number that depends only on (seed, scan, ray) (Box-Muller over two
+    splitmix64 uniforms)."""
+    key = _splitmix(np.uint64(seed) * np.uint64(0x100000001B3)
+                    ^ _splitmix(np.uint64(scan) * np.uint64(0x9E3779B1) ^ np.uint64(ray)))
+    a = _splitmix(key)
+    b = _splitmix(a)
+    u1 = (float(a >> np.uint64(11)) + 1.0) * (1.0 / 9007199254740992.0)  # (0, 1]
+    u2 = float(b >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+
+
+@numba.njit(cache=True)
+def _slab(o, d, lo, hi):  # type: ignore[no-untyped-def]
+    """Parameter interval of the line ``o + t d`` within ``lo <= x <= hi`` (infinite bounds
+    allowed); ``(1, -1)`` if empty."""
+    if abs(d) < _EPS:
+        if o < lo or o > hi:
+            return 1.0, -1.0
+        return -math.inf, math.inf
+    ta = (lo - o) / d
+    tb = (hi - o) / d
+    if math.isnan(ta):
+        ta = -math.inf
+    if math.isnan(tb):
+        tb = math.inf
+    return min(ta, tb), max(ta, tb)
+
+
+@numba.njit(cache=True)
+def _enter(t0, t1):  # type: ignore[no-untyped-def]
+    """The entry parameter of the interval [t0, t1] seen from outside (t0 >= 0), else inf (no
+    hit ahead, or the origin inside the solid)."""
+    if t0 <= t1 and t0 >= 0.0:
+        return t0
+    return math.inf
+
+
+@numba.njit(cache=True)
+def _circle_interval(cx, cy, r, ox, oy, dx, dy):  # type: ignore[no-untyped-def]
+    """Parameter interval of the line within the vertical cylinder of axis (cx, cy), radius r."""
+    a = dx * dx + dy * dy
+    qx = ox - cx
+    qy = oy - cy
+    c = qx * qx + qy * qy - r * r
+    if a < _EPS:
+        if c <= 0.0:
+            return -math.inf, math.inf
+        return 1.0, -1.0
+    b = dx * qx + dy * qy
+    disc = b * b - a * c
+    if disc < 0.0:
+        return 1.0, -1.0
+    s = math.sqrt(disc)
+    return (-b - s) / a, (-b + s) / a
+
+
+@numba.njit(cache=True)
+def _inside_polygon(vertices, start, count, x, y):  # type: ignore[no-untyped-def]
+    inside = False
+    for k in range(count):
+        ax = vertices[start + k, 0]
+        ay = vertices[start + k, 1]
+        j = start + k + 1 if k + 1 < count else start
+        bx = vertices[j, 0]
+        by = vertices[j, 1]
+        if (ay > y) != (by > y):
+            if x < ax + (y - ay) * (bx - ax) / (by - ay):
+                inside = not inside
+    return inside
+
+
+@numba.njit(cache=True)
+def ray_hit(rows, vertices, i, ox, oy, oz, dx, dy, dz, point_r):  # type: ignore[no-untyped-def]
+    """Distance (m) along the unit ray ``o + t d`` to where it enters obstacle ``i``; ``inf``
+    if it misses it, or if ``o`` lies inside it. Radius-0 spheres and cylinders are cast with
+    ``point_r``."""
+    kind = int(rows[i, COL_KIND])
+    if kind == KIND_SPHERE:
+        r = rows[i, COL_RADIUS]
+        if r <= 0.0:
+            r = point_r
+        qx = ox - rows[i, COL_CX]
+        qy = oy - rows[i, COL_CY]
+        qz = oz - rows[i, COL_CZ]
+        b = dx * qx + dy * qy + dz * qz
+        c = qx * qx + qy * qy + qz * qz - r * r
+        disc = b * b - c
+        if disc < 0.0 or c < 0.0:
+            return math.inf
+        t = -b - math.sqrt(disc)
+        return t if t >= 0.0 else math.inf
+    if kind == KIND_CYLINDER:
+        r = rows[i, COL_RADIUS]
+        if r <= 0.0:
+            r = point_r
+        t0, t1 = _circle_interval(rows[i, COL_CX], rows[i, COL_CY], r, ox, oy, dx, dy)
+        if t0 > t1:
+            return math.inf
+        z0, z1 = _slab(oz, dz, rows[i, COL_ZMIN], rows[i, COL_ZMAX])
+        return _enter(max(t0, z0), min(t1, z1))
+    if kind == KIND_BOX:
+        c = math.cos(rows[i, COL_YAW])
+        s = math.sin(rows[i, COL_YAW])
+        px = ox - rows[i, COL_CX]
+        py = oy - rows[i, COL_CY]
+        lx = c * px + s * py
+        ly = -s * px + c * py
+        ux = c * dx + s * dy
+        uy = -s * dx + c * dy
+        hx = rows[i, COL_HX]
+        hy = rows[i, COL_HY]
+        hz = rows[i, COL_HZ]
+        a0, a1 = _slab(lx, ux, -hx, hx)
+        b0, b1 = _slab(ly, uy, -hy, hy)
+        cz = rows[i, COL_CZ]
+        c0, c1 = _slab(oz, dz, cz - hz, cz + hz)
+        return _enter(max(a0, max(b0, c0)), min(a1, min(b1, c1)))
+    # KIND_PRISM: the walls (edges extruded over [z_min, z_max]) and the two caps.
+    start = int(rows[i, COL_VSTART])
+    count = int(rows[i, COL_VCOUNT])
+    z_min = rows[i, COL_ZMIN]
+    z_max = rows[i, COL_ZMAX]
+    if oz >= z_min and oz <= z_max and _inside_polygon(vertices, start, count, ox, oy):
+        return math.inf
+    best = math.inf
+    for k in range(count):
+        ax = vertices[start + k, 0]
+        ay = vertices[start + k, 1]
+        j = start + k + 1 if k + 1 < count else start
+        ex = vertices[j, 0] - ax
+        ey = vertices[j, 1] - ay
+        denom = dx * ey - dy * ex
+        if abs(denom) < _EPS:
+            continue
+        wx = ax - ox
+        wy = ay - oy
+        t = (wx * ey - wy * ex) / denom
+        u = (wx * dy - wy * dx) / denom
+        if t < 0.0 or u < 0.0 or u > 1.0 or t >= best:
+            continue
+        z = oz + t * dz
+        if z >= z_min and z <= z_max:
+            best = t
+    if abs(dz) > _EPS:
+        for zc in (z_min, z_max):
+            if not math.isfinite(zc):
+                continue
+            t = (zc - oz) / dz
+            if t < 0.0 or t >= best:
+                continue
+            if _inside_polygon(vertices, start, count, ox + t * dx, oy + t * dy):
+                best = t
+    return best
+
+
+@numba.njit(cache=True)
+def _footprint(rows, vertices, i, point_r):  # type: ignore[no-untyped-def]
+    """Horizontal bounding circle (cx, cy, r) and z bounds (z_lo, z_hi) of obstacle ``i``."""
+    kind = int(rows[i, COL_KIND])
+    cx = rows[i, COL_CX]
+    cy = rows[i, COL_CY]
+    if kind == KIND_SPHERE:
+        r = max(rows[i, COL_RADIUS], point_r)
+        return cx, cy, r, rows[i, COL_CZ] - r, rows[i, COL_CZ] + r
+    if kind == KIND_CYLINDER:
+        return cx, cy, max(rows[i, COL_RADIUS], point_r), rows[i, COL_ZMIN], rows[i, COL_ZMAX]
+    if kind == KIND_BOX:
+        hx = rows[i, COL_HX]
+        hy = rows[i, COL_HY]
+        return (cx, cy, math.sqrt(hx * hx + hy * hy), rows[i, COL_CZ] - rows[i, COL_HZ],
+                rows[i, COL_CZ] + rows[i, COL_HZ])
+    start = int(rows[i, COL_VSTART])
+    count = int(rows[i, COL_VCOUNT])
+    r2 = 0.0
+    for k in range(start, start + count):
+        ddx = vertices[k, 0] - cx
+        ddy = vertices[k, 1] - cy
+        r2 = max(r2, ddx * ddx + ddy * ddy)
+    return cx, cy, math.sqrt(r2), rows[i, COL_ZMIN], rows[i, COL_ZMAX]
+
+
+@numba.njit(cache=True)
+def _wrap(a):  # type: ignore[no-untyped-def]
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def beam_directions(spec, rot):  # type: ignore[no-untyped-def]
+    """Unit beam directions in ``odom`` (channels, columns, 3) for the body->world rotation
+    ``rot`` (3, 3)."""
+    nch = int(spec[L_CHANNELS])
+    ncol = int(spec[L_COLUMNS])
+    fov = spec[L_HFOV]
+    step = fov / ncol if (fov >= 2.0 * math.pi - 1e-12 or ncol == 1) else fov / (ncol - 1)
+    ca = np.empty(ncol)
+    sa = np.empty(ncol)
+    for j in range(ncol):
+        az = spec[L_HMIN] + j * step
+        ca[j] = math.cos(az)
+        sa[j] = math.sin(az)
+    dirs = np.empty((nch, ncol, 3))
+    for k in range(nch):
+        if nch == 1:
+            el = 0.5 * (spec[L_VMIN] + spec[L_VMAX])
+        else:
+            el = spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
+        ce = math.cos(el)
+        se = math.sin(el)
+        # world = rot @ (ce ca, ce sa, se)
+        r0 = rot[0, 0] * ce
+        r1 = rot[0, 1] * ce
+        r2 = rot[0, 2] * se
+        s0 = rot[1, 0] * ce
+        s1 = rot[1, 1] * ce
+        s2 = rot[1, 2] * se
+        u0 = rot[2, 0] * ce
+        u1 = rot[2, 1] * ce
+        u2 = rot[2, 2] * se
+        for j in range(ncol):
+            dirs[k, j, 0] = r0 * ca[j] + r1 * sa[j] + r2
+            dirs[k, j, 1] = s0 * ca[j] + s1 * sa[j] + s2
+            dirs[k, j, 2] = u0 * ca[j] + u1 * sa[j] + u2
+    return dirs
+
+
+@numba.njit(cache=True)
+def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
+                ranges):  # type: ignore[no-untyped-def]
+    """One scan from ``origin`` (3,) with the body->world rotation ``rot`` (3, 3) into
+    ``ranges`` (channels, columns): the measured range of each beam (m, noise included) or
+    ``inf`` for no return."""
+    nch = int(spec[L_CHANNELS])
+    ncol = int(spec[L_COLUMNS])
+    r_min = spec[L_RMIN]
+    r_max = spec[L_RMAX]
+    point_r = spec[L_POINT_R]
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
+    dirs = beam_directions(spec, rot)
+    # Ground plane first; obstacles then keep the nearest hit per beam.
+    for k in range(nch):
+        for j in range(ncol):
+            dz = dirs[k, j, 2]
+            t = math.inf
+            if dz < -_EPS and oz >= ground_z:
+                t = (ground_z - oz) / dz
+            ranges[k, j] = t
+    # Each column's azimuth band in odom (centre, half width), for the culling.
+    band_c = np.empty(ncol)
+    band_w = np.empty(ncol)
+    mid = nch // 2
+    angles = np.empty(3)
+    for j in range(ncol):
+        full = False
+        for m in range(3):
+            k = 0 if m == 0 else (mid if m == 1 else nch - 1)
+            hx = dirs[k, j, 0]
+            hy = dirs[k, j, 1]
+            if hx * hx + hy * hy < 1e-6:
+                full = True
+            angles[m] = math.atan2(hy, hx)
+        c = angles[1]
+        w = max(abs(_wrap(angles[0] - c)), abs(_wrap(angles[2] - c)))
+        band_c[j] = c
+        band_w[j] = math.inf if full else w + AZIMUTH_MARGIN_RAD
+    for i in range(rows.shape[0]):
+        fx, fy, fr, z_lo, z_hi = _footprint(rows, vertices, i, point_r)
+        hdx = fx - ox
+        hdy = fy - oy
+        dh = math.sqrt(hdx * hdx + hdy * hdy)
+        if dh - fr > r_max or z_lo > oz + r_max or z_hi < oz - r_max:
+            continue
+        everywhere = dh <= fr + 1e-9
+        phi = math.atan2(hdy, hdx)
+        beta = math.pi if everywhere else math.asin(min(fr / dh, 1.0))
+        for j in range(ncol):
+            if not everywhere and abs(_wrap(band_c[j] - phi)) > band_w[j] + beta:
+                continue
+            for k in range(nch):
+                t = ray_hit(rows, vertices, i, ox, oy, oz, dirs[k, j, 0], dirs[k, j, 1],
+                            dirs[k, j, 2], point_r)
+                if t < ranges[k, j]:
+                    ranges[k, j] = t
+    sigma = spec[L_SIGMA]
+    seed = int(spec[L_SEED])
+    for k in range(nch):
+        for j in range(ncol):
+            t = ranges[k, j]
+            if not math.isfinite(t):
+                continue
+            if sigma > 0.0:
+                t += sigma * gaussian(seed, scan_index, k * ncol + j)
+            ranges[k, j] = t if (t >= r_min and t <= r_max) else math.inf
+
+
+@numba.njit(cache=True)
+def ranges_to_points(spec, ranges, out):  # type: ignore[no-untyped-def]
+    """The returns of a range image as points in ``base_link`` (m) into ``out`` (>= rays, 3), in
+    channel-major beam order; returns how many."""
+    ident = np.eye(3)
+    dirs = beam_directions(spec, ident)
+    n = 0
+    for k in range(ranges.shape[0]):
+        for j in range(ranges.shape[1]):
+            t = ranges[k, j]
+            if math.isfinite(t):
+                for a in range(3):
+                    out[n, a] = t * dirs[k, j, a]
+                n += 1
+    return n
+
+
+class Lidar:
+    """The simulated sensor for Python callers (the simulator node, tests, benchmarks)."""
+
+    def __init__(self, spec: LidarSpec | None = None) -> None:
+        self.spec = spec or LidarSpec()
+        self._spec = self.spec.as_array()
+        self._ranges = np.empty((self.spec.channels, self.spec.columns))
+        self._points = np.empty((self.spec.rays, 3))
+
+    def ranges(self, obstacles: ObstacleSet, ground_z_m: float, position: object,
+               rotation: np.ndarray, scan_index: int = 0) -> np.ndarray:
+        """The range image (channels, columns) m, ``inf`` = no return (a new array)."""
+        p = as_finite_vector(position, 'position')
+        rot = np.ascontiguousarray(rotation, dtype=np.float64)
+        if rot.shape != (3, 3) or not np.isfinite(rot).all():
+            raise ValueError(f'rotation must be a finite (3, 3) matrix, got shape {rot.shape}')
+        scan_ranges(self._spec, obstacles.rows, obstacles.vertices, float(ground_z_m), p, rot,
+                    int(scan_index), self._ranges)
+        return self._ranges.copy()
+
+    def points(self, obstacles: ObstacleSet, ground_z_m: float, position: object,
+               rotation: np.ndarray, scan_index: int = 0) -> np.ndarray:
+        """One scan's cloud in ``base_link`` (K, 3) m, float64."""
+        ranges = self.ranges(obstacles, ground_z_m, position, rotation, scan_index)
+        n = ranges_to_points(self._spec, ranges, self._points)
+        return self._points[:n].copy()
