@@ -412,13 +412,24 @@ def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-d
 def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
     """The robust velocity setpoint (3,) m/s at time ``t_s`` for position ``p`` (3,) and
     ``goal`` (3,); updates ``state`` and ``path``. A new goal resets the state."""
+    return robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, rows, vertices)
+
+
+@numba.njit(cache=True)
+def robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, hard_rows,
+                        hard_vertices):  # type: ignore[no-untyped-def]
+    """:func:`robust_command` with the New APF field computed from ``rows``/``vertices`` and
+    everything that needs the whole geometry (the escape grid, its line-of-sight checks, the
+    safety filter) from ``hard_rows``/``hard_vertices``. With shapes the two are the same set;
+    from the local map (:mod:`apf_planner.core.local_map`) the field set has one nearest point
+    per cluster and the hard set every occupied column."""
     if (np.isnan(state[R_T_BEST]) or state[R_GX] != goal[0] or state[R_GX + 1] != goal[1]
             or state[R_GX + 2] != goal[2]):
         robust_reset(state, t_s, goal, p)
     state[R_STUCK] = 0.0
     dist_goal = _norm(p[0] - goal[0], p[1] - goal[1], p[2] - goal[2])
     if state[R_MODE] == MODE_PATH:
-        target, measure = _sub_goal(prm, state, path, p, rows, vertices)
+        target, measure = _sub_goal(prm, state, path, p, hard_rows, hard_vertices)
     else:
         target = goal.copy()
         measure = dist_goal
@@ -436,12 +447,12 @@ def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ign
     if stalled or slow:
         state[R_STUCK] = 1.0
         state[R_T_BEST] = t_s
-        if plan_escape(prm, state, path, p, goal, rows, vertices) > 0:
-            target, measure = _sub_goal(prm, state, path, p, rows, vertices)
+        if plan_escape(prm, state, path, p, goal, hard_rows, hard_vertices) > 0:
+            target, measure = _sub_goal(prm, state, path, p, hard_rows, hard_vertices)
             state[R_BEST] = measure
             v = velocity(_NEW, prm, p, target, rows, vertices)
     saturate(v, prm[P_VMAX])
-    safety_filter(prm, p, goal, v, rows, vertices)
+    safety_filter(prm, p, goal, v, hard_rows, hard_vertices)
     return v
 
 
@@ -460,14 +471,19 @@ class RobustPlanner:
         self.state[:] = np.nan
 
     def command(self, params: ApfParams | np.ndarray, t_s: float, p: np.ndarray,
-                goal: np.ndarray, obstacles: ObstacleSet) -> np.ndarray:
+                goal: np.ndarray, obstacles: ObstacleSet,
+                hard: ObstacleSet | None = None) -> np.ndarray:
         """The setpoint (3,) m/s at time ``t_s`` (s); ``params`` as :class:`ApfParams` or its
-        packed array. Inputs validated by the caller (finite ``p``/``goal``)."""
+        packed array. ``hard``: the set for the grid and the safety filter when it is not
+        ``obstacles`` (:func:`robust_command_sets`). Inputs validated by the caller (finite
+        ``p``/``goal``)."""
         prm = params.as_array() if isinstance(params, ApfParams) else params
-        out: np.ndarray = robust_command(prm, self.state, self.path, float(t_s),
-                                         np.asarray(p, dtype=np.float64),
-                                         np.asarray(goal, dtype=np.float64),
-                                         obstacles.rows, obstacles.vertices)
+        other = obstacles if hard is None else hard
+        out: np.ndarray = robust_command_sets(prm, self.state, self.path, float(t_s),
+                                              np.asarray(p, dtype=np.float64),
+                                              np.asarray(goal, dtype=np.float64),
+                                              obstacles.rows, obstacles.vertices,
+                                              other.rows, other.vertices)
         return out
 
     @property
