@@ -49,6 +49,11 @@ run, after the keys above, the world's tags and what the flight left behind::
 (``density`` is the fraction of the world volume inside obstacles; ``escape_plans`` counts the
 robust method's grid searches, 0 for the other methods, null when the ROS graph does not say).
 
+The document ends with ``"perception": "truth" | "lidar"`` (``--perception``): what the planner
+flew on, every obstacle as its exact shape or the simulated LiDAR (a Velodyne VLP-16 at 10 Hz,
+``apf_msgs_py.core.lidar_spec``) and the planner's local map (``apf_experiments.core.perception``
+in process, ``scripts/launch.py --perception lidar`` over ROS).
+
 ``ground_impact_m_s`` stays the last key of every run (after the random suite's): the vertical
 speed, m/s, of the ground impact that crashed the flight, null when it did not crash on the
 ground (a CRASHED run with null left the physically possible states instead).
@@ -75,6 +80,7 @@ from apf_experiments.backends import (
     run_inprocess,
     run_ros,
 )
+from apf_experiments.core.perception import PERCEPTIONS, Perception
 from apf_experiments.flight_figures import make_plots
 from apf_experiments.record import RunsDocument
 from apf_experiments.report_paper import write_markdown
@@ -103,6 +109,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         help='vehicle model: 6dof (default), point, or both (report only)')
     parser.add_argument('--method', choices=METHODS,
                         help='planner method for every test (default: each file\'s own)')
+    parser.add_argument('--perception', choices=PERCEPTIONS, default='truth',
+                        help='what the planner flies on: truth (every obstacle as its exact '
+                             'shape, the default) or lidar (the simulated VLP-16 and the local '
+                             'map)')
     parser.add_argument('--json', type=Path, metavar='FILE', help='write the runs as JSON')
     parser.add_argument('--markdown', type=Path, metavar='FILE',
                         help='write the Markdown report (agreement with the paper, reasons)')
@@ -135,6 +145,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error('--backend ros flies the 6-DOF simulator only: use --model 6dof')
     if args.backend == 'ros' and args.plots is not None:
         parser.error('--plots needs trajectories from --backend inprocess')
+    if args.perception == 'lidar' and args.plots is not None:
+        parser.error('--plots draws the truth flights: not with --perception lidar')
     if args.model == 'both' and args.json is not None:
         parser.error('--json holds one model\'s runs: use --model 6dof or --model point')
     if args.compare_json is not None and args.markdown is None:
@@ -179,7 +191,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     model_runs: list[ModelRun] = []
     if args.backend == 'inprocess':
         for model in (('6dof', 'point') if args.model == 'both' else (args.model,)):
-            model_runs.append(run_inprocess(rows, model))
+            model_runs.append(run_inprocess(rows, model,
+                                            perception=Perception(args.perception)))
             say(run_summary_line(model_runs[-1]))
     else:
         keep = args.ros_out is not None
@@ -187,7 +200,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if suite == 'random':  # the simulator reads its world from a file
             scenarios = write_world_files(scenarios, out_root / 'worlds')
             rows = rows_of(scenarios, args.method)
-        run, problems = run_ros(rows, args.jobs, out_root, LAUNCH_SCRIPT)
+        run, problems = run_ros(rows, args.jobs, out_root, LAUNCH_SCRIPT,
+                                perception=args.perception)
         model_runs.append(run)
         say(run_summary_line(run))
         if problems:
@@ -200,7 +214,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json is not None:
         first = model_runs[0]
         RunsDocument(suite=suite, backend=first.backend, model=first.model,
-                     runs=tuple(first.runs), seed=args.seed, count=args.count).write(args.json)
+                     runs=tuple(first.runs), seed=args.seed, count=args.count,
+                     perception=args.perception).write(args.json)
         say(f'wrote {args.json}')
     figures: list[Path] = []
     if args.plots is not None:

@@ -60,7 +60,7 @@ def test_json_schema_is_exact(tmp_path: Path, scenario_file: Path) -> None:
                cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out.read_text())
-    assert list(doc) == ['suite', 'backend', 'model', 'runs']
+    assert list(doc) == ['suite', 'backend', 'model', 'runs', 'perception']
     assert isinstance(doc['suite'], str)
     assert doc['backend'] == 'inprocess'
     assert doc['model'] == '6dof'
@@ -131,7 +131,8 @@ def test_random_suite_json_schema(tmp_path: Path) -> None:
                '--markdown', str(report), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(out.read_text())
-    assert list(doc) == ['suite', 'backend', 'model', 'runs', 'seed', 'count']
+    assert list(doc) == ['suite', 'backend', 'model', 'runs', 'seed', 'count',
+                                    'perception']
     assert (doc['suite'], doc['backend'], doc['model']) == ('random', 'inprocess', '6dof')
     assert (doc['seed'], doc['count']) == (1, 6)
     assert [r['index'] for r in doc['runs']] == list(range(6))

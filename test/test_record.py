@@ -108,9 +108,10 @@ def test_unknown_key_order_is_refused() -> None:
 
 def test_document_writes_seed_and_count_only_for_the_random_suite(tmp_path: Path) -> None:
     paper = RunsDocument('paper', 'inprocess', '6dof', (paper_record(),), seed=1, count=5)
-    assert list(paper.to_json()) == ['suite', 'backend', 'model', 'runs']
+    assert list(paper.to_json()) == ['suite', 'backend', 'model', 'runs', 'perception']
     rand = RunsDocument('random', 'inprocess', 'point', (random_record(),), seed=1, count=5)
-    assert list(rand.to_json()) == ['suite', 'backend', 'model', 'runs', 'seed', 'count']
+    assert list(rand.to_json()) == ['suite', 'backend', 'model', 'runs', 'seed', 'count',
+                                    'perception']
     path = tmp_path / 'sub' / 'runs.json'
     rand.write(path)
     text = path.read_text()

@@ -23,6 +23,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from apf_experiments.core.perception import Perception, fly_batch_lidar
 from apf_experiments.core.runner import FlightResult, FlightSetup, Model, fly, fly_batch
 from apf_experiments.progress_bar import ProgressBar
 from apf_experiments.record import ERROR, RunRecord
@@ -53,28 +54,36 @@ class ModelRun:
     wall_s: float
     final_positions: list[np.ndarray | None]
     """Where each flight ended (None after an ERROR), in the order of ``runs``."""
+    perception: str = 'truth'
+    """What the planner flew on (``truth`` or ``lidar``)."""
 
 
 # --- in process ------------------------------------------------------------------------------
 
-def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> ModelRun:
+def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None,
+                  perception: Perception | None = None) -> ModelRun:
     """All rows with ``fly_batch`` (numba ``prange`` over the flights, all cores), in chunks of
     ``chunk`` flights (default ``FLIGHTS_PER_THREAD`` per thread) so the progress bar moves.
     Larger chunks balance the threads better when flight lengths differ (``prange`` splits a
-    chunk evenly by count)."""
+    chunk evenly by count). With ``perception`` ``lidar`` the flights fly on the simulated
+    LiDAR and the local map (``fly_batch_lidar``)."""
+    perception = perception or Perception()
+    lidar = perception.mode == 'lidar'
+    batch = fly_batch_lidar if lidar else fly_batch
+    extra: dict[str, Any] = {'perception': perception} if lidar else {}
     setup = FlightSetup(model=Model(model), record_every_s=0.0)
     chunk = chunk or FLIGHTS_PER_THREAD * numba.get_num_threads()
-    bar = ProgressBar(len(rows), f'in-process {model:5s}')
+    bar = ProgressBar(len(rows), f'in-process {model:5s}{" lidar" if lidar else ""}')
     runs: list[RunRecord] = []
     finals: list[np.ndarray | None] = []
     for lo in range(0, len(rows), chunk):
         part = rows[lo:lo + chunk]
-        results = fly_batch(
+        results = batch(
             np.array([r.test.start for r in part]), np.array([r.test.goal for r in part]),
             [r.scenario.obstacles for r in part], setup,
             methods=[Method.parse(r.method) for r in part],
             time_limits_s=[r.scenario.time_limit_s for r in part],
-            grounds_z_m=[r.scenario.ground_z_m for r in part])
+            grounds_z_m=[r.scenario.ground_z_m for r in part], **extra)
         for row, res in zip(part, results, strict=True):
             runs.append(row.record(
                 reached=res.reached, outcome=res.outcome.value,
@@ -84,7 +93,7 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> 
                 final_position=res.final_position, ground_impact_m_s=res.ground_impact_m_s))
             finals.append(res.final_position)
         bar.advance(len(part), f'{part[-1].scenario.name}')
-    return ModelRun('inprocess', model, runs, bar.close(), finals)
+    return ModelRun('inprocess', model, runs, bar.close(), finals, perception.mode)
 
 
 def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:
@@ -139,10 +148,10 @@ class DomainIds:
         return DomainLease(self._ids, start=start)
 
 
-def ros_flight(launch_script: Path, row: Row, out_dir: Path,
-               domain_id: int) -> tuple[dict[str, Any] | None, str]:
-    """One flight through ``launch_script`` (``scripts/launch.py``); ``(its summary.json or
-    None, the problem)``."""
+def ros_flight(launch_script: Path, row: Row, out_dir: Path, domain_id: int,
+               perception: str = 'truth') -> tuple[dict[str, Any] | None, str]:
+    """One flight through ``launch_script`` (``scripts/launch.py``, with ``--perception``);
+    ``(its summary.json or None, the problem)``."""
     if row.scenario.source is None:
         return None, 'scenario has no file to hand to the simulator'
     limit_s = row.scenario.time_limit_s
@@ -150,7 +159,8 @@ def ros_flight(launch_script: Path, row: Row, out_dir: Path,
            '--test-id', str(row.test.id), '--method', row.method, '--fast',
            '--goal', *(repr(float(v)) for v in row.test.goal), '--exit-on-reached',
            '--time-limit', repr(float(limit_s)), '--out', str(out_dir),
-           '--domain-id', str(domain_id)]
+           '--domain-id', str(domain_id),
+           *(['--perception', perception] if perception != 'truth' else [])]
     wall_limit_s = ROS_STARTUP_ALLOWANCE_S + limit_s / ROS_MIN_REAL_TIME_FACTOR
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / 'launch.log', 'w', encoding='utf-8') as log:
@@ -175,7 +185,8 @@ def ros_flight(launch_script: Path, row: Row, out_dir: Path,
 
 
 def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
-            domain_ids: Sequence[int] = ROS_DOMAIN_IDS) -> tuple[ModelRun, list[str]]:
+            domain_ids: Sequence[int] = ROS_DOMAIN_IDS,
+            perception: str = 'truth') -> tuple[ModelRun, list[str]]:
     """Every row through the three-node graph of ``launch_script``, ``jobs`` graphs at a time,
     each on a domain id of ``domain_ids`` leased for the flight; a flight whose graph fails is
     retried once on a fresh domain id. Returns the runs and one line per flight that could not
@@ -192,7 +203,8 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
             lease = ids.lease()
             try:
                 summary, problem = ros_flight(launch_script, row,
-                                              folder / f'attempt{attempt + 1}', lease.domain_id)
+                                              folder / f'attempt{attempt + 1}', lease.domain_id,
+                                              perception)
             finally:
                 lease.release()
             if summary is not None:
@@ -218,4 +230,4 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
         results = list(pool.map(one, range(len(rows))))
     wall = bar.close()
     return ModelRun('ros', '6dof', [r for r, _ in results], wall,
-                    [f for _, f in results]), problems
+                    [f for _, f in results], perception), problems

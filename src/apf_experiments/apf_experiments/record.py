@@ -197,12 +197,16 @@ class RunsDocument:
     """Random suite: the generator seed."""
     count: int | None = None
     """Random suite: the number of worlds."""
+    perception: str = 'truth'
+    """What the planner flew on: ``truth`` (the shapes) or ``lidar`` (the simulated sensor and
+    the local map, :mod:`apf_experiments.core.perception`)."""
 
     def to_json(self) -> dict[str, Any]:
         doc: dict[str, Any] = {'suite': self.suite, 'backend': self.backend,
                                'model': self.model, 'runs': [r.to_json() for r in self.runs]}
         if self.suite == SUITE_RANDOM:
             doc.update(seed=self.seed, count=self.count)
+        doc['perception'] = self.perception
         return doc
 
     @classmethod
@@ -211,7 +215,7 @@ class RunsDocument:
         runs = tuple(RunRecord.from_json(r) for r in data['runs'])
         return cls(suite=str(data['suite']), backend=str(data['backend']),
                    model=str(data['model']), runs=runs, seed=data.get('seed'),
-                   count=data.get('count'))
+                   count=data.get('count'), perception=str(data.get('perception', 'truth')))
 
     def write(self, path: Path) -> None:
         """The document as JSON (one space indent, no NaN), parent folders made."""

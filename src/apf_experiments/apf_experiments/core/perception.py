@@ -8,10 +8,12 @@ the planner never sees the shapes: every ``1 / rate_hz`` of simulated time (10 H
 period of the default Velodyne VLP-16) the simulated sensor (:mod:`quad_sim.core.lidar`) casts
 its beams from the vehicle's position and attitude at that instant against the obstacles where
 they are then and the ground; its cloud, placed in ``odom`` with that pose, is integrated into
-the local map (:mod:`apf_planner.core.local_map`, the same kernels as the planner node's), and
-at each planner tick the method's command comes from the map's field set (one nearest point per
-cluster) and, for ``robust``, its hard set (escape grid and safety filter). Clearance and
-collisions are measured against the true shapes, as in ``truth``.
+the local map (:mod:`apf_planner.core.local_map`, the same kernels as the planner node's; the
+beam image comes straight from the sensor's organized range image rather than from binning the
+points, which gives the same image, as test_perception checks), and at each planner tick the
+method's command comes from the map's field set (one nearest point per cluster) and, for
+``robust``, its hard set (escape grid and safety filter). Clearance and collisions are measured
+against the true shapes, as in ``truth``.
 
 Each flight is a single-lane kernel; :func:`fly_batch_lidar` spreads them over the cores.
 Noise: scan ``k`` of a flight draws its range noise from (seed, k), so a flight repeats exactly.
@@ -58,6 +60,7 @@ from apf_planner.core.local_map import (
     MT_HARD,
     MT_SIZE,
     MapParams,
+    image_of_ranges,
     map_field_rows,
     map_integrate,
     table_size,
@@ -130,7 +133,6 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
     pts = np.zeros((capacity, 3))
     score = np.zeros(capacity)
     t_hit = np.zeros(capacity)
-    label = np.zeros(capacity, dtype=np.int64)
     table = np.full(table_size(capacity), -1, dtype=np.int64)
     meta = np.zeros(MT_SIZE, dtype=np.int64)
     hard = np.zeros((capacity, OBSTACLE_COLS))
@@ -187,8 +189,9 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
                 for a in range(3):
                     world[i, a] = (rot[a, 0] * body[i, 0] + rot[a, 1] * body[i, 1]
                                    + rot[a, 2] * body[i, 2] + p[a])
-            map_integrate(mp, spec, keys, pts, score, t_hit, label, table, meta, hard,
-                          hard_label, world[:n], p.copy(), rot, t, ground_z)
+            image = image_of_ranges(mp, spec, ranges)
+            map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_label,
+                          image, world[:n], p.copy(), rot, t, ground_z)
             scans += 1
         if tick % control_per_plan == 0:
             dist = math.sqrt((p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2

@@ -7,7 +7,8 @@ fixed-capacity hash map (``capacity`` cells, open addressing), each with a repre
 score and the time of its last return. One integration of a cloud (:func:`map_integrate`), with
 the sensor's position and attitude at the scan:
 
-1. **Clearing along beams.** The cloud is binned into the sensor's beams (the layout of
+1. **Clearing along beams.** The cloud is binned (:func:`cloud_image`; a sensor's organized
+   range image is the same image, :func:`image_of_ranges`) into the sensor's beams (the layout of
    :class:`apf_msgs_py.core.lidar_spec.LidarSpec`: channel by elevation, column by azimuth, in
    the sensor frame), keeping the nearest return per beam; a beam without a return counts as
    free up to ``max_range_m`` when ``clear_no_return`` (a spinning LiDAR returns nothing only
@@ -23,7 +24,8 @@ the sensor's position and attitude at the scan:
    the planner's own half-space, :func:`apf_planner.core.robust.ground_filter`, not an obstacle)
    raises its cell's score by one, up to ``hit_max``, and moves its point.
 4. **Clusters.** Occupied cells are grouped into connected components (26-neighbourhood) by
-   union-find: a cylinder seen as a dense cloud is one cluster.
+   union-find, run on the column segments of the hard set below (a segment is a run of cells,
+   connected by construction): a cylinder seen as a dense cloud is one cluster.
 
 **What the planner reads.** Two packed obstacle sets of :mod:`apf_msgs_py.core.obstacles`, so
 every kernel of the methods runs on them unchanged:
@@ -233,24 +235,16 @@ def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def map_integrate(mp, spec, keys, pts, score, t_hit, label, table, meta, hard, hard_label,
-                  points, origin, rot, t, ground_z):  # type: ignore[no-untyped-def]
-    """Integrate one cloud ``points`` (N, 3) in ``odom``, taken at time ``t`` (s) from
-    ``origin`` (3,) with the sensor's body->odom rotation ``rot`` (3, 3), over the ground
-    ``ground_z`` (see the module docstring). Updates the cells, their clusters (``label``) and
-    the hard set (``hard`` rows ``0 .. meta[MT_HARD]-1``, their clusters in ``hard_label``)."""
-    voxel = mp[MP_VOXEL]
-    half = 0.5 * voxel
-    radius = mp[MP_RADIUS]
+def cloud_image(mp, spec, points, origin, rot):  # type: ignore[no-untyped-def]
+    """Step 1 of an integration: the nearest return (m) per beam of the sensor layout, for a
+    cloud (N, 3) in ``odom`` taken from ``origin`` with the body->odom ``rot``; ``max_range_m``
+    for a beam without a return when ``clear_no_return``, else -1 (unknown)."""
     nch = int(spec[L_CHANNELS])
     ncol = int(spec[L_COLUMNS])
-    r_min = spec[L_RMIN]
-    r_max = spec[L_RMAX]
     ox = origin[0]
     oy = origin[1]
     oz = origin[2]
-    # 1. The nearest return per beam (r_max without a return when clear_no_return, else -1).
-    image = np.full((nch, ncol), r_max if mp[MP_CLEAR_NO_RETURN] > 0.5 else -1.0)
+    image = np.full((nch, ncol), spec[L_RMAX] if mp[MP_CLEAR_NO_RETURN] > 0.5 else -1.0)
     for n in range(points.shape[0]):
         wx = points[n, 0] - ox
         wy = points[n, 1] - oy
@@ -266,6 +260,37 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, label, table, meta, hard, h
             continue
         if image[k, j] < 0.0 or r < image[k, j]:
             image[k, j] = r
+    return image
+
+
+@numba.njit(cache=True)
+def image_of_ranges(mp, spec, ranges):  # type: ignore[no-untyped-def]
+    """:func:`cloud_image` of a sensor's own range image (channels, columns; ``inf`` = no
+    return): the same image without binning the points (an organized cloud)."""
+    image = ranges.copy()
+    empty = spec[L_RMAX] if mp[MP_CLEAR_NO_RETURN] > 0.5 else -1.0
+    for k in range(image.shape[0]):
+        for j in range(image.shape[1]):
+            if not math.isfinite(image[k, j]):
+                image[k, j] = empty
+    return image
+
+
+@numba.njit(cache=True)
+def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_label, image,
+                  points, origin, rot, t, ground_z):  # type: ignore[no-untyped-def]
+    """Integrate one cloud ``points`` (N, 3) in ``odom``, taken at time ``t`` (s) from
+    ``origin`` (3,) with the sensor's body->odom rotation ``rot`` (3, 3), over the ground
+    ``ground_z``, given its beam image (:func:`cloud_image`; see the module docstring).
+    Updates the cells and the hard set (``hard`` rows ``0 .. meta[MT_HARD]-1``, their clusters
+    in ``hard_label``)."""
+    voxel = mp[MP_VOXEL]
+    half = 0.5 * voxel
+    radius = mp[MP_RADIUS]
+    r_min = spec[L_RMIN]
+    ox = origin[0]
+    oy = origin[1]
+    oz = origin[2]
     # 2. Clearing, decay and bounds over the stored cells; compact the survivors.
     count = meta[MT_COUNT]
     keep = 0
@@ -340,48 +365,19 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, label, table, meta, hard, h
         t_hit[idx] = t
     meta[MT_COUNT] = count
     meta[MT_CLEARED] = cleared
-    # 4. Clusters: union-find over the 26-neighbourhood.
-    parent = np.arange(count)
-    for i in range(count):
-        key = keys[i]
-        ix = (key >> (2 * _BITS)) & _MASK
-        iy = (key >> _BITS) & _MASK
-        iz = key & _MASK
-        for a in range(-1, 2):
-            for b in range(-1, 2):
-                for c in range(-1, 2):
-                    if a == 0 and b == 0 and c == 0:
-                        continue
-                    nb = ((ix + a) << (2 * _BITS)) | ((iy + b) << _BITS) | (iz + c)
-                    if nb < key:  # each pair once
-                        continue
-                    m = _find(table, keys, nb)
-                    if m >= 0:
-                        ra = _root(parent, i)
-                        rb = _root(parent, m)
-                        if ra != rb:
-                            if ra < rb:
-                                parent[rb] = ra
-                            else:
-                                parent[ra] = rb
-    clusters = 0
-    remap = np.full(count, -1)
-    for i in range(count):
-        r0 = _root(parent, i)
-        if remap[r0] < 0:
-            remap[r0] = clusters
-            clusters += 1
-        label[i] = remap[r0]
-    meta[MT_CLUSTERS] = clusters
-    # 5. The hard set: runs of adjacent cells stacked in a column (so one cluster each), each a
-    # vertical segment at the mean x, y of its cells' points (averaging the range noise).
+    # 4. The hard set: runs of adjacent cells stacked in a column, each a vertical segment at
+    # the mean x, y of its cells' points (averaging the range noise).
     order = np.argsort(keys[:count])
+    seg_lo = np.empty(count, dtype=np.int64)   # the run's lowest and highest iz
+    seg_hi = np.empty(count, dtype=np.int64)
+    seg_col = np.empty(count, dtype=np.int64)  # the run's column key (ix, iy)
     m = 0
     i = 0
     while i < count:
         a = order[i]
         col = keys[a] >> _BITS
-        last_iz = keys[a] & _MASK
+        first_iz = keys[a] & _MASK
+        last_iz = first_iz
         sx = pts[a, 0]
         sy = pts[a, 1]
         cnt = 1
@@ -408,9 +404,61 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, label, table, meta, hard, h
         hard[m, COL_HZ] = 0.5 * (zhi - zlo) + half
         hard[m, COL_ZMIN] = -math.inf
         hard[m, COL_ZMAX] = math.inf
-        hard_label[m] = label[a]
+        seg_lo[m] = first_iz
+        seg_hi[m] = last_iz
+        seg_col[m] = col
         m += 1
     meta[MT_HARD] = m
+    # 5. Clusters: union-find of the segments whose cells touch (26-neighbourhood: a column
+    # beside and a z range that meets within one cell). The segments are in key order, so the
+    # segments of one column are consecutive; a small hash finds a column's first one.
+    parent = np.arange(m)
+    ctab = np.full(table_size(m), _EMPTY, dtype=np.int64)
+    cmask = ctab.shape[0] - 1
+    for g in range(m):
+        if g == 0 or seg_col[g] != seg_col[g - 1]:
+            s0 = _slot(seg_col[g], cmask)
+            while ctab[s0] != _EMPTY:
+                s0 = (s0 + 1) & cmask
+            ctab[s0] = g
+    for g in range(m):
+        cx = (seg_col[g] >> _BITS) & _MASK
+        cy = seg_col[g] & _MASK
+        for a in range(-1, 2):
+            for b in range(-1, 2):
+                # Each pair of neighbouring columns once; the runs of one column never touch
+                # (a run ends where the next cell up is empty).
+                if a < 0 or (a == 0 and b <= 0):
+                    continue
+                ncol_key = ((cx + a) << _BITS) | (cy + b)
+                s0 = _slot(ncol_key, cmask)
+                h = -1
+                while ctab[s0] != _EMPTY:
+                    if seg_col[ctab[s0]] == ncol_key:
+                        h = ctab[s0]
+                        break
+                    s0 = (s0 + 1) & cmask
+                if h < 0:
+                    continue
+                while h < m and seg_col[h] == ncol_key:
+                    if seg_lo[h] <= seg_hi[g] + 1 and seg_hi[h] + 1 >= seg_lo[g]:
+                        ra = _root(parent, g)
+                        rb = _root(parent, h)
+                        if ra != rb:
+                            if ra < rb:
+                                parent[rb] = ra
+                            else:
+                                parent[ra] = rb
+                    h += 1
+    clusters = 0
+    remap = np.full(m, -1)
+    for g in range(m):
+        r0 = _root(parent, g)
+        if remap[r0] < 0:
+            remap[r0] = clusters
+            clusters += 1
+        hard_label[g] = remap[r0]
+    meta[MT_CLUSTERS] = clusters
 
 
 @numba.njit(cache=True)
@@ -501,7 +549,6 @@ class LocalMap:
         self.pts = np.zeros((cap, 3))
         self.score = np.zeros(cap)
         self.t_hit = np.zeros(cap)
-        self.label = np.zeros(cap, dtype=np.int64)
         self.table = np.full(table_size(cap), _EMPTY, dtype=np.int64)
         self.meta = np.zeros(MT_SIZE, dtype=np.int64)
         self.hard = np.zeros((cap, OBSTACLE_COLS))
@@ -515,12 +562,13 @@ class LocalMap:
         """Integrate a cloud (N, 3) in ``odom`` taken at ``t_s`` from ``origin`` (3,) with the
         sensor's body->odom ``rotation`` (3, 3). Inputs are validated by the caller
         (:func:`validate_cloud`)."""
+        cloud = np.ascontiguousarray(points, dtype=np.float64)
+        o = np.asarray(origin, dtype=np.float64)
+        rot = np.ascontiguousarray(rotation, dtype=np.float64)
+        image = cloud_image(self._mp, self._spec, cloud, o, rot)
         map_integrate(self._mp, self._spec, self.keys, self.pts, self.score, self.t_hit,
-                      self.label, self.table, self.meta, self.hard, self.hard_label,
-                      np.ascontiguousarray(points, dtype=np.float64),
-                      np.asarray(origin, dtype=np.float64),
-                      np.ascontiguousarray(rotation, dtype=np.float64), float(t_s),
-                      float(ground_z_m))
+                      self.table, self.meta, self.hard, self.hard_label, image, cloud, o, rot,
+                      float(t_s), float(ground_z_m))
         self.stamp_s = float(t_s)
 
     def clear(self) -> None:
@@ -545,9 +593,6 @@ class LocalMap:
     def points(self) -> np.ndarray:
         """The cells' points (K, 3) m in ``odom`` (a copy)."""
         return self.pts[:self.cells].copy()
-
-    def cluster_labels(self) -> np.ndarray:
-        return self.label[:self.cells].copy()
 
     def field_set(self, p: np.ndarray, reach_m: float) -> ObstacleSet:
         """The field set at ``p`` (see the module docstring) as an ObstacleSet."""
