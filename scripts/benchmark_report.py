@@ -5,8 +5,10 @@ Flies ``khatib``, ``virtual``, ``new`` and ``robust`` on the 6-DOF and the point
 paper suite (all 48 rows of Tables I-VIII, each method on every row, not each table's own method)
 and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.core.worlds``), with
 the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
-its JSON). Then writes the report: success and collision rates, median time to goal and path ratio
-per suite, per world category and for the moving-obstacle worlds; success against obstacle density;
+its JSON), and the 6-DOF flights once more on the simulated LiDAR and the planner's local map
+(``--perception lidar``; ``--lidar-methods`` chooses the methods). Then writes the report:
+success and collision rates, median time to goal and path ratio per suite, per world category
+and for the moving-obstacle worlds; success against obstacle density;
 a typical failure of each method; and every failure of ``robust`` with a diagnosis. Every number
 and every statement about the numbers in the report is computed here, so the report stays true when
 the code changes: rerun the command.
@@ -65,6 +67,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='folder of benchmark.md; figures go to OUT/figures/benchmark')
     parser.add_argument('--json-dir', type=Path, default=Path('out/benchmark'),
                         help='where the runs go as experiments JSON (default out/benchmark)')
+    parser.add_argument('--lidar-methods', nargs='*', choices=METHODS, default=list(METHODS),
+                        metavar='METHOD',
+                        help='methods also flown on the simulated LiDAR (6-DOF, both suites; '
+                             'default: all four; none: no perception rows)')
     args = parser.parse_args(argv)
     if args.seed < 0:
         parser.error(f'--seed must be >= 0, got {args.seed}')
@@ -133,6 +139,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows = benchmark_rows(paper, worlds)
 
     flights_by_model: dict[str, Flights] = {}
+    lidar = None
+    if args.lidar_methods:
+        lidar_rows = [r for r in rows if r.method in args.lidar_methods]
+        lidar = fly_all(lidar_rows, '6dof', 'lidar')
+        timings['lidar'] = lidar.wall_s
+        for suite in (SUITE_PAPER, SUITE_RANDOM):
+            say(f'6dof lidar {suite}: ' + ', '.join(
+                f'{m} {sum(r.succeeded for r in lidar.suite(suite, m))}/'
+                f'{len(lidar.suite(suite, m))}' for m in args.lidar_methods))
+        for path in write_runs_json(args.json_dir, lidar, args.seed, args.count):
+            say(f'wrote {path}')
     for model in MODELS:
         flights = fly_all(rows, model)
         flights_by_model[model] = flights
@@ -159,7 +176,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                           command=command, revision=revision, load=load,
                                           timings_s=timings),
                  paper=paper, worlds=worlds, flights_by_model=flights_by_model,
-                 figures=figures, failure_notes=failure_notes, robust_failures=failures)
+                 figures=figures, failure_notes=failure_notes, robust_failures=failures,
+                 lidar=lidar)
     say(f'wrote {report} and {len(figures)} figures in {fig_dir} '
         f'({timings["total"]:.0f} s)')
     return 0

@@ -22,7 +22,8 @@ from quad_sim.core.scenario import paper_suite
 
 def test_the_benchmarks_and_their_order() -> None:
     assert list(BENCHMARKS) == ['apf_evals_per_s', 'sim_rtf_single', 'batch_scenario_s_per_s',
-                                'batch_scenario_s_per_s_dt4ms', 'loop_profile_us_per_sim_s']
+                                'batch_scenario_s_per_s_dt4ms', 'loop_profile_us_per_sim_s',
+                                'lidar_scan_ms', 'map_update_ms', 'apf_eval_map_us']
 
 
 def test_random_obstacles_keep_clear_of_the_evaluation_point_and_goal() -> None:

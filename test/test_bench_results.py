@@ -22,7 +22,8 @@ from apf_experiments.bench_results import (
 )
 
 HEADLINE_KEYS = ('apf_evals_per_s', 'sim_rtf_single', 'batch_scenario_s_per_s', 'graph_rtf_fast',
-                 'graph_latency_p99_ms', 'graph_hostile_on_time_pct')
+                 'graph_latency_p99_ms', 'graph_hostile_on_time_pct', 'lidar_scan_ms',
+                 'map_update_ms', 'apf_eval_map_us')
 """Keys of out/bench.json that other tools (the README's figures) read."""
 
 
@@ -37,7 +38,8 @@ def test_best_is_the_largest_rate_and_the_median_the_middle() -> None:
 def test_every_headline_key_has_a_target() -> None:
     assert set(HEADLINE_KEYS) == set(TARGETS) | set(MAX_TARGETS)
     assert TARGETS['apf_evals_per_s'] == ('10', 100_000.0)
-    assert MAX_TARGETS == {'graph_latency_p99_ms': 3.0}
+    assert MAX_TARGETS == {'graph_latency_p99_ms': 3.0, 'lidar_scan_ms': 10.0,
+                           'map_update_ms': 5.0, 'apf_eval_map_us': 200.0}
 
 
 def test_format_value() -> None:

@@ -1,5 +1,6 @@
 """In-process benchmarks of the numba cores: field evaluations, one flight, a batch of flights,
-and where one simulated second of the closed loop goes.
+where one simulated second of the closed loop goes, and perception (one LiDAR scan, one map
+update, one planner command from the map).
 
 Each benchmark takes a :class:`~apf_experiments.bench_results.BenchConfig` and returns a
 :class:`~apf_experiments.bench_results.BenchResult`; :data:`BENCHMARKS` lists them by their
@@ -25,13 +26,17 @@ from apf_experiments.bench_results import (
     best_and_median,
 )
 from apf_experiments.core.runner import FlightSetup, fly, fly_batch
+from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_msgs_py.core.obstacles import ObstacleSet, ObstacleSpec, cylinder, min_clearance
 from apf_msgs_py.core.rates import LoopRates
 from apf_msgs_py.core.vehicle import IW1, IW4, POSITION
 from apf_planner.core.fields import Method, command
+from apf_planner.core.local_map import LocalMap, MapParams
 from apf_planner.core.params import ApfParams
+from apf_planner.core.robust import RobustPlanner
 from quad_controller.core.controller import control
 from quad_sim.core.dynamics import initial_state, rk4_steps
+from quad_sim.core.lidar import Lidar, scan_ranges
 from quad_sim.core.scenario import builtin_scenario, paper_suite
 
 OBSTACLE_COUNTS = (2, 10, 100, 1000)
@@ -268,11 +273,120 @@ def bench_loop_profile(cfg: BenchConfig) -> BenchResult:
         'predicted_rtf_one_core': 1e6 / total})
 
 
+LIDAR_OBSTACLES = 50
+"""Obstacles of the perception benchmarks' scene (:func:`random_obstacles`)."""
+MAP_WARM_SCANS = 10
+"""Scans integrated into the map (from points along a line) before one is timed."""
+
+
+def _perception_scene() -> tuple[ObstacleSet, np.ndarray, np.ndarray]:
+    """The scene, sensor spec and map parameters of the perception benchmarks."""
+    obstacles = random_obstacles(LIDAR_OBSTACLES, np.random.default_rng(SEED))
+    return obstacles, LidarSpec().as_array(), MapParams().as_array()
+
+
+CPU_MS: dict[str, float] = {}
+"""The last :func:`_best_ms`'s best CPU time per call (``time.process_time``), ms: on a
+loaded machine wall time also counts the waits for a core."""
+
+
+def _best_ms(run: Any, calls: int, repeats: int) -> tuple[float, float]:
+    """Best and median wall ms per call of ``run`` over ``repeats`` timed loops."""
+    samples = []
+    cpu = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        for _ in range(calls):
+            run()
+        cpu.append((time.process_time() - c0) / calls)
+        samples.append(calls / (time.perf_counter() - t0))
+    best, median = best_and_median(samples)
+    CPU_MS['last'] = 1e3 * min(cpu)
+    return 1e3 / best, 1e3 / median
+
+
+def bench_lidar_scan(cfg: BenchConfig) -> BenchResult:
+    """One scan of the default LiDAR (VLP-16: 16 x 1800 beams, noise on) among 50 obstacles
+    (about half the paper's points, half poles up to 1 m), level, 2 m up: ms. Target: under a
+    tenth of the 100 ms scan period, on one core."""
+    obstacles, spec, _ = _perception_scene()
+    ranges = np.empty((LidarSpec().channels, LidarSpec().columns))
+    eye = np.eye(3)
+    p = EVAL_POINT.copy()
+    scan_ranges(spec, obstacles.rows, obstacles.vertices, 0.0, p, eye, 0, ranges)  # compile
+    best, median = _best_ms(lambda: scan_ranges(spec, obstacles.rows, obstacles.vertices, 0.0,
+                                                p, eye, 1, ranges), 20, cfg.repeats)
+    return BenchResult(best, 'ms per scan', {
+        'best': best, 'median': median, 'cpu_ms': CPU_MS['last'], 'obstacles': LIDAR_OBSTACLES,
+        'beams': int(ranges.size), 'returns': int(np.isfinite(ranges).sum()),
+        'target_ms': 1e3 / LidarSpec().rate_hz / 10.0})
+
+
+def bench_map_update(cfg: BenchConfig) -> BenchResult:
+    """Integrating one default scan (its cloud in odom, binned into the beams as the planner
+    node does) into a map holding the ten scans before it: ms. Target: under 5 ms."""
+    obstacles, spec, _ = _perception_scene()
+    lidar = Lidar()
+    local = LocalMap()
+    eye = np.eye(3)
+    for k in range(MAP_WARM_SCANS):
+        o = EVAL_POINT + np.array([-2.0 + 0.2 * k, 0.0, 0.0])
+        local.integrate(lidar.points(obstacles, 0.0, o, eye, k) + o, o, eye, 0.1 * k, 0.0)
+    o = EVAL_POINT.copy()
+    cloud = lidar.points(obstacles, 0.0, o, eye, MAP_WARM_SCANS) + o
+    t = [0.1 * MAP_WARM_SCANS]
+
+    def once() -> None:
+        t[0] += 1e-6  # the same scan again, a microsecond later: nothing decays
+        local.integrate(cloud, o, eye, t[0], 0.0)
+
+    once()
+    best, median = _best_ms(once, 10, cfg.repeats)
+    return BenchResult(best, 'ms per scan', {
+        'best': best, 'median': median, 'cpu_ms': CPU_MS['last'], 'points': len(cloud),
+        'cells': local.cells,
+        'clusters': local.clusters, 'hard_rows': len(local.hard_set()), 'target_ms': 5.0})
+
+
+def bench_apf_eval_map(cfg: BenchConfig) -> BenchResult:
+    """One planner command from the map of :func:`bench_map_update`'s scene: the field set
+    (nearest point per cluster) and the robust method's command (New APF, the safety filter
+    over the hard set): us. Target: under 200 us."""
+    obstacles, _, _ = _perception_scene()
+    lidar = Lidar()
+    local = LocalMap()
+    eye = np.eye(3)
+    for k in range(MAP_WARM_SCANS + 1):
+        o = EVAL_POINT + np.array([-2.0 + 0.2 * k, 0.0, 0.0])
+        local.integrate(lidar.points(obstacles, 0.0, o, eye, k) + o, o, eye, 0.1 * k, 0.0)
+    prm = ApfParams().as_array()
+    planner = RobustPlanner()
+    p = EVAL_POINT.copy()
+    goal = EVAL_GOAL.copy()
+    hard = local.hard_set()
+    reach = ApfParams().influence_radius_m
+
+    def once() -> None:
+        planner.command(prm, 0.0, p, goal, local.field_set(p, reach), hard)
+
+    once()
+    calls = max(100, cfg.apf_calls // 200)
+    best_ms, median_ms = _best_ms(once, calls, cfg.repeats)
+    return BenchResult(best_ms * 1e3, 'us per command', {
+        'best': best_ms * 1e3, 'median': median_ms * 1e3, 'cpu_us': CPU_MS['last'] * 1e3,
+        'hard_rows': len(hard),
+        'clusters': local.clusters, 'target_us': 200.0})
+
+
 BENCHMARKS: dict[str, Benchmark] = {
     'apf_evals_per_s': bench_apf_evals,
     'sim_rtf_single': bench_sim_single,
     'batch_scenario_s_per_s': bench_batch,
     'batch_scenario_s_per_s_dt4ms': bench_batch_coarse,
     'loop_profile_us_per_sim_s': bench_loop_profile,
+    'lidar_scan_ms': bench_lidar_scan,
+    'map_update_ms': bench_map_update,
+    'apf_eval_map_us': bench_apf_eval_map,
 }
 """In-process benchmarks, by JSON key, in the order they run."""

@@ -34,7 +34,8 @@ TARGETS: dict[str, tuple[str | None, float]] = {
     'graph_hostile_on_time_pct': (None, 99.0),
 }
 """Target per benchmark: (entry of a keyed result or None, minimum value)."""
-MAX_TARGETS: dict[str, float] = {'graph_latency_p99_ms': 3.0}
+MAX_TARGETS: dict[str, float] = {'graph_latency_p99_ms': 3.0, 'lidar_scan_ms': 10.0,
+                                  'map_update_ms': 5.0, 'apf_eval_map_us': 200.0}
 """Targets that are upper bounds (strictly under)."""
 
 

@@ -27,6 +27,7 @@ from apf_experiments.core.benchmark import (
     failure_kind,
     summarize,
 )
+from apf_experiments.core.perception import Perception
 from apf_experiments.core.worlds import CATEGORIES, CATEGORY_WEIGHTS, WorldParams
 from apf_experiments.plotting import pyplot
 from apf_experiments.prose import physics_rate_text, range_text, rate_text, world_volume_text
@@ -34,9 +35,11 @@ from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, RunRecord, RunsDoc
 from apf_experiments.report_random import SUMMARY_HEADER, percent, summary_cells
 from apf_experiments.suites import METHOD_TITLES, MODEL_TITLES, Row
 from apf_experiments.topview import LOW_TOP_M
+from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_msgs_py.core.progress import ProgressRule
 from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import QuadrotorParams
+from apf_planner.core.local_map import MapParams
 from apf_planner.core.params import ApfParams
 from quad_sim.core.scenario import Scenario
 
@@ -47,6 +50,10 @@ DENSITY_EDGES = (0.0, 0.02, 0.04, 0.06, 0.08, 0.10, 0.12, 0.14, 0.16)
 TARGET_SUCCESS = 0.99
 """The issue's target for ``robust`` on the random suite, 6-DOF (with zero collisions)."""
 CHUNK_PER_THREAD = 64
+LIDAR_CHUNK_PER_THREAD = 8
+TARGET_LIDAR_SUCCESS = 0.97
+"""The issue's target for ``robust`` on the 6-DOF model with the default LiDAR (static
+worlds; zero collisions there and, as the target, on the moving-obstacle worlds)."""
 """Flights per thread per ``fly_batch`` call (large: threads balance over flights of unequal
 length; the progress bar still moves)."""
 METHOD_COLOURS = {'khatib': '#d62728', 'virtual': '#ff7f0e', 'new': '#2ca02c',
@@ -90,6 +97,8 @@ class Flights:
     rows: list[Row]
     runs: list[RunRecord]
     wall_s: float
+    perception: str = 'truth'
+    """What the planner flew on: ``truth`` or ``lidar``."""
     _index: dict[int, int] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -112,11 +121,15 @@ def benchmark_rows(paper: Sequence[Scenario], worlds: Sequence[Scenario]) -> lis
     return rows
 
 
-def fly_all(rows: list[Row], model: str) -> Flights:
-    """Every row in process (``CHUNK_PER_THREAD`` flights per thread per batch)."""
+def fly_all(rows: list[Row], model: str, perception: str = 'truth') -> Flights:
+    """Every row in process (``CHUNK_PER_THREAD`` flights per thread per batch), on the true
+    shapes or (``perception`` ``lidar``) on the simulated LiDAR and the local map."""
     t0 = time.monotonic()
-    result = run_inprocess(rows, model, chunk=CHUNK_PER_THREAD * numba.get_num_threads())
-    return Flights(model, rows, result.runs, time.monotonic() - t0)
+    chunk = CHUNK_PER_THREAD * numba.get_num_threads()
+    if perception == 'lidar':  # shorter chunks: a lidar flight costs far more than a truth one
+        chunk = LIDAR_CHUNK_PER_THREAD * numba.get_num_threads()
+    result = run_inprocess(rows, model, chunk=chunk, perception=Perception(perception))
+    return Flights(model, rows, result.runs, time.monotonic() - t0, perception)
 
 
 def write_runs_json(folder: Path, flights: Flights, seed: int, count: int) -> list[Path]:
@@ -124,8 +137,10 @@ def write_runs_json(folder: Path, flights: Flights, seed: int, count: int) -> li
     written = []
     for suite in (SUITE_PAPER, SUITE_RANDOM):
         doc = RunsDocument(suite=suite, backend='inprocess', model=flights.model,
-                           runs=tuple(flights.suite(suite)), seed=seed, count=count)
-        path = folder / f'{suite}_{flights.model}.json'
+                           runs=tuple(flights.suite(suite)), seed=seed, count=count,
+                           perception=flights.perception)
+        tail = '' if flights.perception == 'truth' else f'_{flights.perception}'
+        path = folder / f'{suite}_{flights.model}{tail}.json'
         doc.write(path)
         written.append(path)
     return written
@@ -309,6 +324,71 @@ def _verdict(flights: Flights) -> list[str]:
     ]
 
 
+def _lidar_section(truth: Flights, lidar: Flights) -> list[str]:
+    """The perception rows: each method on the LiDAR next to the same flights on the shapes,
+    and the issue's target for ``robust``."""
+    spec = LidarSpec()
+    mp = MapParams()
+    lines = [
+        '## On the LiDAR',
+        '',
+        f'The same {MODEL_TITLES[lidar.model]} flights with the planner flying on a simulated '
+        f'Velodyne VLP-16 ({spec.channels} channels over {spec.vertical_min_deg:+g} to '
+        f'{spec.vertical_max_deg:+g} deg, {spec.columns} columns, {spec.rate_hz:g} Hz, '
+        f'{spec.min_range_m:g}-{spec.max_range_m:g} m, range noise sigma '
+        f'{spec.range_noise_m:g} m, the paper\'s points seen as '
+        f'{spec.point_obstacle_radius_m:g} m poles; `apf_msgs_py.core.lidar_spec`) and the '
+        'local map (voxels of '
+        f'{mp.voxel_m:g} m, decay {mp.decay_s:g} s, radius {mp.radius_m:g} m; '
+        '`apf_planner.core.local_map`) instead of the exact shapes: '
+        '`scripts/experiments.py --perception lidar`, in process '
+        '(`apf_experiments.core.perception`). Clearance and collisions are measured against '
+        'the true shapes. Flights on the LiDAR took '
+        f'{lidar.wall_s:.0f} s wall.',
+        '',
+        f'| suite | method | perception | {SUMMARY_HEADER} |',
+        '|---|---|---|' + '---|' * (SUMMARY_HEADER.count('|') + 1),
+    ]
+    methods = sorted({r.method for r in lidar.runs}, key=METHODS.index)
+    for suite in (SUITE_PAPER, SUITE_RANDOM):
+        for method in methods:
+            for flights in (truth, lidar):
+                lines.append(f'| {suite} | {method} | {flights.perception} | '
+                             f'{summary_cells(flights.suite(suite, method))} |')
+    if 'robust' in methods:
+        robust = lidar.suite(SUITE_RANDOM, 'robust')
+        static = summarize(r.as_mapping() for r in robust if not r.moving)
+        moving = summarize(r.as_mapping() for r in robust if r.moving)
+        met = static.success_rate >= TARGET_LIDAR_SUCCESS and static.collisions == 0
+        lines += [
+            '',
+            '- `robust` on the LiDAR, static worlds: '
+            f'**{percent(static.successes, static.flights)}** success of {static.flights}, '
+            f'**{static.collisions}** collision(s): the target '
+            f'(at least {100 * TARGET_LIDAR_SUCCESS:.0f} % and zero collisions) is '
+            f'**{"met" if met else "not met"}**.',
+            f'- Moving-obstacle worlds ({moving.flights}): '
+            f'**{percent(moving.successes, moving.flights)}** success, **{moving.collisions}** '
+            f'collision(s) (target: zero collisions, '
+            f'**{"met" if moving.collisions == 0 else "not met"}**). The map sees a moving '
+            'obstacle where it is now (the cells it leaves are seen through and cleared) but does '
+            'not estimate its velocity, so the safety filter brakes for it as for a static one.',
+            '',
+            '| category | worlds | success (collisions) truth | success (collisions) lidar |',
+            '|---|---|---|---|',
+        ]
+        for category in CATEGORIES:
+            cells = []
+            worlds = 0
+            for flights in (truth, lidar):
+                su = summarize(r.as_mapping() for r in flights.suite(SUITE_RANDOM, 'robust')
+                               if r.category == category)
+                worlds = su.flights
+                cells.append(f'{percent(su.successes, su.flights)} ({su.collisions})')
+            lines.append(f'| {category} | {worlds} | {cells[0]} | {cells[1]} |')
+    return lines
+
+
 def _world_section(worlds: Sequence[Scenario]) -> list[str]:
     params = WorldParams()
     lines = ['| category | share drawn | worlds here | density (min - median - max) |',
@@ -343,7 +423,8 @@ class BenchmarkRun:
 def write_report(path: Path, *, run: BenchmarkRun, paper: Sequence[Scenario],
                  worlds: Sequence[Scenario], flights_by_model: dict[str, Flights],
                  figures: dict[str, Path], failure_notes: dict[str, str],
-                 robust_failures: list[tuple[str, RunRecord, Diagnosis]]) -> None:
+                 robust_failures: list[tuple[str, RunRecord, Diagnosis]],
+                 lidar: Flights | None = None) -> None:
     """``benchmark.md``: what is compared, the verdict, both suites' tables, success against
     density, the failures and the random worlds."""
     radius = QuadrotorParams().vehicle_radius_m
@@ -368,8 +449,9 @@ def write_report(path: Path, *, run: BenchmarkRun, paper: Sequence[Scenario],
         f'It took **{timings["total"]:.0f} s** wall on {os.cpu_count() or 1} core(s) '
         f'({platform.python_implementation()} {platform.python_version()}, load average '
         f'{run.load:.1f} at the start): world generation {timings["worlds"]:.0f} s, flights '
-        f'{timings["6dof"]:.0f} s (6-DOF) and {timings["point"]:.0f} s (point), figures and '
-        f'diagnoses {timings["figures"]:.0f} s.',
+        f'{timings["6dof"]:.0f} s (6-DOF) and {timings["point"]:.0f} s (point)'
+        + (f', on the LiDAR {timings["lidar"]:.0f} s (6-DOF)' if 'lidar' in timings else '')
+        + f', figures and diagnoses {timings["figures"]:.0f} s.',
         '',
         '## What is compared',
         '',
@@ -415,6 +497,8 @@ def write_report(path: Path, *, run: BenchmarkRun, paper: Sequence[Scenario],
     for model, flights in flights_by_model.items():
         lines += [f'### By category, {MODEL_TITLES[model]}: success (collisions)', '',
                   *_category_table(flights), '']
+    if lidar is not None:
+        lines += [*_lidar_section(flights_by_model[lidar.model], lidar), '']
     lines += [
         '### Success rate against obstacle density',
         '',

@@ -164,8 +164,14 @@ def cell_key(x, y, z, voxel):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def _slot(key, mask):  # type: ignore[no-untyped-def]
-    h = key * np.int64(-7046029254386353131)
-    return (h ^ (h >> 29)) & mask
+    """Home slot of ``key``: a murmur3-style finaliser, so that every bit of the packed
+    (ix, iy, iz) reaches the low bits the mask keeps."""
+    h = key ^ (key >> 33)
+    h = h * np.int64(-49064778989728563)
+    h = h ^ (h >> 29)
+    h = h * np.int64(-4265267296055464877)
+    h = h ^ (h >> 32)
+    return h & mask
 
 
 @numba.njit(cache=True)
