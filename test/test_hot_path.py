@@ -18,7 +18,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from apf_msgs_py import qos
-from apf_msgs_py.hot_path import HotPath, spin_hot_path
+from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 
 WAIT_S = 10.0
 PERIOD_S = 0.01
@@ -174,3 +174,98 @@ def test_a_subscription_added_while_running_is_served(context):
               'the message on the new subscription')
     finally:
         pair.close()
+
+
+@pytest.mark.parametrize('attributed', [False, True])
+def test_an_exclusive_input_with_two_publishers(context, attributed):
+    # One publisher: messages are handed on. A second one: said, and then either none is handed
+    # on (counted) or, attributed, all are handed on for the node to attribute. One again: said,
+    # and handed on again.
+    talker = Node('talker', context=context)
+    intruder = Node('intruder', context=context)
+    listener = Node('listener', context=context)
+    heard: list[str] = []
+    conflicts: list[bool] = []
+    hot = HotPath(listener)
+    hot.subscribe(String, 'x', lambda m: heard.append(m.data), qos.STATE, exclusive=True,
+                  attributed=attributed, on_conflict=conflicts.append)
+    pub = talker.create_publisher(String, 'x', qos.STATE)
+    try:
+        until(lambda: pub.get_subscription_count() == 1, lambda: time.sleep(0.01), 'a match')
+        pub.publish(String(data='alone'))
+        until(lambda: heard == ['alone'], lambda: hot.spin_once(0.05), 'the first message')
+        second = intruder.create_publisher(String, 'x', qos.STATE)
+        until(lambda: second.get_subscription_count() == 1, lambda: time.sleep(0.01), 'a match')
+        pub.publish(String(data='contested'))
+        until(lambda: conflicts == [True], lambda: hot.spin_once(0.05), 'the conflict')
+        hot.spin_once(0.2)
+        if attributed:
+            assert heard == ['alone', 'contested'] and hot.unattributed == {}
+            hot.count_unattributed('/x')
+            assert hot.unattributed == {'/x': 1}
+        else:
+            assert heard == ['alone'] and hot.unattributed == {'/x': 1}
+        intruder.destroy_publisher(second)
+        until(lambda: pub.get_subscription_count() == 1 and
+              listener.count_publishers('x') == 1, lambda: time.sleep(0.01), 'one publisher')
+        pub.publish(String(data='alone again'))
+        until(lambda: heard[-1] == 'alone again', lambda: hot.spin_once(0.05), 'handed on again')
+        assert conflicts == [True, False]
+    finally:
+        hot.destroy()
+        for node in (listener, intruder, talker):
+            node.destroy_node()
+
+
+def test_attributed_is_for_an_exclusive_input_only(context):
+    node = Node('listener', context=context)
+    hot = HotPath(node)
+    try:
+        with pytest.raises(ValueError, match='exclusive'):
+            hot.subscribe(String, 'x', lambda m: None, qos.STATE, attributed=True)
+    finally:
+        hot.destroy()
+        node.destroy_node()
+
+
+class _Info:
+    """A stand-in for a HotPath's message info, for CommandAttribution's rule alone."""
+
+    def __init__(self) -> None:
+        self.message_info: dict[str, object] = {}
+        self.unattributed: dict[str, int] = {}
+
+    def count_unattributed(self, topic: str) -> None:
+        self.unattributed[topic] = self.unattributed.get(topic, 0) + 1
+
+
+def _command(attribution, info, stamp_ns, sequence, **kwargs):
+    info.message_info = {'publication_sequence_number': sequence}
+    ok, proof = attribution.attribute(stamp_ns, **kwargs)
+    if ok:
+        attribution.acted(stamp_ns)
+    return ok, proof
+
+
+def test_command_attribution_follows_one_driver_and_finds_a_second_out():
+    info = _Info()
+    a = CommandAttribution(info, '/cmd')  # type: ignore[arg-type]
+    assert _command(a, info, 100, 7) == (True, '')
+    assert _command(a, info, 120, 8) == (True, '')
+    # A late answer (older stamp) proves nothing and is not acted on; nor is a future stamp.
+    assert _command(a, info, 110, 9) == (False, '')
+    assert _command(a, info, 200, 10, newest_ns=150) == (False, '')
+    # A second answer to a state sent twice is not acted on and proves nothing.
+    assert _command(a, info, 120, 11, repeated_ok=True) == (False, '')
+    assert not a.proven and info.unattributed == {'/cmd': 3}
+    assert _command(a, info, 140, 12) == (True, '')
+    # Out of sequence: the samples of a second publisher, however plausible their stamps.
+    ok, proof = _command(a, info, 160, 3)
+    assert not ok and 'sequence number 3 after 12' in proof and a.proven
+    # Proven: nothing is attributed (and the proof is said once) until reset.
+    assert _command(a, info, 180, 13) == (False, '')
+    a.reset()
+    assert _command(a, info, 180, 14) == (True, '')
+    # One stamp answered twice, in sequence: two drivers too.
+    ok, proof = _command(a, info, 180, 15)
+    assert not ok and 'two answers to the state of t=0.000 s' in proof

@@ -15,8 +15,13 @@ quadrotor can be in (``reason``) is a crash, logged once; the simulator then sto
 Two ways to run (``lockstep`` parameter):
 
 - real time (default): a wall-clock timer advances the physics by one odometry period every
-  ``1 / (odom_rate_hz * real_time_factor)`` wall seconds, with the latest rotor command. Slower
-  answers from the controller simply act later, as on a real vehicle.
+  ``1 / (odom_rate_hz * real_time_factor)`` wall seconds, with the latest rotor command, but
+  never ahead of the controller (:mod:`quad_sim.core.pace`): a tick whose odometry is not yet
+  answered waits for the answer (at most ``real_time_answer_wait_s`` wall seconds), so a factor
+  the machine cannot sustain drops to what the graph sustains, and the simulator says which
+  factor it achieves. Rotors whose command stops coming for ``esc_timeout_s`` of simulated time
+  are commanded to 0 rad/s (a real ESC stops a motor whose signal is lost) and the vehicle
+  falls.
 - lockstep (fast mode): the simulator publishes odometry and waits for the rotor command stamped
   with that odometry's time, then advances one period. The loop runs as fast as the three
   processes can exchange messages, and the controller always acts on the state it was sent, as
@@ -26,6 +31,15 @@ Two ways to run (``lockstep`` parameter):
   recorder), so that no node misses the beginning. If no answer comes for
   ``lockstep_resend_s`` wall seconds (at start, or while a controller restarts), the same
   odometry is sent again; simulated time does not move without the controller.
+
+One driver: ``cmd_rotor_speeds`` may have one publisher. With a second one, the simulator says so
+at once (naming both) and from then on acts only on a command it can attribute to its own loop
+(:class:`~apf_msgs_py.hot_path.CommandAttribution`): a valid command that answers an odometry
+this simulator sent, newer than the last command acted on, in its publisher's sequence. Invalid
+messages (a hostile flood) are refused as always and cost the vehicle nothing. Two valid
+commands answering one odometry (sent once), or out of sequence, prove two controllers: then no
+command is acted on until one publisher is left, so in real time the ESC timeout spins the rotors
+down, and in lockstep time does not advance. The vehicle is never driven by two controllers.
 
 Every parameter (:class:`quad_sim.core.params.SimParams`: declared there once, with its range and
 description) is read at start-up only; a run-time set is refused with that reason.
@@ -64,7 +78,7 @@ from apf_msgs_py.core.obstacles import (
 )
 from apf_msgs_py.core.parameters import ParameterValueError
 from apf_msgs_py.core.vehicle import IZ, POSITION, QuadrotorParams
-from apf_msgs_py.hot_path import HotPath, spin_hot_path
+from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.runtime import ParameterNode, run_node
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
@@ -75,6 +89,7 @@ from quad_sim.core.dynamics import (
     rk4_steps_ground,
     state_fault,
 )
+from quad_sim.core.pace import RealTimePace
 from quad_sim.core.params import CRASH_SPEED_M_S, SimParams
 from quad_sim.core.scenario import (
     Scenario,
@@ -154,11 +169,21 @@ class QuadSimNode(ParameterNode):
         # the planning instants, see _publish_state).
         self._clock_every = max(1, round(odom_rate_hz / clock_rate_hz))
         self._collided = False
-        self._last_error = ''
         # Refused and saturated rotor commands: a line a second per reason at most, counted.
         self._refusals = ThrottledLog(self.get_logger().error)
         self._last_publish_wall_ns = 0
         self._latencies_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
+        # Real time: the pace (never ahead of the controller's answers) and the ESC timeout.
+        self._pace = RealTimePace(rtf, params.real_time_answer_wait_s)
+        self._answered = False            # the current odometry has its rotor command
+        self._tick_pending = False        # a tick waits for that answer
+        self._esc_timeout_ns = round(params.esc_timeout_s * 1e9)
+        self._last_command_t_ns: int | None = None   # simulated time of the last command
+        self._esc_cut = False
+        # One driver (see the module docstring): several publishers on cmd_rotor_speeds;
+        # lockstep: the stamp of an odometry sent again (one controller may answer it twice).
+        self._rotor_publishers_conflict = False
+        self._resent_ns: int | None = None
 
         self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
@@ -174,8 +199,10 @@ class QuadSimNode(ParameterNode):
         self.hot_path = HotPath(
             self, period_s=self._resend_s if self._lockstep else self._period_s / rtf,
             on_period=self._resend if self._lockstep else self._tick)
-        self.hot_path.subscribe(JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds,
-                                qos.COMMAND, raw=True)
+        self._rotor_sub = self.hot_path.subscribe(
+            JointState, names.CMD_ROTOR_SPEEDS, self._on_rotor_speeds, qos.COMMAND, raw=True,
+            exclusive=True, attributed=True, on_conflict=self._on_rotor_conflict)
+        self._attribution = CommandAttribution(self.hot_path, self._rotor_sub.topic_name)
         self._publish_obstacles()
         self._update_vehicle_state()
         self._publish_state()
@@ -204,8 +231,50 @@ class QuadSimNode(ParameterNode):
     # --- stepping ----------------------------------------------------------------------------
 
     def _tick(self) -> None:
-        """Real-time mode: one odometry period with the latest rotor command."""
+        """Real-time mode: one odometry period with the latest rotor command, once the
+        controller has answered the current odometry (:class:`RealTimePace`)."""
+        if self._pace.may_advance(time.monotonic_ns(), self._answered):
+            self._advance_real_time()
+        else:
+            self._tick_pending = True
+
+    def _answered_in_real_time(self) -> None:
+        """Real time: the current odometry has its rotor command; a waiting tick goes now."""
+        self._answered = True
+        self._pace.answered(time.monotonic_ns())
+        if self._tick_pending:
+            self._advance_real_time()
+
+    def _advance_real_time(self) -> None:
+        self._tick_pending = False
+        self._esc_check()
+        self._answered = False
         self._advance()
+        report = self._pace.advanced(time.monotonic_ns(), self._t_ns)
+        # (rclpy's logger wants one severity per call site.)
+        if report is not None and report.sustained:
+            self.get_logger().info(report.text())
+        elif report is not None:
+            self.get_logger().warning(report.text())
+
+    def _esc_check(self) -> None:
+        """Real time: rotors whose command stopped coming for ``esc_timeout_s`` of simulated
+        time are commanded to 0 (armed by the first command), until commands come back."""
+        last = self._last_command_t_ns
+        if last is None:
+            return
+        lost = self._t_ns - last >= self._esc_timeout_ns
+        if lost and not self._esc_cut:
+            self._esc_cut = True
+            self.get_logger().error(
+                f'ESC timeout: no rotor command for {self._esc_timeout_ns * 1e-9:g} s at '
+                f't={self.t_s:.3f} s (last at t={last * 1e-9:.3f} s); rotors commanded to '
+                '0 rad/s, the vehicle falls')
+        elif not lost and self._esc_cut:
+            self._esc_cut = False
+            self.get_logger().warning(f'rotor commands back at t={self.t_s:.3f} s')
+        if self._esc_cut:
+            self._rotor_cmd = np.zeros(4)
 
     def _on_rotor_speeds(self, data: bytes) -> None:
         # A refused command (unreadable, negative, beyond ROTOR_COMMAND_BOUND_FACTOR x the
@@ -219,16 +288,40 @@ class QuadSimNode(ParameterNode):
             self._refusals.refuse(names.CMD_ROTOR_SPEEDS, reason_key(str(exc)),
                                   f'rotor command refused, keeping the previous one: {exc}')
             return
+        if self._rotor_publishers_conflict and not self._attributed(answered_ns):
+            return
         if saturated:
             self._refusals.refuse('cmd_rotor_speeds saturated', 'saturated',
                                   f'rotor command {np.round(speeds, 1).tolist()} saturated at '
                                   f'[{lo:g}, {hi:g}] rad/s')
         self._rotor_cmd = bounded
+        self._attribution.acted(answered_ns)
+        self._last_command_t_ns = self._t_ns
         if answered_ns == self._t_ns:
             now = time.monotonic_ns()
             self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)
             if self._lockstep and self._listening():
                 self._advance()
+            elif not self._lockstep:
+                self._answered_in_real_time()
+
+    def _on_rotor_conflict(self, conflict: bool) -> None:
+        """Several publishers on cmd_rotor_speeds (True), or one again (False)."""
+        self._rotor_publishers_conflict = conflict
+        if not conflict:
+            self._attribution.reset()
+
+    def _attributed(self, answered_ns: int) -> bool:
+        """Several publishers: whether a valid command answering ``answered_ns`` is this
+        simulator's controller's (the rule in the module docstring); says once when two
+        controllers are proven."""
+        ok, proof = self._attribution.attribute(answered_ns, newest_ns=self._t_ns,
+                                                repeated_ok=answered_ns == self._resent_ns)
+        if proof:
+            self.get_logger().error(
+                f'two controllers drive this vehicle ({proof}); acting on no rotor command '
+                f'until one publisher is left on {self._attribution.topic}')
+        return ok
 
     def _listening(self) -> bool:
         """Lockstep: whether ``lockstep_min_subscribers`` listen to odometry (checked until
@@ -243,6 +336,7 @@ class QuadSimNode(ParameterNode):
     def _resend(self) -> None:
         """Lockstep mode: send the current odometry again if nobody has answered it."""
         if time.monotonic_ns() - self._last_publish_wall_ns >= self._resend_s * 1e9:
+            self._resent_ns = self._t_ns
             self._publish_state()
 
     def _advance(self) -> None:
@@ -348,11 +442,6 @@ class QuadSimNode(ParameterNode):
         self._last_publish_wall_ns = time.monotonic_ns()
         self._odom_pub.publish(data)
 
-    def _log_error_once(self, text: str) -> None:
-        if text != self._last_error:
-            self.get_logger().error(text)
-            self._last_error = text
-
     def latency_report(self) -> str:
         """Odometry publish to rotor command receipt, wall time: median and p99, ms."""
         if not self._latencies_ms:
@@ -367,6 +456,15 @@ class QuadSimNode(ParameterNode):
         print(f'[quad_sim] {self.latency_report()}', file=sys.stderr, flush=True)
         refused = ', '.join(f'{k} {v}' for k, v in sorted(self._refusals.counts.items()))
         print(f'[quad_sim] refused: {refused or "none"}', file=sys.stderr, flush=True)
+        unattributed = sum(self.hot_path.unattributed.values())
+        if unattributed:
+            print(f'[quad_sim] rotor commands not acted on (several publishers): {unattributed}',
+                  file=sys.stderr, flush=True)
+        if not self._lockstep:
+            pace = self._pace
+            print(f'[quad_sim] real time x{pace.target_rtf:g}: achieved '
+                  f'x{pace.achieved_rtf:.2f}; {pace.waits} ticks waited for the controller, '
+                  f'{pace.gave_up} went on without it', file=sys.stderr, flush=True)
         super().destroy_node()
 
 
