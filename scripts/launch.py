@@ -11,6 +11,7 @@ Examples::
     scripts/ros_env.sh python scripts/launch.py --scenario table_iii --method khatib --goal 2 2 2
     scripts/ros_env.sh python scripts/launch.py          # then send goals with ros2 topic pub
     scripts/ros_env.sh python scripts/launch.py --fast --goal 2 -2 2 --record out/bag
+    scripts/ros_env.sh python scripts/launch.py --fast --goal 2 -2 2 --perception lidar
 
 Exit code: 0 when the goal was reached (or, with no goal, on Ctrl-C / --timeout), 1 when it was
 not, 2 when the graph could not start or a node died, 130 on Ctrl-C during a flight.
@@ -56,6 +57,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--record', type=Path, default=None, metavar='DIR',
                         help='record every topic to the rosbag2 folder DIR (MCAP, simulated '
                              'time), replacing an earlier recording there')
+    parser.add_argument('--perception', choices=('truth', 'lidar'), default='truth',
+                        help='truth: the planner avoids the obstacles markers (default); lidar: '
+                             'the simulator publishes its LiDAR on points and the planner flies '
+                             'on points alone')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='extra parameter, e.g. apf_planner:apf.max_speed_m_s=1.5')
     args = parser.parse_args(argv)
@@ -73,7 +78,8 @@ def options(args: argparse.Namespace) -> LaunchOptions:
         goal=None if args.goal is None else tuple(args.goal), method=args.method,
         fast=args.fast, real_time_factor=args.rtf, timeout_s=args.timeout,
         time_limit_s=args.time_limit, exit_on_reached=args.exit_on_reached,
-        domain_id=args.domain_id, out=args.out, record=args.record, params=tuple(args.param))
+        domain_id=args.domain_id, out=args.out, record=args.record, params=tuple(args.param),
+        perception=args.perception)
 
 
 def main(argv: list[str] | None = None) -> int:

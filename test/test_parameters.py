@@ -27,6 +27,7 @@ from rclpy.parameter_client import AsyncParameterClient
 import yaml
 
 from apf_msgs_py import names
+from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_msgs_py.core.parameters import (
     STARTUP_ONLY_REASON,
     Kind,
@@ -41,6 +42,8 @@ from apf_msgs_py.core.rates import CLOCK_RATE_HZ, DEFAULT_RATES
 from apf_msgs_py.launching import ros_environment
 from apf_msgs_py.runtime import dataclass_update
 from apf_planner import node as planner_node
+from apf_planner.core.local_map import MapParams
+from apf_planner.perception import ObstacleSourceParams
 from quad_controller import node as controller_node
 from quad_sim import node as sim_node
 from quad_sim.core.params import SimParams
@@ -107,7 +110,10 @@ def test_start_up_only_parameters():
                if not decl.spec.runtime}
     assert startup == {'plan_rate_hz', 'setpoint_timeout_s', 'lockstep_setpoint_period_s',
                        'odom_timeout_s'} | {
-        f.name for f in dataclasses.fields(SimParams)}
+        f.name for f in dataclasses.fields(SimParams)} | {
+        f'{prefix}.{f.name}' for prefix, cls in (('lidar', LidarSpec), ('map', MapParams),
+                                                 ('obstacles', ObstacleSourceParams))
+        for f in dataclasses.fields(cls)}
 
 
 @pytest.mark.parametrize(('package', 'node_name'), [

@@ -104,6 +104,10 @@ class LaunchOptions:
     """rosbag2 folder to record every topic to."""
     params: tuple[str, ...] = ()
     """Extra ``NODE:NAME=VALUE`` parameters."""
+    perception: str = 'truth'
+    """``truth``: the planner avoids the ``obstacles`` markers; ``lidar``: the simulator runs its
+    LiDAR (``lidar_enabled``) and the planner flies on ``points`` alone
+    (``obstacles.source`` points); the markers are still published, for display."""
 
 
 def extra_params(items: tuple[str, ...] | list[str]) -> dict[str, dict[str, object]]:
@@ -235,11 +239,13 @@ class Launcher:
         unknown = set(params) - {names.SIM_NODE, names.PLANNER_NODE, names.CONTROLLER_NODE}
         if unknown:
             raise LaunchError(f'--param: unknown node(s) {sorted(unknown)}')
+        lidar = opt.perception == 'lidar'
         sim = {'scenario': str(self.scenario.source or opt.scenario), 'test_id': opt.test_id,
                'lockstep': bool(opt.fast), 'real_time_factor': float(opt.real_time_factor),
-               **params.get(names.SIM_NODE, {})}
+               **({'lidar_enabled': True} if lidar else {}), **params.get(names.SIM_NODE, {})}
         # The planner keeps its safety radius above the scenario's ground (its ground filter).
         planner = {'method': self.method, 'workspace.ground_z_m': self.scenario.ground_z_m,
+                   **({'obstacles.source': 'points'} if lidar else {}),
                    **params.get(names.PLANNER_NODE, {})}
         log_dir = opt.out / 'logs' if opt.out else None
         if opt.record is not None:

@@ -16,11 +16,16 @@ PLANNER_STATUS = 'planner_status'
 PATH = 'path'
 PLANNER_MARKERS = 'planner_markers'
 SIM_STATUS = 'sim_status'  # the simulator's vehicle state: FLYING, LANDED or CRASHED (latched)
+POINTS = 'points'  # sensor_msgs/PointCloud2 of the simulated LiDAR (frame base_link)
+PLANNER_MAP = 'planner_map'  # the planner's local map for RViz (MarkerArray, low rate)
 
 # Frames (REP-103): world ENU and body FLU.
 WORLD_FRAME = 'odom'
 BODY_FRAME = 'base_link'
 ACCEPTED_WORLD_FRAMES = frozenset({WORLD_FRAME})
+ACCEPTED_CLOUD_FRAMES = frozenset({WORLD_FRAME, BODY_FRAME})
+"""Frames a point cloud may come in: ``odom`` (registered) or ``base_link`` (the sensor's,
+placed in ``odom`` with the odometry at the cloud's stamp)."""
 
 # Rotor joints in the JointState of cmd_rotor_speeds, '+' layout in FLU: 1 front, 2 left,
 # 3 rear, 4 right.

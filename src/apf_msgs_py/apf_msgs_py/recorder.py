@@ -58,7 +58,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import names, qos, serialized
@@ -109,6 +109,10 @@ GRAPH_TOPICS = (
     GraphTopic(names.PLANNER_MARKERS, MarkerArray, qos.STATUS),
     GraphTopic(names.OBSTACLES, MarkerArray, qos.LATCHED, BOTH),
     GraphTopic(names.GOAL_POSE, PoseStamped, qos.LATCHED, BOTH),
+    # The simulated LiDAR's scans (with lidar_enabled) and the planner's map (obstacles.source
+    # points or both): recorded from the start like the rest when they are there.
+    GraphTopic(names.POINTS, PointCloud2, qos.CLOUD_OUT, sim_stamped=True),
+    GraphTopic(names.PLANNER_MAP, MarkerArray, qos.STATUS),
 )
 """The topics of the graph (docs/design.md §2 and the visualisation), recorded from the start."""
 

@@ -46,11 +46,13 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_msgs_py.core.obstacles import ObstacleSet, cylinder, min_clearance
 from apf_msgs_py.core.parameters import check_declared, param
 from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
@@ -61,12 +63,16 @@ from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_r
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from apf_planner import viz
 from apf_planner.core import fields
+from apf_planner.core.local_map import LocalMap, MapParams
 from apf_planner.core.params import WORKSPACE_PREFIX, ApfParams, WorkspaceParams
 from apf_planner.core.robust import RobustPlanner, ground_filter, plan_escape
 from apf_planner.obstacle_registry import ObstacleRegistry
+from apf_planner.perception import OBSTACLES_PREFIX, CloudInput, ObstacleSourceParams
 
 APF_PREFIX = 'apf'
 PROGRESS_PREFIX = 'progress'
+MAP_PREFIX = 'map'
+LIDAR_PREFIX = 'lidar'  # the beam layout the map clears along (the simulator's sensor)
 DEFAULT_METHOD = 'new'
 
 
@@ -93,7 +99,9 @@ class PlannerNodeParams:
 
 
 PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX, ProgressRule),
-              (viz.VIZ_PREFIX, viz.VizParams), (WORKSPACE_PREFIX, WorkspaceParams))
+              (viz.VIZ_PREFIX, viz.VizParams), (WORKSPACE_PREFIX, WorkspaceParams),
+              (OBSTACLES_PREFIX, ObstacleSourceParams), (MAP_PREFIX, MapParams),
+              (LIDAR_PREFIX, LidarSpec))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
@@ -116,12 +124,17 @@ class ApfPlannerNode(ParameterNode):
         self._apf_array = self._apf.as_array()
         rule = self.declare_params(ProgressRule, PROGRESS_PREFIX)
         self._workspace = self.declare_params(WorkspaceParams, WORKSPACE_PREFIX)
+        self._source = self.declare_params(ObstacleSourceParams, OBSTACLES_PREFIX)
+        map_params = self.declare_params(MapParams, MAP_PREFIX)
+        layout = self.declare_params(LidarSpec, LIDAR_PREFIX)
         rate = self._own.plan_rate_hz
         self._plan_period_s = 1.0 / rate
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._monitor = ReachMonitor(rule)
         self._obstacles = ObstacleRegistry()
+        self._clouds = CloudInput(self._source, LocalMap(map_params, layout),
+                                  lambda key, text: self._refusals.refuse(names.POINTS, key, text))
         self._robust = RobustPlanner()
         self._goal: np.ndarray | None = None
         self._goal_key: tuple | None = None
@@ -158,9 +171,13 @@ class ApfPlannerNode(ParameterNode):
                                  self._on_goal)
         qos.subscribe_user_input(self.hot_path.subscribe, MarkerArray, names.OBSTACLES,
                                  self._on_obstacles, raw=True)
+        if self._source.uses_points:
+            self.hot_path.subscribe(PointCloud2, names.POINTS, self._on_points, qos.CLOUD_IN)
+            self._map_pub = self.create_publisher(MarkerArray, names.PLANNER_MAP, qos.STATUS)
         self._setup_viz()
         self.get_logger().info(
-            f'planning with method {self._method.name.lower()} at {rate:g} Hz; waiting for a goal '
+            f'planning with method {self._method.name.lower()} at {rate:g} Hz on '
+            f'{self._source.source}; waiting for a goal '
             f'on {self.resolve_topic_name(names.GOAL_POSE)}')
 
     def _warm_up(self) -> None:
@@ -178,6 +195,12 @@ class ApfPlannerNode(ParameterNode):
         planner.command(self._apf_array, 0.0, p, goal, obs)
         plan_escape(self._apf_array, planner.state, planner.path, p, goal, obs.rows,
                     obs.vertices)
+        if self._source.uses_points:  # the map's kernels
+            local = LocalMap(self._clouds.map.params, self._clouds.map.sensor)
+            local.integrate(np.array([[1.0, 0.0, 2.0], [1.0, 0.1, 2.0]]), p, np.eye(3), 0.0,
+                            0.0)
+            planner.command(self._apf_array, 0.0, p, goal, local.field_set(p, 4.0),
+                            local.hard_set())
         self.get_logger().debug(f'kernels ready in {time.perf_counter() - start:.2f} s')
 
     # --- inputs ------------------------------------------------------------------------------
@@ -224,6 +247,10 @@ class ApfPlannerNode(ParameterNode):
             return
         with self._lock:
             self._take_obstacles(msg)
+
+    def _on_points(self, msg: PointCloud2) -> None:
+        with self._lock:
+            self._clouds.on_cloud(msg)
 
     def _take_obstacles(self, msg: MarkerArray) -> None:
         count = len(self._obstacles)
@@ -281,6 +308,8 @@ class ApfPlannerNode(ParameterNode):
         if self._odom_stale:
             self._odom_returned(stamp_ns)
         if stamp_ns is not None and stamp_ns * 1e-9 < self._next_plan_s - STAMP_EPSILON_S:
+            if self._source.uses_points and self._clouds.wants(stamp_ns):
+                self._pose_only(data)
             return  # not a planning instant: not even read
         try:
             t_ns, state = serialized.state_from_serialized_odometry(data)
@@ -295,8 +324,24 @@ class ApfPlannerNode(ParameterNode):
             return
         with self._lock:
             self._next_plan_s = t_s + self._plan_period_s
+            if self._source.uses_points:
+                self._clouds.on_pose(t_ns, state[POSITION], state[EULER],
+                                     self._workspace.ground_z_m)
             self._plan(stamp, t_s, state)
             self._publish_viz(stamp, t_s, state)
+            if self._source.uses_points:
+                markers = self._clouds.map_markers(stamp, t_s, state[POSITION])
+                if markers is not None:
+                    self._map_pub.publish(markers)
+
+    def _pose_only(self, data: bytes) -> None:
+        """The pose of an odometry that is no planning instant, to place a cloud with it."""
+        try:
+            t_ns, state = serialized.state_from_serialized_odometry(data)
+        except ValueError:
+            return  # refused (and said) when it is read for planning
+        with self._lock:
+            self._clouds.on_pose(t_ns, state[POSITION], state[EULER], self._workspace.ground_z_m)
 
     # --- planning ----------------------------------------------------------------------------
 
@@ -304,19 +349,21 @@ class ApfPlannerNode(ParameterNode):
         """One planning step on the odometry state at ``stamp``: the setpoint goes out first
         (in lockstep the controller waits for it), the status after."""
         position, velocity = state[POSITION], state[VELOCITY]
-        obs = self._obstacles.obstacle_set_at(t_s)
+        field, obs = self._clouds.obstacle_sets(self._obstacles.obstacle_set_at(t_s), position,
+                                                self._apf.influence_radius_m)
         if self._goal is None:
             clearance = float(min_clearance(obs.rows, obs.vertices, position))
             self._publish_status(stamp, FlightState.IDLE.name, float('nan'), clearance)
             return
         if self._method is fields.Method.ROBUST:
             plans = self._robust.escape_plans
-            command = self._robust.command(self._apf_array, t_s, position, self._goal, obs)
+            command = self._robust.command(self._apf_array, t_s, position, self._goal, field,
+                                           obs)
             if self._robust.escape_plans != plans:
                 self._log_escape(t_s)
         else:
             command = fields.command(int(self._method), self._apf_array, position, self._goal,
-                                     obs.rows, obs.vertices)
+                                     field.rows, field.vertices)
         # The ground is a half-space obstacle for every method (apf_planner.core.robust).
         ground_filter(self._apf_array, self._workspace.ground_z_m, position, command)
         if not np.all(np.isfinite(command)):
@@ -367,6 +414,7 @@ class ApfPlannerNode(ParameterNode):
         )
         status.values += [KeyValue(key=f'refused_{source}', value=str(count))
                           for source, count in sorted(self._refusals.counts.items())]
+        status.values += self._clouds.status_values(conv.stamp_to_s(stamp))
         if reason:
             status.values.append(KeyValue(key='reason', value=reason))
         if self._method is fields.Method.ROBUST:

@@ -40,3 +40,30 @@ apf_planner:
       half_width_m: 500.0              # |x|, |y| <= this around the odom origin (1 km across)
       max_altitude_m: 120.0            # highest goal z
       ground_z_m: 0.0                  # ground plane (the scenario's ground_z_m; launch.py sets it)
+    obstacles:                         # what the planner avoids: markers | points | both
+      source: markers                  # obstacles avoided: markers (the obstacles MarkerArray), ...
+      max_cloud_age_s: 0.5             # a cloud older than this against the newest odometry is ...
+      max_cloud_points: 500000         # a cloud of more points is refused
+      map_rate_hz: 1.0                 # planner_map publish rate, Hz of odometry time
+    map:                               # local map of the clouds (obstacles.source points/both)
+      voxel_m: 0.2                     # cell size of the local map, m
+      capacity: 40000                  # most cells the map holds (its memory bound)
+      radius_m: 25.0                   # cells and returns farther than this from the sensor are ...
+      decay_s: 10.0                    # a cell without a return for this long is dropped, s
+      hit_max: 3                       # evidence cap: see-throughs that free a well-seen cell
+      ground_band_m: 0.15              # returns this close above the ground are the ground, not ...
+      clear_margin_m: 0.3              # a beam clears a cell only if its return lies this much ...
+      clear_no_return: true            # a beam of the sensor layout with no return clears up to ...
+    lidar:                             # the beam layout the map clears along (the simulator's)
+      rate_hz: 10.0                    # scan rate, Hz of simulated time (VLP-16: 5-20)
+      channels: 16                     # number of channels (beams stacked vertically)
+      vertical_min_deg: -15.0          # elevation of the lowest channel, deg
+      vertical_max_deg: 15.0           # elevation of the highest channel, deg
+      columns: 1800                    # azimuth steps per scan (1800: 0.2 deg)
+      horizontal_min_deg: -180.0       # azimuth of the first column, deg
+      horizontal_fov_deg: 360.0        # horizontal field of view, deg
+      min_range_m: 0.5                 # returns nearer than this are dropped, m
+      max_range_m: 100.0               # no return beyond this range, m
+      range_noise_m: 0.03              # range noise, one standard deviation, m
+      point_obstacle_radius_m: 0.1     # radius the sensor gives the paper's radius-0 point ...
+      seed: 0                          # seed of the range noise

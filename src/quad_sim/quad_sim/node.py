@@ -1,6 +1,10 @@
 """The simulator node: Corke's quadrotor integrated from the rotor speeds it is sent.
 
-Publishes ``odom`` (nav_msgs/Odometry) at ``odom_rate_hz``, the world's ``obstacles``
+Publishes ``odom`` (nav_msgs/Odometry) at ``odom_rate_hz``, with ``lidar_enabled`` each scan of
+the simulated LiDAR (:mod:`quad_sim.core.lidar`, ``lidar.*`` parameters, a Velodyne VLP-16 at
+10 Hz by default) on ``points`` (sensor_msgs/PointCloud2, x y z float32 in ``base_link``, stamped
+with the scan's simulated time and sent before the odometry of that stamp), the world's
+``obstacles``
 (visualization_msgs/MarkerArray, transient local, republished while any obstacle moves) and
 ``/clock`` (rosgraph_msgs/Clock, the simulation time every other node can follow with
 ``use_sim_time``). Subscribes ``cmd_rotor_speeds`` (sensor_msgs/JointState).
@@ -61,12 +65,13 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_msgs_py.core.obstacles import (
     COL_VCOUNT,
     COL_VSTART,
@@ -77,9 +82,10 @@ from apf_msgs_py.core.obstacles import (
     min_clearance,
 )
 from apf_msgs_py.core.parameters import ParameterValueError
-from apf_msgs_py.core.vehicle import IZ, POSITION, QuadrotorParams
+from apf_msgs_py.core.vehicle import IPHI, IPSI, ITHETA, IZ, POSITION, QuadrotorParams
 from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
+from apf_msgs_py.point_clouds import cloud_from_points
 from apf_msgs_py.runtime import ParameterNode, run_node
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from quad_sim.core.dynamics import (
@@ -87,8 +93,10 @@ from quad_sim.core.dynamics import (
     FAULT_NONE,
     initial_state,
     rk4_steps_ground,
+    rotation_matrix,
     state_fault,
 )
+from quad_sim.core.lidar import Lidar
 from quad_sim.core.pace import RealTimePace
 from quad_sim.core.params import CRASH_SPEED_M_S, SimParams
 from quad_sim.core.scenario import (
@@ -99,7 +107,8 @@ from quad_sim.core.scenario import (
     obstacle_geometry,
 )
 
-PARAMETERS = (('', SimParams),)
+LIDAR_PREFIX = 'lidar'
+PARAMETERS = (('', SimParams), (LIDAR_PREFIX, LidarSpec))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 # Latency samples kept for the report (the most recent ones).
 LATENCY_SAMPLES = 100_000
@@ -185,6 +194,7 @@ class QuadSimNode(ParameterNode):
         self._rotor_publishers_conflict = False
         self._resent_ns: int | None = None
 
+        self._setup_lidar(params.lidar_enabled)
         self._odom_pub = self.create_publisher(Odometry, names.ODOM, qos.STATE)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
         self._obstacle_pub = self.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
@@ -205,6 +215,7 @@ class QuadSimNode(ParameterNode):
         self._attribution = CommandAttribution(self.hot_path, self._rotor_sub.topic_name)
         self._publish_obstacles()
         self._update_vehicle_state()
+        self._publish_scan()
         self._publish_state()
         mode = 'lockstep' if self._lockstep else f'real time x{rtf:g}'
         self.get_logger().info(
@@ -212,6 +223,36 @@ class QuadSimNode(ParameterNode):
             f'{np.round(position, 3).tolist()}{" (landed)" if landed else ""}, ground z '
             f'{self._ground_z_m:g} m, {len(self._obstacles0)} obstacles, {mode}, '
             f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
+
+    def _setup_lidar(self, enabled: bool) -> None:
+        """The simulated LiDAR (:mod:`quad_sim.core.lidar`), if ``lidar_enabled``: a scan every
+        ``1 / lidar.rate_hz`` of simulated time, which must be a whole number of odometry
+        periods."""
+        spec = self.declare_params(LidarSpec, LIDAR_PREFIX)
+        self._lidar: Lidar | None = None
+        if not enabled:
+            return
+        every = spec.period_s / self._period_s
+        if abs(every - round(every)) > 1e-6 or round(every) < 1:
+            raise ParameterValueError(
+                f'lidar.rate_hz {spec.rate_hz:g} must divide the odometry rate '
+                f'{1.0 / self._period_s:g} Hz')
+        self._lidar = Lidar(spec)
+        self._scan_every = round(every)
+        self._scan_index = 0
+        self._points_pub = self.create_publisher(PointCloud2, names.POINTS, qos.CLOUD_OUT)
+
+    def _publish_scan(self) -> None:
+        """One scan from the vehicle's pose now, on ``points`` in ``base_link``, stamped with
+        the simulated time (before the odometry of the same stamp goes out)."""
+        if self._lidar is None:
+            return
+        st = self._state
+        rot = rotation_matrix(st[IPHI], st[ITHETA], st[IPSI])
+        pts = self._lidar.points(self._current_obstacles(), self._ground_z_m, st[POSITION], rot,
+                                 self._scan_index)
+        self._scan_index += 1
+        self._points_pub.publish(cloud_from_points(pts, conv.ns_to_stamp(self._t_ns)))
 
     def _pick_test(self, test_id: int):  # noqa: ANN202
         tests = self._scenario.tests
@@ -360,6 +401,8 @@ class QuadSimNode(ParameterNode):
         step = self._t_ns // self._step_ns
         if self._moving and step % self._obstacle_every == 0:
             self._publish_obstacles()
+        if self._lidar is not None and step % self._scan_every == 0:
+            self._publish_scan()
         self._check_collision()
         self._publish_state()
 

@@ -74,6 +74,9 @@ class SimParams:
         0.5, 0.001, 10.0, 'real time: wall s a tick waits for the controller\'s answer to the '
         'last odometry before the simulation goes on without it (the controller is then taken '
         'for gone, and esc_timeout_s applies)', runtime=False)
+    lidar_enabled: bool = param(
+        False, description='simulate the LiDAR (lidar.* parameters) and publish each scan on '
+        'points (sensor_msgs/PointCloud2, base_link)', runtime=False)
     motor_time_constant_s: float = param(
         0.0, 0.0, 10.0, 'first-order motor lag of the simulated vehicle, s (0: none)',
         runtime=False)
