@@ -9,8 +9,8 @@ A cloud (sensor_msgs/PointCloud2, x y z float32, :mod:`apf_msgs_py.point_clouds`
 ``odom`` (registered) or ``base_link`` (the sensor's frame: the sensor at the vehicle's centre,
 its axes the body's). Either way it is integrated with the vehicle's pose at the cloud's stamp,
 taken from the odometry of that stamp (the planner keeps the poses of its recent planning
-instants and of every odometry at a scan instant or at a held cloud's stamp): ``base_link`` points are placed in ``odom``
-with it, and the map clears along beams from that origin. A cloud is held until the odometry of
+instants and of every odometry at a scan instant or at a held cloud's stamp): ``base_link``
+points are placed in ``odom`` with it, and the map clears along beams from that origin. A cloud is held until the odometry of
 its stamp has come (at most ``max_cloud_age_s``), and refused, with its reason in the log, when
 it is older than ``max_cloud_age_s`` against the newest odometry, is in another frame, holds more
 than ``max_cloud_points`` points or a non-finite one, or no odometry within half a planning
