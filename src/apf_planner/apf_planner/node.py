@@ -364,6 +364,8 @@ class ApfPlannerNode(ParameterNode):
         else:
             command = fields.command(int(self._method), self._apf_array, position, self._goal,
                                      field.rows, field.vertices)
+        if self._source.uses_points:  # no steeper than the sensor fan sees (local_map)
+            self._clouds.fov_filter(command)
         # The ground is a half-space obstacle for every method (apf_planner.core.robust).
         ground_filter(self._apf_array, self._workspace.ground_z_m, position, command)
         if not np.all(np.isfinite(command)):

@@ -10,16 +10,16 @@ A cloud (sensor_msgs/PointCloud2, x y z float32, :mod:`apf_msgs_py.point_clouds`
 its axes the body's). Either way it is integrated with the vehicle's pose at the cloud's stamp,
 taken from the odometry of that stamp (the planner keeps the poses of its recent planning
 instants and of every odometry at a scan instant or at a held cloud's stamp): ``base_link``
-points are placed in ``odom`` with it, and the map clears along beams from that origin. A cloud is held until the odometry of
-its stamp has come (at most ``max_cloud_age_s``), and refused, with its reason in the log, when
-it is older than ``max_cloud_age_s`` against the newest odometry, is in another frame, holds more
-than ``max_cloud_points`` points or a non-finite one, or no odometry within half a planning
-period of its stamp was seen: the map keeps what it had.
+points are placed in ``odom`` with it, and the map clears along beams from that origin. A cloud
+is held until the odometry of its stamp has come (at most ``max_cloud_age_s``), and refused,
+with its reason in the log, when it is older than ``max_cloud_age_s`` against the newest
+odometry, is in another frame, holds more than ``max_cloud_points`` points or a non-finite one,
+or no odometry within 10 ms of its stamp was seen: the map keeps what it had.
 
 ``planner_status`` says ``map`` = ``off`` (markers only), ``empty`` (no cell yet), ``stale`` (the
-last cloud integrated is older than ``max_cloud_age_s``) or ``ok``, with ``map_cells`` and
-``map_age_s``; ``planner_map`` (MarkerArray, one CUBE_LIST of the occupied cells in ``odom``)
-goes out at ``map_rate_hz`` of odometry time.
+last cloud integrated is older than ``max_cloud_age_s``) or ``ok``, with ``map_cells``,
+``map_clusters`` and ``map_age_s``; ``planner_map`` (MarkerArray, one CUBE_LIST of the occupied
+cells in ``odom``) goes out at ``map_rate_hz`` of odometry time.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from apf_msgs_py.core.obstacles import ObstacleSet
 from apf_msgs_py.core.parameters import check_declared, param
 from apf_msgs_py.point_clouds import points_from_cloud
 from apf_msgs_py.throttled_log import reason_key
-from apf_planner.core.local_map import MAX_CLOUD_POINTS, LocalMap
+from apf_planner.core.local_map import MAX_CLOUD_POINTS, LocalMap, fov_filter
 
 SOURCES = ('markers', 'points', 'both')
 OBSTACLES_PREFIX = 'obstacles'
@@ -189,6 +189,10 @@ class CloudInput:
         if self.params.uses_markers:
             return _concat(markers, field), _concat(markers, hard)
         return field, hard
+
+    def fov_filter(self, command: np.ndarray) -> None:
+        """:func:`apf_planner.core.local_map.fov_filter` of the map's layout, in place."""
+        fov_filter(self.map.params.as_array(), self.map.sensor.as_array(), command)
 
     def map_state(self, t_s: float) -> tuple[str, float]:
         """``(off | empty | stale | ok, age of the last cloud integrated s)``."""

@@ -49,11 +49,12 @@ apf_planner:
       voxel_m: 0.2                     # cell size of the local map, m
       capacity: 40000                  # most cells the map holds (its memory bound)
       radius_m: 25.0                   # cells and returns farther than this from the sensor are ...
-      decay_s: 10.0                    # a cell without a return for this long is dropped, s
+      decay_s: 60.0                    # a cell without a return for this long is dropped, s
       hit_max: 3                       # evidence cap: see-throughs that free a well-seen cell
       ground_band_m: 0.15              # returns this close above the ground are the ground, not ...
       clear_margin_m: 0.3              # a beam clears a cell only if its return lies this much ...
       clear_no_return: true            # a beam of the sensor layout with no return clears up to ...
+      blind_speed_m_s: 0.3             # vertical speed allowed beyond the sensor fan's slope, m/s
     lidar:                             # the beam layout the map clears along (the simulator's)
       rate_hz: 10.0                    # scan rate, Hz of simulated time (VLP-16: 5-20)
       channels: 16                     # number of channels (beams stacked vertically)

@@ -12,7 +12,8 @@ the local map (:mod:`apf_planner.core.local_map`, the same kernels as the planne
 beam image comes straight from the sensor's organized range image rather than from binning the
 points, which gives the same image, as test_perception checks), and at each planner tick the
 method's command comes from the map's field set (one nearest point per cluster) and, for
-``robust``, its hard set (escape grid and safety filter). Clearance and collisions are measured
+``robust``, its hard set (escape grid and safety filter), and keeps within the sensor fan's
+slope (:func:`apf_planner.core.local_map.fov_filter`). Clearance and collisions are measured
 against the true shapes, as in ``truth``.
 
 Each flight is a single-lane kernel; :func:`fly_batch_lidar` spreads them over the cores.
@@ -60,6 +61,7 @@ from apf_planner.core.local_map import (
     MT_HARD,
     MT_SIZE,
     MapParams,
+    fov_filter,
     image_of_ranges,
     map_field_rows,
     map_integrate,
@@ -206,6 +208,7 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
                                            no_vertices, hard[:meta[MT_HARD]], no_vertices)
             else:
                 v_sp = command(method, apf_prm, p, goal, field_rows[:nf], no_vertices)
+            fov_filter(mp, spec, v_sp)
             ground_filter(apf_prm, ground_z, p, v_sp)
             if point_model:
                 state[IX:IZ + 1] = p + v_sp * plan_dt

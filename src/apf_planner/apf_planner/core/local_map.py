@@ -87,7 +87,8 @@ MP_HIT_MAX = 3
 MP_GROUND_BAND = 4
 MP_CLEAR_MARGIN = 5
 MP_CLEAR_NO_RETURN = 6
-MP_SIZE = 7
+MP_BLIND_SPEED = 7
+MP_SIZE = 8
 
 # Counters of the map (meta, int64).
 MT_COUNT = 0      # cells stored
@@ -113,8 +114,13 @@ class MapParams:
     radius_m: float = param(25.0, 1.0, 500.0,
                             'cells and returns farther than this from the sensor are dropped, m',
                             runtime=False)
-    decay_s: float = param(10.0, 0.1, 3600.0,
+    decay_s: float = param(60.0, 0.1, 3600.0,
                            'a cell without a return for this long is dropped, s', runtime=False)
+    """Long, because the VLP-16's +-15 deg fan sees only a thin band of a wall the vehicle is
+    close to, and nothing right under or over it: what was seen from farther away must stay
+    known (at 10 s the vehicle forgot the rest of a wall it stood at and searched for holes in
+    it). Moving obstacles do not leave trails for that long: the beams that now pass where they
+    were (returns beyond them, or no return at all) clear those cells."""
     hit_max: int = param(3, 1, 100, 'evidence cap: see-throughs that free a well-seen cell',
                          runtime=False)
     ground_band_m: float = param(0.15, 0.0, 5.0, 'returns this close above the ground are the '
@@ -123,6 +129,9 @@ class MapParams:
                                   'this much beyond it, m', runtime=False)
     clear_no_return: bool = param(True, description='a beam of the sensor layout with no '
                                   'return clears up to the sensor\'s max range', runtime=False)
+    blind_speed_m_s: float = param(
+        0.3, 0.0, 20.0, 'vertical speed allowed beyond the sensor fan\'s slope (see '
+        'fov_filter), m/s', runtime=False)
 
     def __post_init__(self) -> None:
         check_declared(self, 'map')
@@ -136,6 +145,7 @@ class MapParams:
         out[MP_GROUND_BAND] = self.ground_band_m
         out[MP_CLEAR_MARGIN] = self.clear_margin_m
         out[MP_CLEAR_NO_RETURN] = 1.0 if self.clear_no_return else 0.0
+        out[MP_BLIND_SPEED] = self.blind_speed_m_s
         return out
 
 
@@ -151,6 +161,33 @@ def table_size(capacity):  # type: ignore[no-untyped-def]
 # --------------------------------------------------------------------------------------------
 # Kernels
 # --------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def fov_filter(mp, spec, v):  # type: ignore[no-untyped-def]
+    """Limit ``v`` (3,) in place so the vehicle climbs or descends no steeper than the
+    sensor's fan reaches (``vertical_min_deg`` / ``vertical_max_deg``), plus
+    ``blind_speed_m_s``; returns 1 if it bound.
+
+    Why: a spinning LiDAR sees nothing right under or over it. Moving no steeper than its lowest
+    (highest) beam, every point ahead on the way was inside the fan from farther back, so it was
+    seen (within range and unless occluded); a steeper descent goes into space never seen, where
+    an obstacle's top is unknown to the map (the random worlds' boxes and spheres under the
+    vehicle). The blind speed lets a vehicle over its goal go down (or up) all the same, slowly.
+    The fan is taken level (the body's tilt moves it by up to the tilt limit)."""
+    h = math.sqrt(v[0] * v[0] + v[1] * v[1])
+    blind = mp[MP_BLIND_SPEED]
+    lo = spec[L_VMIN]
+    hi = spec[L_VMAX]
+    down = (math.tan(-lo) * h if lo < 0.0 else 0.0) + blind
+    up = (math.tan(hi) * h if hi > 0.0 else 0.0) + blind
+    if -v[2] > down:
+        v[2] = -down
+        return 1
+    if v[2] > up:
+        v[2] = up
+        return 1
+    return 0
 
 
 @numba.njit(cache=True)
