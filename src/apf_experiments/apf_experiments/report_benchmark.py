@@ -41,6 +41,7 @@ from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_planner.core.local_map import MapParams
 from apf_planner.core.params import ApfParams
+from quad_sim.core.params import CRASH_SPEED_M_S
 from quad_sim.core.scenario import Scenario
 
 METHODS = ('khatib', 'virtual', 'new', 'robust')
@@ -84,6 +85,10 @@ FAILURE_TEXT = {
     'timeout': (
         'The vehicle was still moving at the time limit: oscillating between obstacles or '
         'circling a minimum it cannot settle in or leave.'),
+    'crash': (
+        'The flight ended CRASHED: the vehicle touched the ground faster than '
+        f'{CRASH_SPEED_M_S:g} m/s vertically, or its state left what a quadrotor can be in '
+        '(a non-finite value, an impossible speed or body rate).'),
 }
 
 
