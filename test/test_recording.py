@@ -77,7 +77,10 @@ FROZEN_S = 3.0
 # Simulated time the loop runs, recorder listening, before the launcher is stopped.
 MIN_RECORDED_S = 0.5
 PROGRESS = re.compile(r't=\s*([\d.]+) s')
-EXPECTED_TOPICS = {f'/{t.name.lstrip("/")}': type_name(t.msg_type) for t in GRAPH_TOPICS}
+# points and planner_map have publishers only on a LiDAR flight (launch.py --perception lidar).
+LIDAR_TOPICS = (names.POINTS, names.PLANNER_MAP)
+EXPECTED_TOPICS = {f'/{t.name.lstrip("/")}': type_name(t.msg_type) for t in GRAPH_TOPICS
+                   if t.name not in LIDAR_TOPICS}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
