@@ -59,3 +59,17 @@ def test_the_paper_batch_tiles_the_48_rows_with_jittered_starts() -> None:
     jitter = starts[:, :2] - np.array([rows[k % 48][0][:2] for k in range(100)])
     assert 0.0 < np.std(jitter) < 2 * BATCH_START_JITTER_M
     assert sets[48] is sets[0] and methods[48] is methods[0]
+
+
+def test_the_perception_benchmarks_measure_a_scan_an_update_and_a_command() -> None:
+    from apf_experiments.bench_results import BenchConfig
+
+    cfg = BenchConfig(repeats=1, apf_calls=2000)
+    scan = BENCHMARKS['lidar_scan_ms'](cfg)
+    assert scan.value > 0.0 and scan.details['beams'] == 16 * 1800
+    assert 0 < scan.details['returns'] <= scan.details['beams']
+    update = BENCHMARKS['map_update_ms'](cfg)
+    assert update.value > 0.0 and update.details['cells'] > 0 and update.details['clusters'] > 0
+    command = BENCHMARKS['apf_eval_map_us'](cfg)
+    assert command.value > 0.0 and command.details['hard_rows'] > 0
+    assert all('cpu_ms' in r.details or 'cpu_us' in r.details for r in (scan, update, command))
