@@ -5,9 +5,11 @@ Flies ``khatib``, ``virtual``, ``new`` and ``robust`` on the 6-DOF and the point
 paper suite (all 48 rows of Tables I-VIII, each method on every row, not each table's own method)
 and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.core.worlds``), with
 the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
-its JSON). Then writes the report: success and collision rates, median time to goal and path ratio
-per suite, per world category and for the moving-obstacle worlds; success against obstacle density;
-a typical failure of each method; and every failure of ``robust`` with a diagnosis. Then, on the
+its JSON), and the 6-DOF flights once more on the simulated LiDAR and the planner's local map
+(``--perception lidar``, in process; ``--lidar-methods`` chooses the methods). Then writes the
+report: success and collision rates, median time to goal and path ratio per suite, per world
+category and for the moving-obstacle worlds; success against obstacle density; a typical failure
+of each method; and every failure of ``robust`` with a diagnosis. Then, on the
 6-DOF model, every method over the shipped multi-vehicle scenarios and ``--swarm-count``
 multi-vehicle worlds of the seed (``apf_experiments.core.swarm_worlds``): success, agent and
 obstacle collisions, median time and path ratio per number of vehicles. Every number
@@ -84,6 +86,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='fly on a local Dask cluster of N worker processes')
     engine.add_argument('--scheduler', metavar='ADDRESS',
                         help='fly on the Dask cluster at ADDRESS (tcp://host:8786)')
+    parser.add_argument('--lidar-methods', nargs='*', choices=METHODS, default=list(METHODS),
+                        metavar='METHOD',
+                        help='methods also flown on the simulated LiDAR (6-DOF, both suites; '
+                             'default: all four; none: no perception rows)')
     args = parser.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         parser.error(f'--workers must be >= 1, got {args.workers}')
@@ -199,6 +205,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     swarm_lines = swarm_section(swarm_rows, swarm.runs, METHODS, '6dof')
     timings['swarm'] = time.monotonic() - t
 
+    lidar = None
+    if args.lidar_methods:  # in process (the Dask engine flies the shapes only)
+        lidar_rows = [r for r in benchmark_rows(paper, worlds) if r.method in args.lidar_methods]
+        lidar = fly_all(lidar_rows, '6dof', 'lidar')
+        timings['lidar'] = lidar.wall_s
+        for suite in (SUITE_PAPER, SUITE_RANDOM):
+            say(f'6dof lidar {suite}: ' + ', '.join(
+                f'{m} {sum(r.succeeded for r in lidar.suite(suite, m))}/'
+                f'{len(lidar.suite(suite, m))}' for m in args.lidar_methods))
+        for path in write_runs_json(args.json_dir, lidar, args.seed, args.count):
+            say(f'wrote {path}')
+
     t = time.monotonic()
     for stale in fig_dir.glob('*.png'):  # the folder holds this run's figures only
         stale.unlink()
@@ -215,7 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                           timings_s=timings),
                  paper=paper, worlds=worlds, flights_by_model=flights_by_model,
                  figures=figures, failure_notes=failure_notes, robust_failures=failures,
-                 swarm_lines=swarm_lines, swarm_count=args.swarm_count)
+                 swarm_lines=swarm_lines, swarm_count=args.swarm_count, lidar=lidar)
     say(f'wrote {report} and {len(figures)} figures in {fig_dir} '
         f'({timings["total"]:.0f} s)')
     return 0

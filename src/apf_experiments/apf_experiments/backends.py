@@ -23,6 +23,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from apf_experiments.core.perception import Perception, fly_batch_lidar
 from apf_experiments.core.runner import FlightResult, FlightSetup, Model, fly, fly_batch
 from apf_experiments.core.swarm_runner import SwarmResult, fly_swarm
 from apf_experiments.progress_bar import ProgressBar
@@ -54,44 +55,56 @@ class ModelRun:
     wall_s: float
     final_positions: list[np.ndarray | None]
     """Where each flight ended (None after an ERROR), in the order of ``runs``."""
+    perception: str = 'truth'
+    """What the planner flew on (``truth`` or ``lidar``)."""
 
 
 # --- in process ------------------------------------------------------------------------------
 
-def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None) -> ModelRun:
+def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None,
+                  perception: Perception | None = None) -> ModelRun:
     """All rows with ``fly_batch`` (numba ``prange`` over the flights, all cores), in chunks of
     ``chunk`` flights (default ``FLIGHTS_PER_THREAD`` per thread) so the progress bar moves.
     Larger chunks balance the threads better when flight lengths differ (``prange`` splits a
     chunk evenly by count). Multi-vehicle rows (tests with ``vehicles``) are flown by
-    :func:`run_swarm_inprocess`; the runs keep the rows' order."""
+    :func:`run_swarm_inprocess`; the runs keep the rows' order. With ``perception`` ``lidar``
+    the flights fly on the simulated LiDAR and the local map (``fly_batch_lidar``; single
+    vehicles only)."""
+    perception = perception or Perception()
+    lidar = perception.mode == 'lidar'
     if any(r.test.is_swarm for r in rows):
+        if lidar:
+            raise ValueError('--perception lidar flies single-vehicle tests only (so far)')
         return _run_mixed(rows, model, chunk)
     setup = FlightSetup(model=Model(model), record_every_s=0.0)
     chunk = chunk or FLIGHTS_PER_THREAD * numba.get_num_threads()
-    bar = ProgressBar(len(rows), f'in-process {model:5s}')
+    bar = ProgressBar(len(rows), f'in-process {model:5s}{" lidar" if lidar else ""}')
     runs: list[RunRecord] = []
     finals: list[np.ndarray | None] = []
     for lo in range(0, len(rows), chunk):
         part = rows[lo:lo + chunk]
-        records, positions = fly_rows(part, setup)
+        records, positions = fly_rows(part, setup, perception)
         runs.extend(records)
         finals.extend(positions)
         bar.advance(len(part), f'{part[-1].scenario.name}')
-    return ModelRun('inprocess', model, runs, bar.close(), finals)
+    return ModelRun('inprocess', model, runs, bar.close(), finals, perception.mode)
 
 
-def fly_rows(rows: Sequence[Row], setup: FlightSetup
+def fly_rows(rows: Sequence[Row], setup: FlightSetup, perception: Perception | None = None
              ) -> tuple[list[RunRecord], list[np.ndarray | None]]:
-    """The run records and final positions of ``rows`` flown in one ``fly_batch`` call with
-    ``setup``'s model, gains and rates (each row's own method, time limit and ground). A
-    flight's result does not depend on the flights beside it, so any split of the rows into
-    calls gives the same records."""
-    results = fly_batch(
+    """The run records and final positions of ``rows`` flown in one ``fly_batch`` call (or
+    ``fly_batch_lidar`` with ``perception`` ``lidar``) with ``setup``'s model, gains and rates
+    (each row's own method, time limit and ground). A flight's result does not depend on the
+    flights beside it, so any split of the rows into calls gives the same records."""
+    lidar = perception is not None and perception.mode == 'lidar'
+    batch = fly_batch_lidar if lidar else fly_batch
+    extra: dict[str, Any] = {'perception': perception} if lidar else {}
+    results = batch(
         np.array([r.test.start for r in rows]), np.array([r.test.goal for r in rows]),
         [r.scenario.obstacles for r in rows], setup,
         methods=[Method.parse(r.method) for r in rows],
         time_limits_s=[r.scenario.time_limit_s for r in rows],
-        grounds_z_m=[r.scenario.ground_z_m for r in rows])
+        grounds_z_m=[r.scenario.ground_z_m for r in rows], **extra)
     runs: list[RunRecord] = []
     finals: list[np.ndarray | None] = []
     for row, res in zip(rows, results, strict=True):
@@ -222,10 +235,10 @@ class DomainIds:
         return DomainLease(self._ids, start=start)
 
 
-def ros_flight(launch_script: Path, row: Row, out_dir: Path,
-               domain_id: int) -> tuple[dict[str, Any] | None, str]:
-    """One flight through ``launch_script`` (``scripts/launch.py``); ``(its summary.json or
-    None, the problem)``."""
+def ros_flight(launch_script: Path, row: Row, out_dir: Path, domain_id: int,
+               perception: str = 'truth') -> tuple[dict[str, Any] | None, str]:
+    """One flight through ``launch_script`` (``scripts/launch.py``, with ``--perception``);
+    ``(its summary.json or None, the problem)``."""
     if row.scenario.source is None:
         return None, 'scenario has no file to hand to the simulator'
     limit_s = row.scenario.time_limit_s
@@ -233,7 +246,8 @@ def ros_flight(launch_script: Path, row: Row, out_dir: Path,
            '--test-id', str(row.test.id), '--method', row.method, '--fast',
            '--goal', *(repr(float(v)) for v in row.test.goal), '--exit-on-reached',
            '--time-limit', repr(float(limit_s)), '--out', str(out_dir),
-           '--domain-id', str(domain_id)]
+           '--domain-id', str(domain_id),
+           *(['--perception', perception] if perception != 'truth' else [])]
     wall_limit_s = ROS_STARTUP_ALLOWANCE_S + limit_s / ROS_MIN_REAL_TIME_FACTOR
     out_dir.mkdir(parents=True, exist_ok=True)
     with open(out_dir / 'launch.log', 'w', encoding='utf-8') as log:
@@ -258,7 +272,8 @@ def ros_flight(launch_script: Path, row: Row, out_dir: Path,
 
 
 def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
-            domain_ids: Sequence[int] = ROS_DOMAIN_IDS) -> tuple[ModelRun, list[str]]:
+            domain_ids: Sequence[int] = ROS_DOMAIN_IDS,
+            perception: str = 'truth') -> tuple[ModelRun, list[str]]:
     """Every row through the three-node graph of ``launch_script``, ``jobs`` graphs at a time,
     each on a domain id of ``domain_ids`` leased for the flight; a flight whose graph fails is
     retried once on a fresh domain id. Returns the runs and one line per flight that could not
@@ -275,7 +290,8 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
             lease = ids.lease()
             try:
                 summary, problem = ros_flight(launch_script, row,
-                                              folder / f'attempt{attempt + 1}', lease.domain_id)
+                                              folder / f'attempt{attempt + 1}', lease.domain_id,
+                                              perception)
             finally:
                 lease.release()
             if summary is not None:
@@ -301,4 +317,4 @@ def run_ros(rows: Sequence[Row], jobs: int, out_root: Path, launch_script: Path,
         results = list(pool.map(one, range(len(rows))))
     wall = bar.close()
     return ModelRun('ros', '6dof', [r for r, _ in results], wall,
-                    [f for _, f in results]), problems
+                    [f for _, f in results], perception), problems

@@ -562,18 +562,20 @@ def right_hand(prm, p, v, nbrs):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _robust_field(prm, state, path, t_s, p, goal, rows, vertices,
-                  escape_rows):  # type: ignore[no-untyped-def]
+def _robust_field(prm, state, path, t_s, p, goal, rows, vertices, escape_rows,
+                  escape_vertices):  # type: ignore[no-untyped-def]
     """The robust method before its filter: stuck detection, escape, New APF toward the goal
-    or the sub-goal, saturated; updates ``state`` and ``path``. The field sees ``rows``, the
-    escape search and the sub-goal's line of sight ``escape_rows`` (both with ``vertices``)."""
+    or the sub-goal, saturated; updates ``state`` and ``path``. The field sees
+    ``rows``/``vertices``, the escape search and the sub-goal's line of sight
+    ``escape_rows``/``escape_vertices`` (the same set with shapes; with neighbours also the
+    held-still ones; from the local map every occupied column)."""
     if (np.isnan(state[R_T_BEST]) or state[R_GX] != goal[0] or state[R_GX + 1] != goal[1]
             or state[R_GX + 2] != goal[2]):
         robust_reset(state, t_s, goal, p)
     state[R_STUCK] = 0.0
     dist_goal = _norm(p[0] - goal[0], p[1] - goal[1], p[2] - goal[2])
     if state[R_MODE] == MODE_PATH:
-        target, measure = _sub_goal(prm, state, path, p, escape_rows, vertices)
+        target, measure = _sub_goal(prm, state, path, p, escape_rows, escape_vertices)
     else:
         target = goal.copy()
         measure = dist_goal
@@ -591,8 +593,8 @@ def _robust_field(prm, state, path, t_s, p, goal, rows, vertices,
     if stalled or slow:
         state[R_STUCK] = 1.0
         state[R_T_BEST] = t_s
-        if plan_escape(prm, state, path, p, goal, escape_rows, vertices) > 0:
-            target, measure = _sub_goal(prm, state, path, p, escape_rows, vertices)
+        if plan_escape(prm, state, path, p, goal, escape_rows, escape_vertices) > 0:
+            target, measure = _sub_goal(prm, state, path, p, escape_rows, escape_vertices)
             state[R_BEST] = measure
             v = velocity(_NEW, prm, p, target, rows, vertices)
     saturate(v, prm[P_VMAX])
@@ -603,8 +605,19 @@ def _robust_field(prm, state, path, t_s, p, goal, rows, vertices,
 def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
     """The robust velocity setpoint (3,) m/s at time ``t_s`` for position ``p`` (3,) and
     ``goal`` (3,); updates ``state`` and ``path``. A new goal resets the state."""
-    v = _robust_field(prm, state, path, t_s, p, goal, rows, vertices, rows)
-    safety_filter(prm, p, goal, v, rows, vertices)
+    return robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, rows, vertices)
+
+
+@numba.njit(cache=True)
+def robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, hard_rows,
+                        hard_vertices):  # type: ignore[no-untyped-def]
+    """:func:`robust_command` with the New APF field computed from ``rows``/``vertices`` and
+    everything that needs the whole geometry (the escape grid, its line-of-sight checks, the
+    safety filter) from ``hard_rows``/``hard_vertices``. With shapes the two are the same set;
+    from the local map (:mod:`apf_planner.core.local_map`) the field set has one nearest point
+    per cluster and the hard set every occupied column."""
+    v = _robust_field(prm, state, path, t_s, p, goal, rows, vertices, hard_rows, hard_vertices)
+    safety_filter(prm, p, goal, v, hard_rows, hard_vertices)
     return v
 
 
@@ -635,7 +648,7 @@ def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
             still[k] = nbrs[j]
             k += 1
     v = _robust_field(prm, state, path, t_s, p, goal, every, vertices,
-                      with_neighbours(rows, still))
+                      with_neighbours(rows, still), vertices)
     right_hand(prm, p, v, near)
     saturate(v, prm[P_VMAX])
     swarm_safety_filter(prm, p, goal, v, rows, vertices, near)
@@ -695,10 +708,14 @@ class RobustPlanner:
 
     def command(self, params: ApfParams | np.ndarray, t_s: float, p: np.ndarray,
                 goal: np.ndarray, obstacles: ObstacleSet,
-                neighbours: np.ndarray | None = None) -> np.ndarray:
+                neighbours: np.ndarray | None = None,
+                hard: ObstacleSet | None = None) -> np.ndarray:
         """The setpoint (3,) m/s at time ``t_s`` (s); ``params`` as :class:`ApfParams` or its
-        packed array; ``neighbours`` (K, NB_COLS) the other vehicles (none by default). Inputs
-        validated by the caller (finite ``p``/``goal``, :func:`fields.as_neighbours`)."""
+        packed array; ``neighbours`` (K, NB_COLS) the other vehicles (none by default).
+        ``hard``: the set for the grid and the safety filter when it is not ``obstacles``
+        (:func:`robust_command_sets`; with neighbours, ``obstacles`` serves both: perception
+        and several vehicles are not combined yet). Inputs validated by the caller (finite
+        ``p``/``goal``, :func:`fields.as_neighbours`)."""
         prm = params.as_array() if isinstance(params, ApfParams) else params
         p3 = np.asarray(p, dtype=np.float64)
         g3 = np.asarray(goal, dtype=np.float64)
@@ -707,8 +724,9 @@ class RobustPlanner:
                                                    g3, obstacles.rows, obstacles.vertices,
                                                    np.asarray(neighbours, dtype=np.float64))
             return out
-        out = robust_command(prm, self.state, self.path, float(t_s), p3, g3, obstacles.rows,
-                             obstacles.vertices)
+        other = obstacles if hard is None else hard
+        out = robust_command_sets(prm, self.state, self.path, float(t_s), p3, g3,
+                                  obstacles.rows, obstacles.vertices, other.rows, other.vertices)
         return out
 
     @property
