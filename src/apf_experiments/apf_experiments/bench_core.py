@@ -404,7 +404,7 @@ def bench_apf_eval_map(cfg: BenchConfig) -> BenchResult:
     reach = ApfParams().influence_radius_m
 
     def once() -> None:
-        planner.command(prm, 0.0, p, goal, local.field_set(p, reach), hard)
+        planner.command(prm, 0.0, p, goal, local.field_set(p, reach), hard=hard)
 
     once()
     calls = max(100, cfg.apf_calls // 200)

@@ -268,7 +268,7 @@ class ApfPlannerNode(ParameterNode):
             local.integrate(np.array([[1.0, 0.0, 2.0], [1.0, 0.1, 2.0]]), p, np.eye(3), 0.0,
                             0.0)
             planner.command(self._apf_array, 0.0, p, goal, local.field_set(p, 4.0),
-                            local.hard_set())
+                            hard=local.hard_set())
         self.get_logger().debug(f'kernels ready in {time.perf_counter() - start:.2f} s')
 
     # --- inputs ------------------------------------------------------------------------------

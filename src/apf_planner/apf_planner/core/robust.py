@@ -708,7 +708,7 @@ class RobustPlanner:
 
     def command(self, params: ApfParams | np.ndarray, t_s: float, p: np.ndarray,
                 goal: np.ndarray, obstacles: ObstacleSet,
-                neighbours: np.ndarray | None = None,
+                neighbours: np.ndarray | None = None, *,
                 hard: ObstacleSet | None = None) -> np.ndarray:
         """The setpoint (3,) m/s at time ``t_s`` (s); ``params`` as :class:`ApfParams` or its
         packed array; ``neighbours`` (K, NB_COLS) the other vehicles (none by default).
