@@ -37,6 +37,7 @@ from apf_experiments.core.runner import (
     TRAJ_X,
     FlightResult,
     FlightSetup,
+    _any_moving,
     _block_result,
     _goal,
     _inputs,
@@ -46,8 +47,6 @@ from apf_experiments.core.runner import (
 )
 from apf_msgs_py.core.lidar_spec import L_CHANNELS, L_COLUMNS, LidarSpec
 from apf_msgs_py.core.obstacles import (
-    COL_VX,
-    COL_VZ,
     OBSTACLE_COLS,
     ObstacleSet,
     min_clearance,
@@ -123,11 +122,7 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
     rstate = np.empty(R_SIZE)
     rpath = np.empty((MAX_PATH if robust else 1, PATH_COLS))
     robust_reset(rstate, 0.0, goal, state0[IX:IZ + 1])
-    moving = False
-    for i in range(rows.shape[0]):
-        for k in range(COL_VX, COL_VZ + 1):
-            if rows[i, k] != 0.0:
-                moving = True
+    moving = _any_moving(rows)
     rows_t = rows.copy()
     vertices_t = vertices.copy()
     # The local map.

@@ -218,6 +218,16 @@ _ROBUST = int(Method.ROBUST)
 
 
 @numba.njit(cache=True)
+def _any_moving(rows):  # type: ignore[no-untyped-def]
+    """Whether any obstacle row has a velocity (its positions then change with time)."""
+    for i in range(rows.shape[0]):
+        for k in range(COL_VX, COL_VZ + 1):
+            if rows[i, k] != 0.0:
+                return True
+    return False
+
+
+@numba.njit(cache=True)
 def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, rows, vertices,
                rule, dt_s, physics_per_control, control_per_plan, time_limit_s, radius_m,
                record_every, traj, ground_z):  # type: ignore[no-untyped-def]
@@ -233,11 +243,7 @@ def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, ro
     rstate = np.empty(R_SIZE)
     rpath = np.empty((MAX_PATH if robust else 1, PATH_COLS))
     robust_reset(rstate, 0.0, goal, state0[IX:IZ + 1])
-    moving = False
-    for i in range(rows.shape[0]):
-        for k in range(COL_VX, COL_VZ + 1):
-            if rows[i, k] != 0.0:
-                moving = True
+    moving = _any_moving(rows)
     rows_t = rows.copy()
     vertices_t = vertices.copy()
     mstate = np.empty(M_SIZE)

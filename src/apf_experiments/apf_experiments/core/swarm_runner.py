@@ -53,6 +53,7 @@ from apf_experiments.core.runner import (
     TRAJ_X,
     FlightResult,
     FlightSetup,
+    _any_moving,
     _block_result,
     _control_lanes,
     _goal,
@@ -61,7 +62,7 @@ from apf_experiments.core.runner import (
     _result,
     _start_state,
 )
-from apf_msgs_py.core.obstacles import COL_VX, COL_VZ, ObstacleSet, min_clearance, moved_into
+from apf_msgs_py.core.obstacles import ObstacleSet, min_clearance, moved_into
 from apf_msgs_py.core.progress import (
     M_SIZE,
     REACHED,
@@ -117,11 +118,7 @@ def fly_swarm_kernel(states0, goals, method, point_model, apf_prm, ctrl_prm, veh
     rstate = np.empty((nv, R_SIZE))
     rpath = np.empty((nv, MAX_PATH if robust else 1, PATH_COLS))
     mstate = np.empty((nv, M_SIZE))
-    moving = False
-    for i in range(rows.shape[0]):
-        for c in range(COL_VX, COL_VZ + 1):
-            if rows[i, c] != 0.0:
-                moving = True
+    moving = _any_moving(rows)
     rows_t = rows.copy()
     vertices_t = vertices.copy()
     for b in range(nv):
