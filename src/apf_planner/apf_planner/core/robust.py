@@ -213,6 +213,31 @@ def _point_at(path, k, s_target):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
+def rows_within(rows, vertices, p, reach):  # type: ignore[no-untyped-def]
+    """The rows of ``rows`` (in their order) whose surface lies within ``reach`` (m) of ``p``
+    (3,), and every prism (a prism row indexes ``vertices``, which the copy shares). A signed
+    surface distance changes by at most the distance moved, so within ``reach - r`` of ``p`` no
+    row left out comes nearer than ``r``."""
+    keep = np.zeros(rows.shape[0], dtype=np.bool_)
+    count = 0
+    for i in range(rows.shape[0]):
+        if int(rows[i, COL_KIND]) == KIND_PRISM:
+            keep[i] = True
+        else:
+            d, _, _, _ = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
+            keep[i] = d <= reach
+        if keep[i]:
+            count += 1
+    out = np.empty((count, rows.shape[1]))
+    k = 0
+    for i in range(rows.shape[0]):
+        if keep[i]:
+            out[k] = rows[i]
+            k += 1
+    return out
+
+
+@numba.njit(cache=True)
 def _sub_goal(prm, state, path, p, rows, vertices):  # type: ignore[no-untyped-def]
     """The sub-goal (3,) up to ``robust_lookahead_m`` ahead of the vehicle's projection on the
     escape path, and the path length still ahead of the vehicle (m, its offset from the path
@@ -236,11 +261,16 @@ def _sub_goal(prm, state, path, p, rows, vertices):  # type: ignore[no-untyped-d
     s = path[k, PATH_S] + t * (path[k + 1, PATH_S] - path[k, PATH_S])
     total = path[n - 1, PATH_S]
     view = path[:n]
-    need = min(prm[P_SAFE], min_clearance(rows, vertices, p)) - SIGHT_SLACK_M
     look = prm[P_LOOKAHEAD]
+    # Every sample of a line of sight lies within off + look of p (the sub-goal is at most
+    # look along the path from p's projection), so a surface farther than that plus the
+    # safety radius can neither be the one that sets ``need`` nor block a line: leaving it out
+    # changes no bit, and a map of thousands of columns is checked only near the vehicle.
+    near = rows_within(rows, vertices, p, off + look + prm[P_SAFE] + REACH_SLACK_M)
+    need = min(prm[P_SAFE], min_clearance(near, vertices, p)) - SIGHT_SLACK_M
     target = _point_at(view, k, min(s + look, total))
     while look > SIGHT_STEP_M:
-        if _segment_clear(rows, vertices, p, target, SIGHT_SPACING_M, need):
+        if _segment_clear(near, vertices, p, target, SIGHT_SPACING_M, need):
             break
         look -= SIGHT_STEP_M
         target = _point_at(view, k, min(s + look, total))
@@ -372,14 +402,21 @@ def _obstacle_constraints(prm, p, goal, rows, vertices, cons, m):  # type: ignor
     tau = prm[P_RESPONSE]
     v_max = prm[P_VMAX]
     for i in range(rows.shape[0]):
-        margin = safe
-        dg, _, _, _ = obstacle_distance(rows, vertices, i, goal[0], goal[1], goal[2])
-        if dg < safe + GOAL_MARGIN_M:
-            margin = max(dg - GOAL_MARGIN_M, 0.0)
         vx = rows[i, COL_VX]
         vy = rows[i, COL_VY]
         vz = rows[i, COL_VZ]
         d, nx, ny, nz = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
+        prism = int(rows[i, COL_KIND]) == KIND_PRISM
+        # Beyond the room in which it brakes from max_speed_m_s plus the obstacle's own speed
+        # (the margin is never above the safety radius), an obstacle's limit is below
+        # -max_speed_m_s and is not written: skip it before the goal's distance is computed.
+        w = v_max + _norm(vx, vy, vz)
+        if not prism and d - safe > w * tau + 0.5 * w * w / a + REACH_SLACK_M:
+            continue
+        margin = safe
+        dg, _, _, _ = obstacle_distance(rows, vertices, i, goal[0], goal[1], goal[2])
+        if dg < safe + GOAL_MARGIN_M:
+            margin = max(dg - GOAL_MARGIN_M, 0.0)
         c = nx * vx + ny * vy + nz * vz - _closing_limit(d - margin, a, tau)
         if c > -v_max:  # else any command within v_max satisfies this limit
             cons[m, 0] = nx
@@ -387,7 +424,7 @@ def _obstacle_constraints(prm, p, goal, rows, vertices, cons, m):  # type: ignor
             cons[m, 2] = nz
             cons[m, 3] = c
             m += 1
-        if int(rows[i, COL_KIND]) != KIND_PRISM:
+        if not prism:
             continue
         start = int(rows[i, COL_VSTART])
         count = int(rows[i, COL_VCOUNT])
