@@ -242,21 +242,26 @@ def _root(parent, i):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
-    """``(channel, column, elevation offset rad, azimuth offset rad, elevation)`` of the beam
-    nearest the sensor-frame direction (vx, vy, vz)/r; channel -1 when outside the layout."""
+def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
+    """``(channel, elevation offset rad, elevation)`` of the channel nearest the sensor-frame
+    direction whose z component is ``vz`` over its length ``r``; channel -1 when outside the
+    layout."""
     nch = int(spec[L_CHANNELS])
-    ncol = int(spec[L_COLUMNS])
     el = math.asin(max(-1.0, min(1.0, vz / r)))
     if nch == 1:
-        k = 0
-        el_k = 0.5 * (spec[L_VMIN] + spec[L_VMAX])
-    else:
-        dv = (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
-        k = int(math.floor((el - spec[L_VMIN]) / dv + 0.5))
-        if k < 0 or k >= nch:
-            return -1, 0, 0.0, 0.0, el
-        el_k = spec[L_VMIN] + k * dv
+        return 0, el - 0.5 * (spec[L_VMIN] + spec[L_VMAX]), el
+    dv = (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
+    k = int(math.floor((el - spec[L_VMIN]) / dv + 0.5))
+    if k < 0 or k >= nch:
+        return -1, 0.0, el
+    return k, el - (spec[L_VMIN] + k * dv), el
+
+
+@numba.njit(cache=True)
+def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
+    """``(column, azimuth offset rad)`` of the column nearest the sensor-frame direction
+    (vx, vy, .); column -1 when outside the layout."""
+    ncol = int(spec[L_COLUMNS])
     fov = spec[L_HFOV]
     full = fov >= 2.0 * math.pi - 1e-12
     step = fov / ncol if (full or ncol == 1) else fov / (ncol - 1)
@@ -270,11 +275,24 @@ def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
         rel -= 2.0 * math.pi
     elif j > ncol - 1:
         if rel > (ncol - 0.5) * step:
-            return -1, 0, 0.0, 0.0, el
+            return -1, 0.0
         j = ncol - 1
     d_az = rel - j * step
     d_az = (d_az + math.pi) % (2.0 * math.pi) - math.pi
-    return k, j, el - el_k, d_az, el
+    return j, d_az
+
+
+@numba.njit(cache=True)
+def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
+    """``(channel, column, elevation offset rad, azimuth offset rad, elevation)`` of the beam
+    nearest the sensor-frame direction (vx, vy, vz)/r; channel -1 when outside the layout."""
+    k, d_el, el = _channel_of(spec, vz, r)
+    if k < 0:
+        return -1, 0, 0.0, 0.0, el
+    j, d_az = _column_of(spec, vx, vy)
+    if j < 0:
+        return -1, 0, 0.0, 0.0, el
+    return k, j, d_el, d_az, el
 
 
 @numba.njit(cache=True)
@@ -320,6 +338,42 @@ def image_of_ranges(mp, spec, ranges):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
+def _key_order(keys, sorted_upto, count):  # type: ignore[no-untyped-def]
+    """The indices of ``keys[:count]`` in key order, when ``keys[:sorted_upto]`` is already in
+    key order (checked; a full sort otherwise): the new cells are sorted and merged in."""
+    for i in range(1, sorted_upto):
+        if keys[i - 1] >= keys[i]:
+            return np.argsort(keys[:count])
+    tail = np.argsort(keys[sorted_upto:count]) + sorted_upto
+    order = np.empty(count, dtype=np.int64)
+    a = 0
+    b = 0
+    nb = tail.shape[0]
+    for m in range(count):
+        if b >= nb or (a < sorted_upto and keys[a] < keys[tail[b]]):
+            order[m] = a
+            a += 1
+        else:
+            order[m] = tail[b]
+            b += 1
+    return order
+
+
+@numba.njit(cache=True)
+def _permute(keys, pts, score, t_hit, order):  # type: ignore[no-untyped-def]
+    """Reorder the first ``len(order)`` cells so that cell ``m`` is the old ``order[m]``."""
+    n = order.shape[0]
+    k2 = keys[:n][order]
+    p2 = pts[:n][order]
+    s2 = score[:n][order]
+    t2 = t_hit[:n][order]
+    keys[:n] = k2
+    pts[:n] = p2
+    score[:n] = s2
+    t_hit[:n] = t2
+
+
+@numba.njit(cache=True)
 def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_label, image,
                   points, origin, rot, t, ground_z):  # type: ignore[no-untyped-def]
     """Integrate one cloud ``points`` (N, 3) in ``odom``, taken at time ``t`` (s) from
@@ -348,13 +402,17 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_lab
             vx = rot[0, 0] * qx + rot[1, 0] * qy + rot[2, 0] * qz
             vy = rot[0, 1] * qx + rot[1, 1] * qy + rot[2, 1] * qz
             vz = rot[0, 2] * qx + rot[1, 2] * qy + rot[2, 2] * qz
-            k, j, d_el, d_az, el = _beam_of(spec, vx, vy, vz, r)
-            if (k >= 0 and abs(d_el) * r <= half and abs(d_az) * r * math.cos(el) <= half
-                    and image[k, j] >= 0.0 and image[k, j] > r + mp[MP_CLEAR_MARGIN]):
-                score[i] -= 1.0
-                if score[i] <= 0.0:
-                    alive = False
-                    cleared += 1
+            # The channel first: most cells far off lie between two channels' beams, and
+            # their azimuth is then never needed.
+            k, d_el, el = _channel_of(spec, vz, r)
+            if k >= 0 and abs(d_el) * r <= half:
+                j, d_az = _column_of(spec, vx, vy)
+                if (j >= 0 and abs(d_az) * r * math.cos(el) <= half and image[k, j] >= 0.0
+                        and image[k, j] > r + mp[MP_CLEAR_MARGIN]):
+                    score[i] -= 1.0
+                    if score[i] <= 0.0:
+                        alive = False
+                        cleared += 1
         if alive:
             if keep != i:
                 keys[keep] = keys[i]
@@ -365,6 +423,7 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_lab
                 t_hit[keep] = t_hit[i]
             keep += 1
     count = keep
+    sorted_upto = keep  # the survivors keep the key order the last integration left
     table[:] = _EMPTY
     for i in range(count):
         _insert_slot(table, keys, keys[i], i)
@@ -410,7 +469,7 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_lab
     meta[MT_CLEARED] = cleared
     # 4. The hard set: runs of adjacent cells stacked in a column, each a vertical segment at
     # the mean x, y of its cells' points (averaging the range noise).
-    order = np.argsort(keys[:count])
+    order = _key_order(keys, sorted_upto, count)
     seg_lo = np.empty(count, dtype=np.int64)   # the run's lowest and highest iz
     seg_hi = np.empty(count, dtype=np.int64)
     seg_col = np.empty(count, dtype=np.int64)  # the run's column key (ix, iy)
@@ -502,6 +561,9 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_lab
             clusters += 1
         hard_label[g] = remap[r0]
     meta[MT_CLUSTERS] = clusters
+    # Store the cells in key order, so that the next integration sorts only its new cells (the
+    # hash table is rebuilt at its start).
+    _permute(keys, pts, score, t_hit, order)
 
 
 @numba.njit(cache=True)

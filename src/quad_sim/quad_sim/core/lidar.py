@@ -395,7 +395,16 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
             el = spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
         el_lo_k[k] = el - tilt
         el_hi_k[k] = el + tilt
+    # Nearest footprint first: a beam whose nearest hit so far (the ground's, or a nearer
+    # obstacle's) lies before an obstacle's footprint cannot hit it nearer, so the obstacles it
+    # hides are never cast against (the nearest hit is a minimum: the order changes no bit).
+    nearest = np.empty(rows.shape[0])
     for i in range(rows.shape[0]):
+        fx, fy, fr, _, _ = _footprint(rows, vertices, i, point_r)
+        nearest[i] = math.sqrt((fx - ox) ** 2 + (fy - oy) ** 2) - fr
+    order = np.argsort(nearest)
+    for ii in range(rows.shape[0]):
+        i = order[ii]
         fx, fy, fr, z_lo, z_hi = _footprint(rows, vertices, i, point_r)
         hdx = fx - ox
         hdy = fy - oy
@@ -467,6 +476,8 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
             if not everywhere and abs(_wrap(band_c[j] - phi)) > band_w[j] + beta:
                 continue
             for k in range(k_lo, k_hi + 1):
+                if ranges[k, j] <= near:
+                    continue  # hit before this footprint begins (a hit's range >= near)
                 t = ray_hit(rows, vertices, i, ox, oy, oz, dirs[k, j, 0], dirs[k, j, 1],
                             dirs[k, j, 2], point_r)
                 if t < ranges[k, j]:
