@@ -1,7 +1,8 @@
 """scripts/experiments.py as a program: the JSON schema it writes and how it refuses bad input.
 
-Runs the script as a subprocess on a one-test scenario, in-process only (the ROS backend has its
-own topic-level tests).
+Runs the script as a subprocess on a one-test scenario, in-process only; the ROS backend's
+library call (``run_ros``) flies one short row through ``scripts/launch.py`` on the shapes and on
+the LiDAR, on the topic tests' domain ids.
 """
 
 import json
@@ -249,3 +250,31 @@ def test_run_ros_flies_one_row_through_launch_py(tmp_path: Path) -> None:
     assert record.final_distance_m < 0.1 and record.time_to_goal_s is not None
     assert record.min_clearance_m is not None and record.min_clearance_m > 4.0
     assert run.final_positions[0] is not None
+
+
+def test_run_ros_flies_one_row_on_the_lidar(tmp_path: Path) -> None:
+    """--backend ros --perception lidar: launch.py flies the row with the planner on points
+    alone, and the record is the in-process lidar flight's but for the graph's timing (same
+    outcome; the same path to 2 % and clearance to 5 cm)."""
+    from apf_experiments.backends import run_inprocess, run_ros
+    from apf_experiments.core.perception import Perception
+    from apf_experiments.suites import rows_of
+    from quad_sim.core.scenario import load_scenario
+
+    pytest.importorskip('rclpy')
+    path = tmp_path / 'short.yaml'
+    path.write_text(ROS_SCENARIO)
+    rows = rows_of([load_scenario(path)])
+    run, problems = run_ros(rows, 1, tmp_path / 'ros', SCRIPT.parent / 'launch.py',
+                            domain_ids=tuple(range(100, 200)), perception='lidar')
+    assert problems == []
+    assert (run.backend, run.model, run.perception) == ('ros', '6dof', 'lidar')
+    (record,) = run.runs
+    assert record.outcome == 'REACHED' and not record.collided
+    (log,) = (tmp_path / 'ros').glob('*/attempt*/logs/apf_planner.log')
+    assert 'on points' in log.read_text()
+    (alone,) = run_inprocess(rows, '6dof', perception=Perception('lidar')).runs
+    assert alone.outcome == record.outcome
+    assert abs(record.path_length_m - alone.path_length_m) < 0.02 * alone.path_length_m
+    assert record.min_clearance_m is not None and alone.min_clearance_m is not None
+    assert abs(record.min_clearance_m - alone.min_clearance_m) < 0.05
