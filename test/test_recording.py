@@ -1,4 +1,5 @@
-"""Recording a flight: ``launch.py --record`` over real DDS, read back with the rosbags reader,
+"""Recording a flight: ``launch.py --record`` over real DDS (a LiDAR flight: ``--perception
+lidar``, so ``points`` and ``planner_map`` are in the bag), read back with the rosbags reader,
 then plotted; the recorder's bad-input checks; and what a frozen recorder does to the loop.
 
 Each graph runs on its own ROS_DOMAIN_ID (the harness's scheme) in lockstep, so the bag's time is
@@ -77,10 +78,11 @@ FROZEN_S = 3.0
 # Simulated time the loop runs, recorder listening, before the launcher is stopped.
 MIN_RECORDED_S = 0.5
 PROGRESS = re.compile(r't=\s*([\d.]+) s')
-# points and planner_map have publishers only on a LiDAR flight (launch.py --perception lidar).
-LIDAR_TOPICS = (names.POINTS, names.PLANNER_MAP)
-EXPECTED_TOPICS = {f'/{t.name.lstrip("/")}': type_name(t.msg_type) for t in GRAPH_TOPICS
-                   if t.name not in LIDAR_TOPICS}
+# points and planner_map have publishers only on a LiDAR flight (launch.py --perception lidar):
+# the recorded flight is one, so every graph topic is in its bag.
+EXPECTED_TOPICS = {f'/{t.name.lstrip("/")}': type_name(t.msg_type) for t in GRAPH_TOPICS}
+SCAN_HZ = 10.0  # the simulator's LiDAR (lidar.rate_hz)
+MAP_HZ = 1.0  # the planner's planner_map (obstacles.map_rate_hz)
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
@@ -107,14 +109,14 @@ def launch_cmd(domain_id: int, *flags: str) -> list[str]:
 
 @pytest.fixture(scope='module')
 def recorded(tmp_path_factory) -> Recording:
-    """One short demo flight, recorded."""
+    """One short demo flight on the LiDAR (the planner on points alone), recorded."""
     out = tmp_path_factory.mktemp('recorded')
     bag = out / 'bag'
     with leased_domain() as domain_id:
         proc = subprocess.run(
             launch_cmd(domain_id, '--goal', *(str(v) for v in SHORT_GOAL), '--fast',
                        '--exit-on-reached', '--timeout', str(LAUNCH_WALL_S - 30), '--out',
-                       str(out), '--record', str(bag)),
+                       str(out), '--record', str(bag), '--perception', 'lidar'),
             capture_output=True, text=True, timeout=LAUNCH_WALL_S)
     assert proc.returncode == 0, \
         f'launch failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}'
@@ -202,6 +204,16 @@ def test_counts_follow_the_rates(recorded):
                 assert np.all(np.diff(stamps) >= 1.0 / rate_hz - STAMP_EPS_S), f'{topic} too fast'
         assert reader.topics['/obstacles'].msgcount >= 1
         assert reader.topics['/goal_pose'].msgcount == 1
+        # One scan every 0.1 simulated s (the simulator is in the lockstep); the planner's map
+        # at 1 Hz of its planning instants (it may skip some, never add any).
+        # A cloud is 240 kB, the recorder's queue two deep (qos.CLOUD_OUT): a starved recorder
+        # may lose some, never record one twice.
+        scans = stamps_s(reader, '/points')
+        nominal = span * SCAN_HZ + 1
+        assert PLANNER_MIN_SHARE * nominal <= len(np.unique(scans)) == len(scans) \
+            <= nominal + 1, f'/points: {len(scans)} scans over {span:.3f} s'
+        maps = stamps_s(reader, '/planner_map')
+        assert 1 <= len(maps) <= span * MAP_HZ + 2, f'/planner_map: {len(maps)} messages'
 
 
 def test_recorded_content(recorded):
@@ -218,6 +230,15 @@ def test_recorded_content(recorded):
         markers = last_message(reader, '/planner_markers')
         assert {m.header.frame_id for m in markers.markers} == {names.WORLD_FRAME}
         assert {NS_GOAL, NS_INFLUENCE} <= {m.ns for m in markers.markers}
+        # The LiDAR's scans in the body frame, x y z float32, and the map the planner built
+        # from them: occupied cells (the demo's poles) in odom.
+        cloud = last_message(reader, '/points')
+        assert cloud.header.frame_id == names.BODY_FRAME
+        assert [(f.name, f.offset) for f in cloud.fields] == [('x', 0), ('y', 4), ('z', 8)]
+        assert cloud.point_step == 12 and cloud.width * cloud.height > 1000
+        (cells,) = last_message(reader, '/planner_map').markers
+        assert cells.header.frame_id == names.WORLD_FRAME and cells.type == Marker.CUBE_LIST
+        assert len(cells.points) > 0
 
 
 def test_plot_bag_makes_its_pngs(recorded, tmp_path):
