@@ -69,9 +69,11 @@ ground (a CRASHED run with null left the physically possible states instead).
 
 ``--workers N`` flies the in-process rows on a local Dask cluster of N worker processes and
 ``--scheduler ADDRESS`` on an existing one (``dask scheduler`` prints the address,
-``tcp://host:8786``; ``dask worker ADDRESS`` joins a machine to it), in blocks of 64 flights;
-random worlds are generated on the workers too. The JSON is the serial run's, byte for byte
-(``apf_experiments.distributed``).
+``tcp://host:8786``; ``dask worker ADDRESS`` joins a machine to it), in blocks of 64 flights,
+on the shapes or (``--perception lidar``) on the LiDAR; random worlds are generated on the
+workers too. The JSON is the serial run's, byte for byte (``apf_experiments.distributed``).
+``--perception lidar`` flies single-vehicle tests only (``--suite swarm`` and scenario files
+with ``vehicles`` are refused).
 
 Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run or the
 Dask cluster failed (unreachable, or a worker with other code), 2 on
@@ -184,9 +186,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error('--backend ros flies the 6-DOF simulator only: use --model 6dof')
     if args.backend == 'ros' and args.plots is not None:
         parser.error('--plots needs trajectories from --backend inprocess')
-    if args.perception == 'lidar' and (args.workers is not None or args.scheduler is not None):
-        parser.error('--perception lidar flies in this process: not with --workers or '
-                     '--scheduler (the Dask engine flies the shapes only, so far)')
+    if args.perception == 'lidar' and args.suite == 'swarm':
+        parser.error('--perception lidar flies single-vehicle tests only (so far): not with '
+                     '--suite swarm')
     if args.perception == 'lidar' and args.plots is not None:
         parser.error('--plots draws the truth flights: not with --perception lidar')
     if args.model == 'both' and args.json is not None:
@@ -214,7 +216,13 @@ def load_rows(args: argparse.Namespace) -> tuple[str, list[Scenario], list[Row]]
         return 'random', [], []
     suite, scenarios = load_suite(args.suite, scenario_files=args.scenario or (),
                                   seed=args.seed, count=args.count)
-    return suite, scenarios, rows_of(scenarios, args.method)
+    rows = rows_of(scenarios, args.method)
+    if args.perception == 'lidar' and any(r.test.is_swarm for r in rows):
+        raise UsageError('--perception lidar flies single-vehicle tests only (so far); '
+                         'multi-vehicle test(s): ' + ', '.join(
+                             f'{r.scenario.name} test {r.test.id}' for r in rows
+                             if r.test.is_swarm))
+    return suite, scenarios, rows
 
 
 def fly_on_engine(args: argparse.Namespace, suite: str, scenarios: list[Scenario],
@@ -224,15 +232,17 @@ def fly_on_engine(args: argparse.Namespace, suite: str, scenarios: list[Scenario
     to ``model_runs``; returns the scenarios and rows (random worlds come back from the workers
     only when a report or figures need them)."""
     keep = args.markdown is not None or args.plots is not None
+    perception = Perception(args.perception)
     with Engine(workers=args.workers, scheduler=args.scheduler) as engine:
         say(f'engine: {engine.describe()}')
         for model in (('6dof', 'point') if args.model == 'both' else (args.model,)):
             if suite == 'random':
                 run, worlds = run_random(engine, args.seed, args.count, model, args.method,
-                                         keep_worlds=keep and not scenarios)
+                                         keep_worlds=keep and not scenarios,
+                                         perception=perception)
                 scenarios = scenarios or worlds
             else:
-                run = run_rows(engine, rows, model)
+                run = run_rows(engine, rows, model, perception)
             model_runs.append(run)
             say(run_summary_line(run))
     if suite == 'random':

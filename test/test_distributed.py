@@ -1,6 +1,6 @@
 """The Dask engine (apf_experiments.distributed): a distributed run gives the serial run's records,
 byte for byte and in the same order, on a local cluster, on an existing one, and when a worker
-dies in the middle."""
+dies in the middle; on the shapes and on the LiDAR (its sensor and map travel with the tasks)."""
 
 from __future__ import annotations
 
@@ -18,6 +18,7 @@ import pytest
 
 from apf_experiments import distributed as engine_mod
 from apf_experiments.backends import run_inprocess
+from apf_experiments.core.perception import Perception
 from apf_experiments.distributed import (
     Engine,
     EngineError,
@@ -28,8 +29,10 @@ from apf_experiments.distributed import (
     run_random,
 )
 from apf_experiments.report_benchmark import benchmark_rows, fly_all, fly_all_on_engine
-from apf_experiments.suites import rows_of
+from apf_experiments.suites import Row, rows_of
 from apf_experiments.world_cache import cached_world
+from apf_msgs_py.core.lidar_spec import LidarSpec
+from apf_planner.core.local_map import MapParams
 from quad_sim.core.scenario import paper_suite
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -184,3 +187,55 @@ def test_multi_vehicle_rows_fly_in_the_swarm_loop_on_a_worker(cluster: Engine) -
     serial = run_inprocess(rows, 'point')
     runs, _ = records_of(cluster.run(row_blocks(rows, 'point', size=1), 'test'))
     assert runs == serial.runs
+
+
+# --- on the LiDAR ----------------------------------------------------------------------------
+
+LIDAR_LIMIT_S = 6.0
+"""Simulated s of the LiDAR flights below (a LiDAR flight costs far more than one on shapes)."""
+
+
+def _short(rows: list[Row], limit_s: float = LIDAR_LIMIT_S) -> list[Row]:
+    return [dataclasses.replace(r, scenario=dataclasses.replace(r.scenario,
+                                                                 time_limit_s=limit_s))
+            for r in rows]
+
+
+def test_lidar_suite_json_is_the_serial_one_on_two_local_workers(tmp_path: Path) -> None:
+    """experiments.py --perception lidar --workers 2 writes the serial lidar JSON, byte for
+    byte (worlds generated on the workers, flown there on the LiDAR and the local map)."""
+    experiments = _experiments()
+    common = ['--suite', 'random', '--seed', '2', '--count', '3', '--model', 'point',
+              '--perception', 'lidar']
+    assert experiments.main([*common, '--json', str(tmp_path / 'serial.json')]) == 0
+    assert experiments.main([*common, '--workers', '2',
+                             '--json', str(tmp_path / 'dask.json')]) == 0
+    serial = (tmp_path / 'serial.json').read_bytes()
+    assert serial == (tmp_path / 'dask.json').read_bytes()
+    assert serial.count(b'"scenario"') == 3 and b'"perception": "lidar"' in serial
+
+
+def test_lidar_sensor_and_map_reach_the_workers(cluster: Engine) -> None:
+    """Blocks of LiDAR flights over both workers with a sensor and a map of their own: the
+    serial records, in order, and not those of the default sensor and map (nor the shapes')."""
+    rows = _short(rows_of([cached_world(1, k) for k in range(4)]))
+    own = Perception('lidar', sensor=LidarSpec(columns=600, range_noise_m=0.1, seed=7),
+                     map=MapParams(voxel_m=0.3))
+    serial = run_inprocess(rows, '6dof', perception=own)
+    results = cluster.run(row_blocks(rows, '6dof', size=1, perception=own), 'test')
+    runs, finals = records_of(results)
+    assert runs == serial.runs
+    assert [f.tobytes() for f in finals] == [f.tobytes() for f in serial.final_positions]
+    default, _ = records_of([fly_block_task(b) for b in
+                             row_blocks(rows, '6dof', size=4, perception=Perception('lidar'))])
+    assert runs != default
+    assert runs != run_inprocess(rows, '6dof').runs
+
+
+def test_multi_vehicle_rows_on_the_lidar_are_refused() -> None:
+    from quad_sim.core.scenario import swarm_suite
+
+    with pytest.raises(ValueError, match='single-vehicle tests only'):
+        row_blocks(rows_of(swarm_suite()[:1], 'robust'), 'point',
+                   perception=Perception('lidar'))
+

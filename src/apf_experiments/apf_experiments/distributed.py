@@ -14,8 +14,11 @@ An :class:`Engine` is one of three things, with the same code above it:
 A task is a :class:`FlightBlock`: up to :data:`BLOCK_FLIGHTS` flights (the runner's lane count,
 the size at which one ``fly_block`` call is most efficient), either worlds ``lo .. hi - 1`` of a
 random-generator seed (the worker generates them, through its own world cache) or explicit rows
-(scenario objects travel with the task). The worker flies them with
-:func:`apf_experiments.backends.fly_rows` and sends the run records back as data
+(scenario objects travel with the task), with the perception to fly them on (``truth``, or
+``lidar`` with its sensor spec and map parameters: :class:`apf_experiments.core.perception.
+Perception`). The worker flies them with :func:`apf_experiments.backends.fly_rows` (on the LiDAR:
+``fly_batch_lidar``, whose range noise is seeded per scan, so a flight is the same on any worker)
+and sends the run records back as data
 (:class:`BlockResult`): nothing is written to or read from a shared file system. A flight's
 result does not depend on the flights beside it, nor on the machine (the kernels are
 deterministic), so the records of all blocks, put back in block order, are those of the serial
@@ -30,7 +33,7 @@ The progress bar counts flights as the blocks come back from all workers.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import lru_cache
 import hashlib
 import importlib
@@ -46,6 +49,7 @@ import numba
 import numpy as np
 
 from apf_experiments.backends import ModelRun, fly_rows, run_inprocess
+from apf_experiments.core.perception import Perception
 from apf_experiments.core.runner import FlightSetup, Model
 from apf_experiments.progress_bar import ProgressBar
 from apf_experiments.record import RunRecord
@@ -60,7 +64,9 @@ BLOCK_FLIGHTS = LANES
 """Flights per task: one full block of the runner's lanes (64), which numba flies on one thread.
 A task of 64 robust 6-DOF flights costs about a CPU second (about 15 ms a flight, plus about
 15 ms a world to generate it when it is not cached), against about 6 ms of scheduling and
-transfer per task measured on a local cluster: under 1 %."""
+transfer per task measured on a local cluster: under 1 %. On the LiDAR a flight costs about
+25-45 ms of CPU per simulated second, so a task of 64 lasts a minute or more: still few tasks
+per worker on a small run, many on a large one."""
 PROJECT_PACKAGES = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim',
                     'apf_experiments')
 T = TypeVar('T')
@@ -90,6 +96,8 @@ class FlightBlock:
     rows: tuple[Row, ...] = ()
     keep_worlds: bool = False
     """Random worlds: send the generated scenarios back with the records."""
+    perception: Perception = field(default_factory=Perception)
+    """What the flights fly on: ``truth`` (the shapes) or ``lidar`` (its sensor and map)."""
 
     @property
     def flights(self) -> int:
@@ -163,13 +171,13 @@ def fly_block_task(block: FlightBlock, numba_threads: int | None = None) -> Bloc
     if any(r.test.is_swarm for r in rows):  # multi-vehicle rows: the swarm runner's loop
         if block.apf or block.rule:
             raise ValueError('gain overrides are not applied to multi-vehicle rows')
-        mixed = run_inprocess(rows, block.model)
+        mixed = run_inprocess(rows, block.model, perception=block.perception)  # lidar: refused
         runs, finals = list(mixed.runs), list(mixed.final_positions)
     else:
         setup = FlightSetup(model=Model(block.model), record_every_s=0.0,
                             apf=overridden(ApfParams(), block.apf),
                             rule=overridden(ProgressRule(), block.rule))
-        runs, finals = fly_rows(rows, setup) if rows else ([], [])
+        runs, finals = fly_rows(rows, setup, block.perception) if rows else ([], [])
     return BlockResult(
         index=block.index, runs=tuple(runs), final_positions=tuple(finals),
         worlds=tuple(worlds) if block.keep_worlds else (), fingerprint=fingerprint(),
@@ -180,20 +188,28 @@ def fly_block_task(block: FlightBlock, numba_threads: int | None = None) -> Bloc
 def random_blocks(seed: int, count: int, model: str, method: str | None = None, *,
                   apf: Sequence[tuple[str, float]] = (), rule: Sequence[tuple[str, float]] = (),
                   size: int = BLOCK_FLIGHTS, keep_worlds: bool = False,
-                  first_index: int = 0) -> list[FlightBlock]:
-    """Worlds ``0 .. count - 1`` of ``seed`` in blocks of ``size``."""
+                  first_index: int = 0, perception: Perception | None = None
+                  ) -> list[FlightBlock]:
+    """Worlds ``0 .. count - 1`` of ``seed`` in blocks of ``size`` (on ``perception``, default
+    ``truth``)."""
+    perception = perception or Perception()
     return [FlightBlock(index=first_index + i, model=model, method=method, apf=tuple(apf),
                         rule=tuple(rule), seed=seed, lo=lo, hi=min(count, lo + size),
-                        keep_worlds=keep_worlds)
+                        keep_worlds=keep_worlds, perception=perception)
             for i, lo in enumerate(range(0, count, size))]
 
 
 def row_blocks(rows: Sequence[Row], model: str, *, apf: Sequence[tuple[str, float]] = (),
                rule: Sequence[tuple[str, float]] = (), size: int = BLOCK_FLIGHTS,
-               first_index: int = 0) -> list[FlightBlock]:
-    """``rows`` in blocks of ``size`` (the scenarios travel with the tasks)."""
+               first_index: int = 0, perception: Perception | None = None
+               ) -> list[FlightBlock]:
+    """``rows`` in blocks of ``size`` (the scenarios travel with the tasks), on ``perception``
+    (default ``truth``); ValueError for multi-vehicle rows on the LiDAR (in process too)."""
+    perception = perception or Perception()
+    if perception.mode == 'lidar' and any(r.test.is_swarm for r in rows):
+        raise ValueError('--perception lidar flies single-vehicle tests only (so far)')
     return [FlightBlock(index=first_index + i, model=model, apf=tuple(apf), rule=tuple(rule),
-                        rows=tuple(rows[lo:lo + size]))
+                        rows=tuple(rows[lo:lo + size]), perception=perception)
             for i, lo in enumerate(range(0, len(rows), size))]
 
 
@@ -343,21 +359,33 @@ def records_of(results: Sequence[BlockResult]) -> tuple[list[RunRecord],
     return runs, finals
 
 
+def _label(model: str, perception: Perception) -> str:
+    return f'dask {model:5s}{" lidar" if perception.mode == "lidar" else ""}'
+
+
 def run_random(engine: Engine, seed: int, count: int, model: str, method: str | None = None,
-               *, keep_worlds: bool = False) -> tuple[ModelRun, list[Scenario]]:
-    """Worlds ``0 .. count - 1`` of ``seed``, generated and flown on ``engine``: the
-    :class:`ModelRun` of ``backends.run_inprocess`` over the same rows (and the worlds, when
-    ``keep_worlds``)."""
+               *, keep_worlds: bool = False, perception: Perception | None = None
+               ) -> tuple[ModelRun, list[Scenario]]:
+    """Worlds ``0 .. count - 1`` of ``seed``, generated and flown on ``engine`` (on
+    ``perception``, default ``truth``): the :class:`ModelRun` of ``backends.run_inprocess`` over
+    the same rows (and the worlds, when ``keep_worlds``)."""
+    perception = perception or Perception()
     t0 = time.perf_counter()
-    results = engine.run(random_blocks(seed, count, model, method, keep_worlds=keep_worlds),
-                         f'dask {model:5s}')
+    results = engine.run(random_blocks(seed, count, model, method, keep_worlds=keep_worlds,
+                                       perception=perception), _label(model, perception))
     runs, finals = records_of(results)
     worlds = [w for res in results for w in res.worlds]
-    return ModelRun('inprocess', model, runs, time.perf_counter() - t0, finals), worlds
+    return ModelRun('inprocess', model, runs, time.perf_counter() - t0, finals,
+                    perception.mode), worlds
 
 
-def run_rows(engine: Engine, rows: Sequence[Row], model: str) -> ModelRun:
-    """``rows`` flown on ``engine``: the :class:`ModelRun` of ``backends.run_inprocess``."""
+def run_rows(engine: Engine, rows: Sequence[Row], model: str,
+             perception: Perception | None = None) -> ModelRun:
+    """``rows`` flown on ``engine`` (on ``perception``, default ``truth``): the
+    :class:`ModelRun` of ``backends.run_inprocess``."""
+    perception = perception or Perception()
     t0 = time.perf_counter()
-    runs, finals = records_of(engine.run(row_blocks(rows, model), f'dask {model:5s}'))
-    return ModelRun('inprocess', model, runs, time.perf_counter() - t0, finals)
+    runs, finals = records_of(engine.run(row_blocks(rows, model, perception=perception),
+                                         _label(model, perception)))
+    return ModelRun('inprocess', model, runs, time.perf_counter() - t0, finals,
+                    perception.mode)
