@@ -22,8 +22,9 @@ Example (the command behind ``docs/benchmark.md``)::
 
 ``--workers N`` flies on a local Dask cluster of N worker processes, ``--scheduler ADDRESS`` on an
 existing one (``tcp://host:8786``, as ``dask scheduler`` prints it); the worlds are then generated
-on the workers and the run records are those of a serial run (``apf_experiments.distributed``).
-The diagnosed re-flights of the failures and the multi-vehicle section stay in this process.
+on the workers and the run records are those of a serial run (``apf_experiments.distributed``),
+the LiDAR rows' too. The diagnosed re-flights of the failures and the multi-vehicle section stay
+in this process.
 
 Writes ``OUT/benchmark.md``, ``OUT/figures/benchmark/*.png`` and the runs as experiments JSON
 (one file per suite and model, every method in it; ``swarm_6dof.json`` for the multi-vehicle
@@ -189,7 +190,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             flights_by_model[model] = flights
             timings[model] = flights.wall_s
             report_model(args, flights)
-    assert worlds is not None
+        assert worlds is not None
+        lidar = None
+        if args.lidar_methods:  # the 6-DOF flights again on the LiDAR, on the same engine
+            if on_engine:
+                lidar, _ = fly_all_on_engine(engine, paper, args.seed, args.count, '6dof',
+                                             worlds, args.lidar_methods, 'lidar')
+            else:
+                lidar = fly_all(benchmark_rows(paper, worlds, args.lidar_methods), '6dof',
+                                'lidar')
+            timings['lidar'] = lidar.wall_s
+            for suite in (SUITE_PAPER, SUITE_RANDOM):
+                say(f'6dof lidar {suite}: ' + ', '.join(
+                    f'{m} {sum(r.succeeded for r in lidar.suite(suite, m))}/'
+                    f'{len(lidar.suite(suite, m))}' for m in METHODS
+                    if m in args.lidar_methods))
+            for path in write_runs_json(args.json_dir, lidar, args.seed, args.count):
+                say(f'wrote {path}')
 
     t = time.monotonic()
     swarm_scenarios = [*swarm_suite(), *generate_swarm_worlds(args.seed, args.swarm_count)]
@@ -204,18 +221,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         for m in METHODS))
     swarm_lines = swarm_section(swarm_rows, swarm.runs, METHODS, '6dof')
     timings['swarm'] = time.monotonic() - t
-
-    lidar = None
-    if args.lidar_methods:  # in process (the Dask engine flies the shapes only)
-        lidar_rows = [r for r in benchmark_rows(paper, worlds) if r.method in args.lidar_methods]
-        lidar = fly_all(lidar_rows, '6dof', 'lidar')
-        timings['lidar'] = lidar.wall_s
-        for suite in (SUITE_PAPER, SUITE_RANDOM):
-            say(f'6dof lidar {suite}: ' + ', '.join(
-                f'{m} {sum(r.succeeded for r in lidar.suite(suite, m))}/'
-                f'{len(lidar.suite(suite, m))}' for m in args.lidar_methods))
-        for path in write_runs_json(args.json_dir, lidar, args.seed, args.count):
-            say(f'wrote {path}')
 
     t = time.monotonic()
     for stale in fig_dir.glob('*.png'):  # the folder holds this run's figures only

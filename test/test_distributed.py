@@ -239,3 +239,16 @@ def test_multi_vehicle_rows_on_the_lidar_are_refused() -> None:
         row_blocks(rows_of(swarm_suite()[:1], 'robust'), 'point',
                    perception=Perception('lidar'))
 
+
+def test_the_benchmark_reports_lidar_rows_on_the_engine(cluster: Engine) -> None:
+    """benchmark_report.py --workers: its LiDAR rows (--lidar-methods) on the engine are the
+    in-process ones, in the same order."""
+    paper = [dataclasses.replace(paper_suite()[0], time_limit_s=LIDAR_LIMIT_S)]
+    worlds = [cached_world(1, k) for k in range(2)]
+    serial = fly_all(benchmark_rows(paper, worlds, ['robust']), '6dof', 'lidar')
+    flights, kept = fly_all_on_engine(cluster, paper, 1, 2, '6dof', worlds, ['robust'],
+                                      'lidar')
+    assert flights.runs == serial.runs and flights.perception == 'lidar'
+    assert kept == worlds
+    assert {r.method for r in flights.runs} == {'robust'}
+    assert len(flights.runs) == len(paper[0].tests) + 2

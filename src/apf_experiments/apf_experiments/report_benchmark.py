@@ -120,10 +120,13 @@ class Flights:
         return self.rows[self._index[id(run)]]
 
 
-def benchmark_rows(paper: Sequence[Scenario], worlds: Sequence[Scenario]) -> list[Row]:
-    """Every method on every paper row, then every method on every world's test."""
-    rows = [Row(s, test, m) for m in METHODS for s in paper for test in s.tests]
-    rows += [Row(w, w.tests[0], m) for m in METHODS for w in worlds]
+def benchmark_rows(paper: Sequence[Scenario], worlds: Sequence[Scenario],
+                   methods: Sequence[str] = METHODS) -> list[Row]:
+    """Every method (of ``methods``, in the order of ``METHODS``) on every paper row, then
+    every such method on every world's test."""
+    chosen = [m for m in METHODS if m in methods]
+    rows = [Row(s, test, m) for m in chosen for s in paper for test in s.tests]
+    rows += [Row(w, w.tests[0], m) for m in chosen for w in worlds]
     return rows
 
 
@@ -139,22 +142,27 @@ def fly_all(rows: list[Row], model: str, perception: str = 'truth') -> Flights:
 
 
 def fly_all_on_engine(engine: Engine, paper: Sequence[Scenario], seed: int, count: int,
-                      model: str, worlds: Sequence[Scenario] | None = None
+                      model: str, worlds: Sequence[Scenario] | None = None,
+                      methods: Sequence[str] = METHODS, perception: str = 'truth'
                       ) -> tuple[Flights, list[Scenario]]:
-    """The flights of :func:`fly_all` over ``benchmark_rows(paper, worlds)`` on a Dask engine,
-    the same records in the same order; the random worlds are generated on the workers (the
-    first method's blocks send them back unless ``worlds`` are given). Returns the flights and
-    the worlds."""
+    """The flights of :func:`fly_all` over ``benchmark_rows(paper, worlds, methods)`` on a Dask
+    engine (on ``perception``), the same records in the same order; the random worlds are
+    generated on the workers (the first method's blocks send them back unless ``worlds`` are
+    given). Returns the flights and the worlds."""
     t0 = time.monotonic()
-    paper_rows = [Row(s, test, m) for m in METHODS for s in paper for test in s.tests]
-    blocks = row_blocks(paper_rows, model)
-    for k, method in enumerate(METHODS):
+    chosen = [m for m in METHODS if m in methods]
+    sensing = Perception(perception)
+    paper_rows = [Row(s, test, m) for m in chosen for s in paper for test in s.tests]
+    blocks = row_blocks(paper_rows, model, perception=sensing)
+    for k, method in enumerate(chosen):
         blocks += random_blocks(seed, count, model, method, first_index=len(blocks),
-                                keep_worlds=worlds is None and k == 0)
-    results = engine.run(blocks, f'dask {model:5s}')
+                                keep_worlds=worlds is None and k == 0, perception=sensing)
+    lidar = ' lidar' if perception == 'lidar' else ''
+    results = engine.run(blocks, f'dask {model:5s}{lidar}')
     runs, _ = records_of(results)
     kept = list(worlds) if worlds is not None else [w for r in results for w in r.worlds]
-    return Flights(model, benchmark_rows(paper, kept), runs, time.monotonic() - t0), kept
+    return Flights(model, benchmark_rows(paper, kept, chosen), runs, time.monotonic() - t0,
+                   perception), kept
 
 
 def write_runs_json(folder: Path, flights: Flights, seed: int, count: int) -> list[Path]:
