@@ -123,11 +123,18 @@ def recorded(tmp_path_factory) -> Recording:
     return Recording(bag, out, proc.stdout)
 
 
-def stamps_s(reader: Reader, topic: str) -> np.ndarray:
-    """Header (or /clock) stamps of every message on ``topic``, in recording order, s."""
+def _planner_state(msg) -> str:  # noqa: ANN001
+    return next(kv.value for kv in msg.status[0].values if kv.key == 'state')
+
+
+def stamps_s(reader: Reader, topic: str, skip_state: str | None = None) -> np.ndarray:
+    """Header (or /clock) stamps of every message on ``topic``, in recording order, s
+    (``planner_status``: without those whose state is ``skip_state``)."""
     out = []
     for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == topic]):
         msg = TYPESTORE.deserialize_cdr(raw, conn.msgtype)
+        if skip_state is not None and _planner_state(msg) == skip_state:
+            continue
         if topic == names.CLOCK:
             stamp = msg.clock
         elif hasattr(msg, 'markers'):
@@ -195,7 +202,11 @@ def test_counts_follow_the_rates(recorded):
         for topic, rate_hz, extra in (('/cmd_vel', PLAN_HZ, 0), ('/planner_status', PLAN_HZ, 1),
                                       ('/planner_markers', VIZ.rate_hz, 0),
                                       ('/path', VIZ.path_rate_hz, 0)):
-            stamps = stamps_s(reader, topic)
+            # The simulator stops first; if that takes longer than the planner's odometry
+            # watchdog (0.5 s wall, as it can on the LiDAR), the planner says STALE once, with
+            # the last odometry's stamp: no planning instant.
+            stamps = stamps_s(reader, topic,
+                              skip_state='STALE' if topic == '/planner_status' else None)
             active = float(stamps.max() - stamps.min())
             nominal = active * rate_hz + 1
             assert PLANNER_MIN_SHARE * nominal <= len(stamps) <= nominal + extra + STAMP_EPS_S, \
