@@ -6,7 +6,10 @@ paper suite (all 48 rows of Tables I-VIII, each method on every row, not each ta
 and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.core.worlds``), with
 the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
 its JSON), and the 6-DOF flights once more on the simulated LiDAR and the planner's local map
-(``--perception lidar``, in process; ``--lidar-methods`` chooses the methods). Then writes the
+(``--perception lidar``; ``--lidar-methods`` chooses the methods: ``robust`` by default, since
+a LiDAR flight costs 20-35 ms of CPU per simulated second against 0.5 ms on the shapes and
+the paper's methods' stuck flights last their whole 60 s, so all four take about 35 minutes
+on two cores, against under 10 for the default). Then writes the
 report: success and collision rates, median time to goal and path ratio per suite, per world
 category and for the moving-obstacle worlds; success against obstacle density; a typical failure
 of each method; and every failure of ``robust`` with a diagnosis. Then, on the
@@ -87,10 +90,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         help='fly on a local Dask cluster of N worker processes')
     engine.add_argument('--scheduler', metavar='ADDRESS',
                         help='fly on the Dask cluster at ADDRESS (tcp://host:8786)')
-    parser.add_argument('--lidar-methods', nargs='*', choices=METHODS, default=list(METHODS),
+    parser.add_argument('--lidar-methods', nargs='*', choices=METHODS, default=['robust'],
                         metavar='METHOD',
                         help='methods also flown on the simulated LiDAR (6-DOF, both suites; '
-                             'default: all four; none: no perception rows)')
+                             'default: robust, which keeps the report within 10 minutes on 2 '
+                             'cores; all four take about 35; none: no perception rows)')
     args = parser.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         parser.error(f'--workers must be >= 1, got {args.workers}')
