@@ -219,16 +219,19 @@ def rows_within(rows, vertices, p, reach):  # type: ignore[no-untyped-def]
     surface distance changes by at most the distance moved, so within ``reach - r`` of ``p`` no
     row left out comes nearer than ``r``."""
     keep = np.zeros(rows.shape[0], dtype=np.bool_)
-    count = 0
     for i in range(rows.shape[0]):
         if int(rows[i, COL_KIND]) == KIND_PRISM:
             keep[i] = True
         else:
             d, _, _, _ = obstacle_distance(rows, vertices, i, p[0], p[1], p[2])
             keep[i] = d <= reach
-        if keep[i]:
-            count += 1
-    out = np.empty((count, rows.shape[1]))
+    return _kept(rows, keep)
+
+
+@numba.njit(cache=True)
+def _kept(rows, keep):  # type: ignore[no-untyped-def]
+    """The rows of ``rows`` (K, C) where ``keep`` (K,) is true, in their order (a copy)."""
+    out = np.empty((np.count_nonzero(keep), rows.shape[1]))
     k = 0
     for i in range(rows.shape[0]):
         if keep[i]:
@@ -702,7 +705,6 @@ def _neighbours_in_reach(prm, p, nbrs):  # type: ignore[no-untyped-def]
     safe = prm[P_SAFE]
     v_max = prm[P_VMAX]
     keep = np.zeros(nbrs.shape[0], dtype=np.bool_)
-    count = 0
     for j in range(nbrs.shape[0]):
         dx = p[0] - nbrs[j, NB_X]
         dy = p[1] - nbrs[j, NB_X + 1]
@@ -718,15 +720,7 @@ def _neighbours_in_reach(prm, p, nbrs):  # type: ignore[no-untyped-def]
             s = -(dx / d * nbrs[j, NB_VX] + dy / d * nbrs[j, NB_VX + 1]
                   + dz / d * nbrs[j, NB_VX + 2])
             keep[j] = neighbour_limit(prm, h, s) > -v_max - REACH_SLACK_M
-        if keep[j]:
-            count += 1
-    out = np.empty((count, nbrs.shape[1]))
-    k = 0
-    for j in range(nbrs.shape[0]):
-        if keep[j]:
-            out[k] = nbrs[j]
-            k += 1
-    return out
+    return _kept(nbrs, keep)
 
 
 class RobustPlanner:
