@@ -42,7 +42,54 @@ every kernel of the methods runs on them unchanged:
   robust method's braking-aware safety filter, its escape grid and line-of-sight checks.
 
 Moving obstacles are seen where they are now: the cells they leave are seen through and cleared
-within ``hit_max`` scans. Their velocity is not estimated (the hard set has zero velocity).
+within ``hit_max`` scans (those hidden behind the obstacle's own front stay until seen through).
+
+**Velocity** (:func:`map_track`, called right after each :func:`map_integrate` with the same
+scan; ``track_velocity``). Each cluster's horizontal velocity is estimated from this scan against
+the previous one and written into its hard rows (``COL_VX..COL_VZ``; the field set's row of a
+cluster copies it), which is what the robust method's braking limits read (``n . v_obs``).
+
+1. *Measurement: where the surface moved along its normal.* Each return of this scan on a
+   cluster is projected into the previous scan's beam image (its pose kept): the beam it falls
+   in returned a point ``q`` of the surface as it was then, and the neighbouring beams of that
+   image give the surface's normal ``n`` at ``q`` (tangents over about half a voxel along the
+   channel and to the next channels). The return's offset from ``q`` along ``n`` is ``n . v
+   dt`` for a surface moving at ``v`` and zero for a still one, *whatever the vehicle's own
+   motion*: a partially seen obstacle whose visible side changes as the vehicle flies past still
+   returns points on the surface it had, so a static cluster gets no phantom velocity (where the
+   cells' centroid, or the nearest point, would drift with the visible side by up to ``2 R /
+   pi`` of a round obstacle). Pairs are kept when ``q`` lies on the same cluster, both are
+   within the distance a surface at ``track_max_speed_m_s`` moves plus a voxel, the beam meets
+   the surface at less than 72.5 deg from its normal (at grazing incidence the normal's error
+   dominates), the surface's normal at the return (from this scan's image) is within 25 deg of
+   the one at ``q`` (a surface moves without turning: a return on another face, past an edge
+   or a corner the previous view saw at grazing incidence or not at all, is not the same
+   surface; without this check a box flown past closely got phantom speeds of 0.2 m/s) and the
+   offset is under that speed's travel plus three sigma of the range noise.
+2. *Per cluster: least squares.* ``v`` minimises ``sum (n . v dt - offset)^2`` over the
+   cluster's pairs (at least ``track_min_points``), with a small ridge (1 % of the evidence):
+   a direction no surface faces (along a flat wall) reads zero rather than noise. It is solved
+   twice, the second time without the pairs the first leaves more than three sigma of noise off
+   (the few matched across an edge). Only the horizontal velocity is estimated: the obstacles'
+   walls are vertical to the sensor's +-15 deg fan, which has almost no evidence of vertical
+   motion, and its noise would give static clusters phantom vertical speeds; the estimate is
+   capped at ``track_max_speed_m_s``.
+3. *Association and filter.* A cluster's state (filtered velocity, scans measured) is that of
+   the previous integration's cluster most of its columns belonged to (clusters are labelled
+   anew at each integration; an obstacle moves less than a cell per scan). A measurement enters
+   it as a running mean over the first ``1 / track_gain`` scans, exponentially (weight
+   ``track_gain``) after; one of fewer than 200 pairs counts as that fraction of a scan (a
+   cluster seen by a few dozen beams, from very close, far away or half out of the fan, is
+   a poor measurement); a scan without a measurement of it (out of view, too few pairs) keeps
+   the state.
+4. *Output.* A cluster's velocity is exactly zero until it was measured on
+   ``track_min_scans`` scans' worth, and while its filtered speed is under ``track_min_speed_m_s``
+   (static obstacles stay exactly static: their estimate is noise of a few cm/s).
+
+Bounded memory: the previous range image, its pose, and per row / per cluster a few numbers
+(``capacity`` of each); deterministic (no randomness, fixed order). Left as it is: a moving
+obstacle that touches a static one is one cluster with one velocity (a mixture of both); a
+cluster's trail of cells hidden behind its front (an approaching obstacle) moves with it.
 """
 
 from __future__ import annotations
@@ -60,6 +107,7 @@ from apf_msgs_py.core.lidar_spec import (
     L_HMIN,
     L_RMAX,
     L_RMIN,
+    L_SIGMA,
     L_VMAX,
     L_VMIN,
     LidarSpec,
@@ -70,6 +118,9 @@ from apf_msgs_py.core.obstacles import (
     COL_CZ,
     COL_HZ,
     COL_KIND,
+    COL_VX,
+    COL_VY,
+    COL_VZ,
     COL_ZMAX,
     COL_ZMIN,
     KIND_BOX,
@@ -88,7 +139,13 @@ MP_GROUND_BAND = 4
 MP_CLEAR_MARGIN = 5
 MP_CLEAR_NO_RETURN = 6
 MP_BLIND_SPEED = 7
-MP_SIZE = 8
+MP_TRACK = 8
+MP_TRACK_MAX = 9
+MP_TRACK_MIN = 10
+MP_TRACK_GAIN = 11
+MP_TRACK_SCANS = 12
+MP_TRACK_POINTS = 13
+MP_SIZE = 14
 
 # Counters of the map (meta, int64).
 MT_COUNT = 0      # cells stored
@@ -132,6 +189,23 @@ class MapParams:
     blind_speed_m_s: float = param(
         0.3, 0.0, 20.0, 'vertical speed allowed beyond the sensor fan\'s slope (see '
         'fov_filter), m/s', runtime=False)
+    track_velocity: bool = param(True, description='estimate each cluster\'s velocity from '
+                                 'successive scans (else the hard set holds still)',
+                                 runtime=False)
+    track_max_speed_m_s: float = param(
+        3.0, 0.1, 50.0, 'a cluster\'s velocity is capped at this speed, and a surface that '
+        'moved farther than this between two scans is not the same surface, m/s',
+        runtime=False)
+    track_min_speed_m_s: float = param(
+        0.15, 0.0, 10.0, 'a cluster slower than this holds still (velocity exactly 0), m/s',
+        runtime=False)
+    track_gain: float = param(0.3, 0.01, 1.0, 'weight of a new measurement in a cluster\'s '
+                              'filtered velocity (after a running mean of the first 1 / gain)',
+                              runtime=False)
+    track_min_scans: int = param(3, 1, 100, 'scans with a measurement before a cluster\'s '
+                                 'velocity is used', runtime=False)
+    track_min_points: int = param(20, 1, 100000, 'returns matched to the previous scan that '
+                                  'make a measurement of a cluster', runtime=False)
 
     def __post_init__(self) -> None:
         check_declared(self, 'map')
@@ -146,6 +220,12 @@ class MapParams:
         out[MP_CLEAR_MARGIN] = self.clear_margin_m
         out[MP_CLEAR_NO_RETURN] = 1.0 if self.clear_no_return else 0.0
         out[MP_BLIND_SPEED] = self.blind_speed_m_s
+        out[MP_TRACK] = 1.0 if self.track_velocity else 0.0
+        out[MP_TRACK_MAX] = self.track_max_speed_m_s
+        out[MP_TRACK_MIN] = self.track_min_speed_m_s
+        out[MP_TRACK_GAIN] = self.track_gain
+        out[MP_TRACK_SCANS] = self.track_min_scans
+        out[MP_TRACK_POINTS] = self.track_min_points
         return out
 
 
@@ -570,8 +650,462 @@ def map_field_rows(hard, hard_label, meta, p, reach, voxel, out):  # type: ignor
         out[m, COL_CZ] = z
         out[m, COL_ZMIN] = -math.inf
         out[m, COL_ZMAX] = math.inf
+        out[m, COL_VX] = hard[a, COL_VX]   # the cluster's (map_track; 0 without it)
+        out[m, COL_VY] = hard[a, COL_VY]
+        out[m, COL_VZ] = hard[a, COL_VZ]
         m += 1
     return m
+
+
+# --------------------------------------------------------------------------------------------
+# Tracking: the clusters' velocity
+# --------------------------------------------------------------------------------------------
+
+# The tracker's scalar state (tk, float64 (TK_SIZE,)): the previous scan's pose and time.
+TK_VALID = 0      # 1.0 once a scan was tracked
+TK_T = 1          # its time, s
+TK_O = 2          # its sensor origin (3), m
+TK_ROT = 5        # its body->odom rotation (3, 3) row-major
+TK_ROWS = 14      # its hard rows
+TK_CLUSTERS = 15  # its clusters
+TK_SIZE = 16
+
+# The previous integration's hard rows (tk_rows, int64 (capacity, TR_SIZE)).
+TR_COLUMN = 0     # column key (ix, iy) of the row
+TR_LABEL = 1      # its cluster
+TR_SIZE = 2
+
+# The clusters' filtered state (tk_vel, float64 (capacity, TV_SIZE)), by the previous
+# integration's cluster label.
+TV_VX = 0         # filtered velocity (3), m/s
+TV_SCANS = 3      # scans with a measurement
+TV_SIZE = 4
+
+TRACK_MAX_DT_S = 1.0
+"""Scans farther apart than this give no measurement (the tracker only carries its state)."""
+TRACK_MIN_INCIDENCE = 0.3
+"""Least cosine between a reference surface's normal and its beam (72.5 deg): at grazing
+incidence a point's offset along the normal is dominated by the normal's error."""
+TRACK_RIDGE = 0.01
+"""Ridge of the cluster's least squares, as a fraction of its evidence (the trace of its
+normal matrix): a direction no surface faces reads zero, a weakly seen one is shrunk."""
+TRACK_SAME_SURFACE = 0.9
+"""Least cosine between the surface's normal at a return and at its reference point (25 deg):
+a surface moves without turning, so a pair across an edge or corner (a face the previous view
+saw at grazing incidence or not at all) is not one surface."""
+TRACK_FULL_PAIRS = 200.0
+"""Pairs that make a full measurement of a cluster in the filter: one of fewer weighs that
+fraction of one (a cluster seen by a few dozen beams, e.g. from very close or far away, or
+half out of the fan, moves its estimate little)."""
+
+
+@numba.njit(cache=True)
+def _column_key(x, y, voxel):  # type: ignore[no-untyped-def]
+    """The column key (ix, iy) of the cells holding (x, y): ``cell_key >> _BITS``."""
+    return (((int(math.floor(x / voxel)) + _OFF) << _BITS)
+            | (int(math.floor(y / voxel)) + _OFF))
+
+
+@numba.njit(cache=True)
+def _column_table(cols, m):  # type: ignore[no-untyped-def]
+    """A hash of the first row of each column of ``cols[:m]`` (rows of a column consecutive,
+    as the hard set has them)."""
+    ctab = np.full(table_size(max(m, 1)), _EMPTY, dtype=np.int64)
+    mask = ctab.shape[0] - 1
+    for g in range(m):
+        if g == 0 or cols[g] != cols[g - 1]:
+            s = _slot(cols[g], mask)
+            while ctab[s] != _EMPTY:
+                s = (s + 1) & mask
+            ctab[s] = g
+    return ctab
+
+
+@numba.njit(cache=True)
+def _column_first(ctab, cols, key):  # type: ignore[no-untyped-def]
+    """The first row of column ``key`` (-1: none)."""
+    mask = ctab.shape[0] - 1
+    s = _slot(key, mask)
+    while ctab[s] != _EMPTY:
+        if cols[ctab[s]] == key:
+            return ctab[s]
+        s = (s + 1) & mask
+    return -1
+
+
+@numba.njit(cache=True)
+def _segment_of(hard, cols, ctab, m, x, y, z, voxel):  # type: ignore[no-untyped-def]
+    """The hard row whose segment holds (x, y, z) within half a voxel (-1: none)."""
+    key = _column_key(x, y, voxel)
+    h = _column_first(ctab, cols, key)
+    if h < 0:
+        return -1
+    best = -1
+    gap = 0.5 * voxel
+    while h < m and cols[h] == key:
+        d = max(hard[h, COL_CZ] - hard[h, COL_HZ] - z, z - hard[h, COL_CZ] - hard[h, COL_HZ],
+                0.0)
+        if d <= gap:
+            best = h
+            gap = d
+        h += 1
+    return best
+
+
+@numba.njit(cache=True)
+def _trig(spec):  # type: ignore[no-untyped-def]
+    """Cosines and sines of the layout's elevations (channels) and azimuths (columns), as
+    :func:`quad_sim.core.lidar.beam_directions` takes them."""
+    nch = int(spec[L_CHANNELS])
+    ncol = int(spec[L_COLUMNS])
+    fov = spec[L_HFOV]
+    step = fov / ncol if (fov >= 2.0 * math.pi - 1e-12 or ncol == 1) else fov / (ncol - 1)
+    ce = np.empty(nch)
+    se = np.empty(nch)
+    for k in range(nch):
+        el = 0.5 * (spec[L_VMIN] + spec[L_VMAX]) if nch == 1 else \
+            spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
+        ce[k] = math.cos(el)
+        se[k] = math.sin(el)
+    ca = np.empty(ncol)
+    sa = np.empty(ncol)
+    for j in range(ncol):
+        ca[j] = math.cos(spec[L_HMIN] + j * step)
+        sa[j] = math.sin(spec[L_HMIN] + j * step)
+    return ce, se, ca, sa, step
+
+
+@numba.njit(cache=True)
+def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untyped-def]
+    """The return at range ``r`` of beam (k, j) from ``o`` with ``rot``, in ``odom``."""
+    bx = ce[k] * ca[j]
+    by = ce[k] * sa[j]
+    bz = se[k]
+    for a in range(3):
+        out[a] = o[a] + r * (rot[a, 0] * bx + rot[a, 1] * by + rot[a, 2] * bz)
+
+
+@numba.njit(cache=True)
+def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_min, r_max,
+                      noise, full, n):  # type: ignore[no-untyped-def]
+    """The unit normal, toward the sensor, of the surface that beam (k, j) of image ``img``
+    (taken from ``o`` with ``rot``) returned ``q`` from, into ``n``; False when its
+    neighbours do not give one or the beam grazes it (``TRACK_MIN_INCIDENCE``). Tangents:
+    along the channel over about half a voxel either side (one side will do), across the
+    channels to the next ones (a vertical tangent when there is no neighbouring channel: a
+    single-channel sensor, a depth jump at the band's edge); a neighbour farther than four
+    times its nominal spacing (incidence beyond 75 deg) is across a depth jump and not used."""
+    nch = img.shape[0]
+    ncol = img.shape[1]
+    r0 = img[k, j]
+    w = max(1, min(64, int(0.5 * voxel / (r0 * step) + 0.5)))
+    a = np.empty(3)
+    b = np.empty(3)
+    t1 = np.zeros(3)
+    t2 = np.zeros(3)
+    got = 0
+    lim = 4.0 * w * r0 * step + 3.0 * noise
+    for side in (-1, 1):
+        jj = j + side * w
+        if full:
+            jj = jj % ncol
+        elif jj < 0 or jj >= ncol:
+            continue
+        rr = img[k, jj]
+        if not (rr >= r_min and rr < r_max):
+            continue
+        _beam_point(rr, o, rot, ce, se, ca, sa, k, jj, a)
+        dd = math.sqrt((a[0] - q[0]) ** 2 + (a[1] - q[1]) ** 2 + (a[2] - q[2]) ** 2)
+        if dd > lim:
+            continue
+        for c in range(3):
+            t1[c] += side * (a[c] - q[c])
+        got += 1
+    if got == 0:
+        return False
+    got = 0
+    lim = 4.0 * r0 * dv + 3.0 * noise
+    for side in (-1, 1):
+        kk = k + side
+        if kk < 0 or kk >= nch:
+            continue
+        rr = img[kk, j]
+        if not (rr >= r_min and rr < r_max):
+            continue
+        _beam_point(rr, o, rot, ce, se, ca, sa, kk, j, b)
+        dd = math.sqrt((b[0] - q[0]) ** 2 + (b[1] - q[1]) ** 2 + (b[2] - q[2]) ** 2)
+        if dd > lim:
+            continue
+        for c in range(3):
+            t2[c] += side * (b[c] - q[c])
+        got += 1
+    if got == 0:
+        t2[2] = 1.0
+    n[0] = t1[1] * t2[2] - t1[2] * t2[1]
+    n[1] = t1[2] * t2[0] - t1[0] * t2[2]
+    n[2] = t1[0] * t2[1] - t1[1] * t2[0]
+    norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    if not norm > 0.0:
+        return False
+    ux = o[0] - q[0]
+    uy = o[1] - q[1]
+    uz = o[2] - q[2]
+    ru = math.sqrt(ux * ux + uy * uy + uz * uz)
+    cos = (n[0] * ux + n[1] * uy + n[2] * uz) / (norm * ru)
+    if abs(cos) < TRACK_MIN_INCIDENCE:
+        return False
+    s = 1.0 / norm if cos > 0.0 else -1.0 / norm
+    for c in range(3):
+        n[c] *= s
+    return True
+
+
+@numba.njit(cache=True)
+def _ridge_solve(acc, c, dt, out):  # type: ignore[no-untyped-def]
+    """Solve (A + ridge I) v dt = b for cluster ``c`` of ``acc`` (A's six entries xx yy zz xy
+    xz yz, then b (3)) into ``out``."""
+    lam = TRACK_RIDGE * (acc[c, 0] + acc[c, 1] + acc[c, 2]) + 1e-12
+    a00 = acc[c, 0] + lam
+    a11 = acc[c, 1] + lam
+    a22 = acc[c, 2] + lam
+    a01 = acc[c, 3]
+    a02 = acc[c, 4]
+    a12 = acc[c, 5]
+    # The inverse of the symmetric A by its cofactors.
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    b0 = acc[c, 6]
+    b1 = acc[c, 7]
+    b2 = acc[c, 8]
+    out[0] = (c00 * b0 + c01 * b1 + c02 * b2) / (det * dt)
+    out[1] = (c01 * b0 + c11 * b1 + c12 * b2) / (det * dt)
+    out[2] = (c02 * b0 + c12 * b1 + c22 * b2) / (det * dt)
+
+
+@numba.njit(cache=True)
+def _predecessors(hard_label, cols, m, clusters, tk, tk_rows):  # type: ignore[no-untyped-def]
+    """Each cluster's cluster in the previous integration (-1: new): the one most of its rows'
+    columns belonged to (ties to the lowest label)."""
+    pred = np.full(clusters, -1, dtype=np.int64)
+    prev_m = int(tk[TK_ROWS])
+    prev_c = int(tk[TK_CLUSTERS])
+    if tk[TK_VALID] < 0.5 or prev_m == 0 or clusters == 0:
+        return pred
+    pcols = tk_rows[:prev_m, TR_COLUMN].copy()
+    ptab = _column_table(pcols, prev_m)
+    pairs = np.empty(m, dtype=np.int64)
+    n = 0
+    for g in range(m):
+        h = _column_first(ptab, pcols, cols[g])
+        if h >= 0:
+            pairs[n] = hard_label[g] * prev_c + tk_rows[h, TR_LABEL]
+            n += 1
+    pairs = np.sort(pairs[:n])
+    best = np.zeros(clusters, dtype=np.int64)
+    i = 0
+    while i < n:
+        i0 = i
+        while i < n and pairs[i] == pairs[i0]:
+            i += 1
+        c = pairs[i0] // prev_c
+        if i - i0 > best[c]:
+            best[c] = i - i0
+            pred[c] = pairs[i0] % prev_c
+    return pred
+
+
+@numba.njit(cache=True)
+def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z, tk,
+              tk_image, tk_rows, tk_vel):  # type: ignore[no-untyped-def]
+    """Estimate each cluster's velocity from this scan against the previous one and write it
+    into the hard set's velocity columns (``COL_VX..COL_VZ`` of rows ``0 ..
+    meta[MT_HARD]-1``): called right after :func:`map_integrate` with the same ``image``,
+    ``origin``, ``rot``, ``t`` and ``ground_z``. The tracker's state is ``tk`` (TK_SIZE,),
+    ``tk_image`` (the layout's channels, columns), ``tk_rows`` (capacity, TR_SIZE) and
+    ``tk_vel`` (capacity, TV_SIZE), zeros at the start; see the module docstring."""
+    if mp[MP_TRACK] < 0.5:
+        return  # the hard set keeps map_integrate's zero velocities
+    voxel = mp[MP_VOXEL]
+    m = meta[MT_HARD]
+    clusters = meta[MT_CLUSTERS]
+    cols = np.empty(m, dtype=np.int64)
+    for g in range(m):
+        cols[g] = _column_key(hard[g, COL_CX], hard[g, COL_CY], voxel)
+    pred = _predecessors(hard_label, cols, m, clusters, tk, tk_rows)
+    state = np.zeros((clusters, TV_SIZE))
+    for c in range(clusters):
+        if pred[c] >= 0:
+            for a in range(TV_SIZE):
+                state[c, a] = tk_vel[pred[c], a]
+    # The measurement: each return of this scan on a cluster, against the surface the
+    # previous scan saw along the same line of sight (projective association).
+    dt = t - tk[TK_T]
+    if tk[TK_VALID] > 0.5 and 0.0 < dt <= TRACK_MAX_DT_S and clusters > 0:
+        ce, se, ca, sa, step = _trig(spec)
+        nch = int(spec[L_CHANNELS])
+        ncol = int(spec[L_COLUMNS])
+        dv = (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1) if nch > 1 else 0.0
+        full = spec[L_HFOV] >= 2.0 * math.pi - 1e-12
+        noise = spec[L_SIGMA]
+        v_max = mp[MP_TRACK_MAX]
+        r_min = spec[L_RMIN]
+        r_top = min(spec[L_RMAX], mp[MP_RADIUS])
+        floor_z = ground_z + mp[MP_GROUND_BAND]
+        d_gate = v_max * dt + voxel
+        r_gate = v_max * dt + 3.0 * noise + 0.02
+        ctab = _column_table(cols, m)
+        po = tk[TK_O:TK_O + 3].copy()
+        prot = tk[TK_ROT:TK_ROT + 9].copy().reshape(3, 3)
+        cap = nch * ncol
+        pair_c = np.empty(cap, dtype=np.int64)
+        pair = np.empty((cap, 4))  # normal (3), offset along it (m)
+        npair = 0
+        p = np.empty(3)
+        q = np.empty(3)
+        nrm = np.empty(3)
+        nrp = np.empty(3)
+        for k in range(nch):
+            for j in range(ncol):
+                r = image[k, j]
+                if not (r >= r_min and r <= r_top and r < spec[L_RMAX]):
+                    continue
+                _beam_point(r, origin, rot, ce, se, ca, sa, k, j, p)
+                if p[2] <= floor_z:
+                    continue
+                g = _segment_of(hard, cols, ctab, m, p[0], p[1], p[2], voxel)
+                if g < 0:
+                    continue
+                wx = p[0] - po[0]
+                wy = p[1] - po[1]
+                wz = p[2] - po[2]
+                vx = prot[0, 0] * wx + prot[1, 0] * wy + prot[2, 0] * wz
+                vy = prot[0, 1] * wx + prot[1, 1] * wy + prot[2, 1] * wz
+                vz = prot[0, 2] * wx + prot[1, 2] * wy + prot[2, 2] * wz
+                rr = math.sqrt(vx * vx + vy * vy + vz * vz)
+                if rr <= 0.0:
+                    continue
+                kk, jj, _, _, _ = _beam_of(spec, vx, vy, vz, rr)
+                if kk < 0:
+                    continue
+                r0 = tk_image[kk, jj]
+                if not (r0 >= r_min and r0 < spec[L_RMAX]):
+                    continue
+                _beam_point(r0, po, prot, ce, se, ca, sa, kk, jj, q)
+                dx = p[0] - q[0]
+                dy = p[1] - q[1]
+                dz = p[2] - q[2]
+                if dx * dx + dy * dy + dz * dz > d_gate * d_gate:
+                    continue
+                if not _reference_normal(tk_image, po, prot, ce, se, ca, sa, step, dv, kk, jj,
+                                         q, voxel, r_min, spec[L_RMAX], noise, full, nrm):
+                    continue
+                # The same surface now: its normal at p (a surface moves without turning; a
+                # return on another face than q's, past an edge or a corner, is not it).
+                if not _reference_normal(image, origin, rot, ce, se, ca, sa, step, dv, k, j,
+                                         p, voxel, r_min, spec[L_RMAX], noise, full, nrp):
+                    continue
+                same = nrm[0] * nrp[0] + nrm[1] * nrp[1] + nrm[2] * nrp[2]
+                if same < TRACK_SAME_SURFACE:
+                    continue
+                off = dx * nrm[0] + dy * nrm[1] + dz * nrm[2]
+                if abs(off) > r_gate:
+                    continue
+                gq = _segment_of(hard, cols, ctab, m, q[0], q[1], q[2], voxel)
+                c = hard_label[g]
+                if gq < 0 or hard_label[gq] != c:
+                    continue
+                pair_c[npair] = c
+                pair[npair, 0] = nrm[0]
+                pair[npair, 1] = nrm[1]
+                pair[npair, 2] = nrm[2]
+                pair[npair, 3] = off
+                npair += 1
+        # Least squares per cluster, twice: the second without the pairs the first explains
+        # worse than the noise (the few associated across an edge).
+        est = np.zeros((clusters, 3))
+        keep_tol = 3.0 * math.sqrt(2.0) * noise + 0.02
+        v = np.empty(3)
+        for sweep in range(2):
+            acc = np.zeros((clusters, 9))
+            cnt = np.zeros(clusters, dtype=np.int64)
+            for i in range(npair):
+                c = pair_c[i]
+                nx = pair[i, 0]
+                ny = pair[i, 1]
+                nz = 0.0  # horizontal velocity only (see the module docstring)
+                off = pair[i, 3]
+                if sweep == 1 and abs(off - (nx * est[c, 0] + ny * est[c, 1]
+                                             + nz * est[c, 2]) * dt) > keep_tol:
+                    continue
+                acc[c, 0] += nx * nx
+                acc[c, 1] += ny * ny
+                acc[c, 2] += nz * nz
+                acc[c, 3] += nx * ny
+                acc[c, 4] += nx * nz
+                acc[c, 5] += ny * nz
+                acc[c, 6] += nx * off
+                acc[c, 7] += ny * off
+                acc[c, 8] += nz * off
+                cnt[c] += 1
+            for c in range(clusters):
+                if cnt[c] < mp[MP_TRACK_POINTS]:
+                    est[c, 0] = math.nan
+                    continue
+                if sweep == 1 and math.isnan(est[c, 0]):
+                    continue
+                _ridge_solve(acc, c, dt, v)
+                s = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                f = v_max / s if s > v_max else 1.0
+                for a in range(3):
+                    est[c, a] = v[a] * f
+        # The filter: a running mean over the first 1 / gain measurements, then exponential.
+        # A measurement of fewer than TRACK_FULL_PAIRS pairs counts as that fraction of one.
+        gain = mp[MP_TRACK_GAIN]
+        for c in range(clusters):
+            if math.isnan(est[c, 0]):
+                continue
+            e = min(1.0, cnt[c] / TRACK_FULL_PAIRS)
+            w = e * max(gain, 1.0 / (state[c, TV_SCANS] + e))
+            for a in range(3):
+                state[c, TV_VX + a] += w * (est[c, a] - state[c, TV_VX + a])
+            state[c, TV_SCANS] += e
+    # Write the velocities: zero until the cluster was measured on track_min_scans scans and
+    # under track_min_speed_m_s; at most track_max_speed_m_s.
+    v_min = mp[MP_TRACK_MIN]
+    for g in range(m):
+        c = hard_label[g]
+        vx = state[c, TV_VX]
+        vy = state[c, TV_VX + 1]
+        vz = state[c, TV_VX + 2]
+        s = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if state[c, TV_SCANS] < mp[MP_TRACK_SCANS] or s < v_min:
+            vx = 0.0
+            vy = 0.0
+            vz = 0.0
+        hard[g, COL_VX] = vx
+        hard[g, COL_VY] = vy
+        hard[g, COL_VZ] = vz
+    # Keep this scan for the next one.
+    for g in range(m):
+        tk_rows[g, TR_COLUMN] = cols[g]
+        tk_rows[g, TR_LABEL] = hard_label[g]
+    for c in range(clusters):
+        for a in range(TV_SIZE):
+            tk_vel[c, a] = state[c, a]
+    tk_image[:, :] = image
+    tk[TK_VALID] = 1.0
+    tk[TK_T] = t
+    for a in range(3):
+        tk[TK_O + a] = origin[a]
+        for b in range(3):
+            tk[TK_ROT + 3 * a + b] = rot[a, b]
+    tk[TK_ROWS] = m
+    tk[TK_CLUSTERS] = clusters
 
 
 # --------------------------------------------------------------------------------------------
@@ -597,6 +1131,10 @@ class LocalMap:
         self.hard = np.zeros((cap, OBSTACLE_COLS))
         self.hard_label = np.zeros(cap, dtype=np.int64)
         self._field = np.zeros((cap, OBSTACLE_COLS))
+        self.track = np.zeros(TK_SIZE)
+        self.track_image = np.zeros((self.sensor.channels, self.sensor.columns))
+        self.track_rows = np.zeros((cap, TR_SIZE), dtype=np.int64)
+        self.track_vel = np.zeros((cap, TV_SIZE))
         self.stamp_s: float | None = None
         """Time of the last cloud integrated (None: none yet)."""
 
@@ -612,12 +1150,16 @@ class LocalMap:
         map_integrate(self._mp, self._spec, self.keys, self.pts, self.score, self.t_hit,
                       self.table, self.meta, self.hard, self.hard_label, image, cloud, o, rot,
                       float(t_s), float(ground_z_m))
+        map_track(self._mp, self._spec, self.meta, self.hard, self.hard_label, image, o, rot,
+                  float(t_s), float(ground_z_m), self.track, self.track_image, self.track_rows,
+                  self.track_vel)
         self.stamp_s = float(t_s)
 
     def clear(self) -> None:
         """Forget every cell."""
         self.meta[:] = 0
         self.table[:] = _EMPTY
+        self.track[:] = 0.0
         self.stamp_s = None
 
     @property
