@@ -8,9 +8,10 @@ the planner never sees the shapes: every ``1 / rate_hz`` of simulated time (10 H
 period of the default Velodyne VLP-16) the simulated sensor (:mod:`quad_sim.core.lidar`) casts
 its beams from the vehicle's position and attitude at that instant against the obstacles where
 they are then and the ground; its cloud, placed in ``odom`` with that pose, is integrated into
-the local map (:mod:`apf_planner.core.local_map`, the same kernels as the planner node's; the
-beam image comes straight from the sensor's organized range image rather than from binning the
-points, which gives the same image, as test_perception checks), and at each planner tick the
+the local map and the clusters' velocities are tracked (:mod:`apf_planner.core.local_map`,
+``map_integrate`` then ``map_track``, the same kernels as the planner node's; the beam image
+comes straight from the sensor's organized range image rather than from binning the points,
+which gives the same image, as test_perception checks), and at each planner tick the
 method's command comes from the map's field set (one nearest point per cluster) and, for
 ``robust``, its hard set (escape grid and safety filter), and keeps within the sensor fan's
 slope (:func:`apf_planner.core.local_map.fov_filter`). Clearance and collisions are measured
@@ -59,11 +60,15 @@ from apf_planner.core.local_map import (
     MP_VOXEL,
     MT_HARD,
     MT_SIZE,
+    TK_SIZE,
+    TR_SIZE,
+    TV_SIZE,
     MapParams,
     fov_filter,
     image_of_ranges,
     map_field_rows,
     map_integrate,
+    map_track,
     table_size,
 )
 from apf_planner.core.params import P_RO
@@ -138,6 +143,10 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
     no_vertices = np.zeros((0, 2))
     nch = int(spec[L_CHANNELS])
     ncol = int(spec[L_COLUMNS])
+    tk = np.zeros(TK_SIZE)
+    tk_image = np.zeros((nch, ncol))
+    tk_rows = np.zeros((capacity, TR_SIZE), dtype=np.int64)
+    tk_vel = np.zeros((capacity, TV_SIZE))
     ranges = np.empty((nch, ncol))
     body = np.empty((nch * ncol, 3))
     world = np.empty((nch * ncol, 3))
@@ -187,8 +196,11 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
                     world[i, a] = (rot[a, 0] * body[i, 0] + rot[a, 1] * body[i, 1]
                                    + rot[a, 2] * body[i, 2] + p[a])
             image = image_of_ranges(mp, spec, ranges)
+            origin = p.copy()
             map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_label,
-                          image, world[:n], p.copy(), rot, t, ground_z)
+                          image, world[:n], origin, rot, t, ground_z)
+            map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z, tk,
+                      tk_image, tk_rows, tk_vel)
             scans += 1
         if tick % control_per_plan == 0:
             dist = math.sqrt((p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2
