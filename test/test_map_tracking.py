@@ -1,0 +1,180 @@
+"""apf_planner.core.local_map.map_track: the clusters' velocity from successive LiDAR scans of
+the simulated VLP-16 (range noise 0.03 m): moving obstacles get theirs, static ones exactly 0,
+also while the sensor flies past them, and the tracker's memory is fixed."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from apf_msgs_py.core import obstacles as geo
+from apf_msgs_py.core.lidar_spec import LidarSpec
+from apf_planner.core.local_map import (
+    MT_HARD,
+    MT_SIZE,
+    TK_SIZE,
+    TR_SIZE,
+    TV_SIZE,
+    LocalMap,
+    MapParams,
+    image_of_ranges,
+    map_integrate,
+    map_track,
+    table_size,
+)
+from quad_sim.core.lidar import Lidar
+
+SPEC = LidarSpec()
+EYE = np.eye(3)
+SCAN_S = 1.0 / SPEC.rate_hz
+VEL = slice(geo.COL_VX, geo.COL_VZ + 1)
+
+
+def _fly(obstacles: geo.ObstacleSet, o0: object, sensor_v: object, scans: int,
+         params: MapParams | None = None) -> tuple[LocalMap, list[np.ndarray]]:
+    """Scan ``obstacles`` (moving at their velocities) every 0.1 s from a sensor at ``o0``
+    moving at ``sensor_v``; the hard set's rows after each scan."""
+    lidar = Lidar(SPEC)
+    local = LocalMap(params, SPEC)
+    rows = []
+    for k in range(scans):
+        t = k * SCAN_S
+        o = np.asarray(o0, dtype=np.float64) + np.asarray(sensor_v, dtype=np.float64) * t
+        cloud = lidar.points(obstacles.moved(t), 0.0, o, EYE, k) + o
+        local.integrate(cloud, o, EYE, t, 0.0)
+        rows.append(local.hard_set().rows.copy())
+    return local, rows
+
+
+MOVING = [
+    # (obstacle, sensor start, sensor velocity)
+    (geo.cylinder([5.0, 0.0], 0.5, 0.0, 5.0, velocity=[0.0, 0.5, 0.0]), [0, -3, 2], [0, 0, 0]),
+    (geo.cylinder([5.0, 0.0], 1.0, 0.0, 5.0, velocity=[-0.6, 0.0, 0.0]), [0, -3, 2], [0, 0, 0]),
+    (geo.cylinder([8.0, 0.0], 0.5, 0.0, 5.0, velocity=[-0.6, 0.3, 0.0]), [-4, 0, 2], [1, 0, 0]),
+    (geo.sphere([6.0, 0.5, 2.0], 0.8, velocity=[-0.7, 0.0, 0.0]), [-2, 0, 2], [1, 0, 0]),
+    (geo.box([5.0, 0.0, 1.5], [1.0, 1.2, 1.5], 0.3, velocity=[0.4, 0.4, 0.0]), [0, -3, 2],
+     [0, 0, 0]),
+]
+
+
+@pytest.mark.parametrize(('obstacle', 'o0', 'sensor_v'), MOVING)
+def test_a_moving_obstacle_gets_its_velocity(obstacle: geo.ObstacleSpec, o0: list[float],
+                                             sensor_v: list[float]) -> None:
+    """Stated tolerance: from the sixth scan on (0.5 s), every hard row of the obstacle
+    carries a velocity within 0.12 m/s (vector error) of the true one, vertical exactly 0
+    (the horizontal velocity is estimated). The sensor holds still or flies toward it."""
+    obstacles = geo.ObstacleSet.of([obstacle])
+    truth = obstacles.rows[0, VEL]
+    _, rows = _fly(obstacles, o0, sensor_v, 30)
+    for k, r in enumerate(rows):
+        assert len(r)
+        if k < MapParams().track_min_scans:
+            assert not r[:, VEL].any()   # not yet measured on enough scans
+        if k >= 5:
+            err = np.linalg.norm(r[:, VEL] - truth, axis=1)
+            assert err.max() < 0.12, (k, r[np.argmax(err), VEL], truth)
+            assert not r[:, geo.COL_VZ].any()
+
+
+STATIC = [
+    # Flown past at 1.5-2 m/s, the visible side turning by up to 150 deg: a centroid of the
+    # cells (or the nearest point) would move by a good part of the obstacle's size.
+    (geo.cylinder([0.0, 0.0], 0.5, 0.0, 5.0), [-4, -2, 2], [1.5, 0, 0]),
+    (geo.cylinder([0.0, 0.0], 1.0, 0.0, 5.0), [-6, -1.8, 1], [2.0, 0.3, 0.3]),
+    (geo.box([0.0, 0.0, 1.5], [1.0, 1.2, 1.5], 0.3), [-6, -1.8, 1], [2.0, 0.3, 0.3]),
+    (geo.box([0.0, 0.0, 1.5], [0.3, 0.36, 1.5], 0.3), [-4, -8, 2], [1.0, 0, 0]),
+    (geo.sphere([0.0, 0.0, 2.0], 0.8), [-4, -2, 1], [1.5, 0, 0.3]),
+]
+
+
+@pytest.mark.parametrize(('obstacle', 'o0', 'sensor_v'), STATIC)
+def test_a_static_obstacle_stays_exactly_static_while_the_sensor_flies_past(
+        obstacle: geo.ObstacleSpec, o0: list[float], sensor_v: list[float]) -> None:
+    local, rows = _fly(geo.ObstacleSet.of([obstacle]), o0, sensor_v, 55)
+    assert all(len(r) for r in rows[5:])
+    for r in rows:
+        assert not r[:, VEL].any()
+    # The field set's row of a cluster carries the cluster's velocity: here none.
+    assert not local.field_set(np.asarray(o0, dtype=np.float64), 30.0).rows[:, VEL].any()
+
+
+def test_the_field_set_carries_the_clusters_velocity_and_tracking_can_be_off() -> None:
+    obstacle, o0, sensor_v = MOVING[0]
+    obstacles = geo.ObstacleSet.of([obstacle])
+    local, rows = _fly(obstacles, o0, sensor_v, 10)
+    field = local.field_set(np.asarray(o0, dtype=np.float64), 30.0)
+    np.testing.assert_array_equal(field.rows[0, VEL], rows[-1][0, VEL])
+    assert np.linalg.norm(field.rows[0, VEL] - obstacles.rows[0, VEL]) < 0.12
+    off, rows_off = _fly(obstacles, o0, sensor_v, 10, MapParams(track_velocity=False))
+    assert not any(r[:, VEL].any() for r in rows_off)
+    assert not off.field_set(np.asarray(o0, dtype=np.float64), 30.0).rows[:, VEL].any()
+
+
+def test_the_kernel_path_and_the_node_path_give_the_same_velocities() -> None:
+    """The in-process flight integrates the sensor's range image (``image_of_ranges``) and
+    calls the kernels; the node's LocalMap bins the cloud (``cloud_image``): same
+    velocities."""
+    obstacles = geo.ObstacleSet.of([
+        geo.cylinder([6.0, 0.0], 0.6, 0.0, 5.0, velocity=[-0.5, 0.3, 0.0]),
+        geo.box([3.0, 4.0, 1.0], [1.0, 0.5, 1.0], 0.2)])
+    lidar = Lidar(SPEC)
+    local = LocalMap(sensor=SPEC)
+    mp = MapParams().as_array()
+    spec = SPEC.as_array()
+    cap = MapParams().capacity
+    keys = np.zeros(cap, dtype=np.int64)
+    pts = np.zeros((cap, 3))
+    score = np.zeros(cap)
+    t_hit = np.zeros(cap)
+    table = np.full(table_size(cap), -1, dtype=np.int64)
+    meta = np.zeros(MT_SIZE, dtype=np.int64)
+    hard = np.zeros((cap, geo.OBSTACLE_COLS))
+    label = np.zeros(cap, dtype=np.int64)
+    tk = np.zeros(TK_SIZE)
+    tk_image = np.zeros((SPEC.channels, SPEC.columns))
+    tk_rows = np.zeros((cap, TR_SIZE), dtype=np.int64)
+    tk_vel = np.zeros((cap, TV_SIZE))
+    moved_any = False
+    for k in range(12):
+        t = k * SCAN_S
+        o = np.array([0.2 * k, 0.0, 2.0])
+        now = obstacles.moved(t)
+        ranges = lidar.ranges(now, 0.0, o, EYE, k)
+        cloud = lidar.points(now, 0.0, o, EYE, k) + o
+        local.integrate(cloud, o, EYE, t, 0.0)
+        image = image_of_ranges(mp, spec, ranges)
+        map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, label, image,
+                      cloud, o, EYE, t, 0.0)
+        map_track(mp, spec, meta, hard, label, image, o, EYE, t, 0.0, tk, tk_image, tk_rows,
+                  tk_vel)
+        node = local.hard_set().rows
+        np.testing.assert_allclose(node, hard[:meta[MT_HARD]], rtol=0.0, atol=1e-9)
+        moved_any |= bool(node[:, VEL].any())
+    assert moved_any
+
+
+def test_the_trackers_memory_is_fixed_and_bounded_by_the_capacity() -> None:
+    """Many clusters, a map at its capacity, the sensor flying through: the tracker's arrays
+    keep their shapes (capacity rows, one range image), and every cluster is tracked."""
+    params = MapParams(capacity=300, radius_m=15.0)
+    poles = geo.ObstacleSet.of(
+        [geo.cylinder([x, y], 0.3, 0.0, 6.0, velocity=[0.0, 0.4 if x > 0 else 0.0, 0.0])
+         for x in (-8, -4, 4, 8) for y in (-8, -4, 4, 8)])
+    lidar = Lidar(SPEC)
+    local = LocalMap(params, SPEC)
+    shapes = [a.shape for a in (local.track, local.track_image, local.track_rows,
+                                local.track_vel)]
+    assert shapes == [(TK_SIZE,), (SPEC.channels, SPEC.columns), (300, TR_SIZE),
+                      (300, TV_SIZE)]
+    for k, x in enumerate(np.linspace(-12.0, 12.0, 25)):
+        o = np.array([x, 0.0, 2.0])
+        t = k * SCAN_S
+        local.integrate(lidar.points(poles.moved(t), 0.0, o, EYE, k) + o, o, EYE, t, 0.0)
+        assert local.cells <= 300 and local.clusters <= 300
+        assert [a.shape for a in (local.track, local.track_image, local.track_rows,
+                                  local.track_vel)] == shapes
+        assert np.all(np.linalg.norm(local.hard_set().rows[:, VEL], axis=1)
+                      <= params.track_max_speed_m_s)
+    assert local.dropped > 0
+    local.clear()
+    assert local.cells == 0 and not local.track.any()
