@@ -160,8 +160,9 @@ def test_serial_engine_and_options() -> None:
 
 
 def test_an_unreachable_scheduler_is_a_clear_error() -> None:
+    # A short connection timeout: the refusal is the point, not how long the default waits.
     with pytest.raises(EngineError, match='cannot reach the Dask scheduler'):
-        with Engine(scheduler='tcp://127.0.0.1:9'):
+        with Engine(scheduler='tcp://127.0.0.1:9', connect_timeout_s=2.0):
             pass
 
 

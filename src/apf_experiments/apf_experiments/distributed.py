@@ -214,12 +214,18 @@ class EngineStats:
     """Blocks flown per worker (``host:pid``)."""
 
 
+SCHEDULER_CONNECT_TIMEOUT_S = 20.0
+"""How long :class:`Engine` tries to reach an existing scheduler before it gives up, s."""
+
+
 class Engine:
     """Where blocks of flights run: serial, a local Dask cluster or an existing one (see the
-    module docstring). Use it as a context manager; it closes what it started."""
+    module docstring). Use it as a context manager; it closes what it started.
+    ``connect_timeout_s``: how long to try to reach an existing scheduler."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None,
-                 numba_threads: int | None = None):
+                 numba_threads: int | None = None,
+                 connect_timeout_s: float = SCHEDULER_CONNECT_TIMEOUT_S):
         if workers is not None and scheduler is not None:
             raise ValueError('give workers (a local cluster) or scheduler (an existing one), '
                              'not both')
@@ -227,6 +233,7 @@ class Engine:
             raise ValueError(f'workers must be >= 1, got {workers}')
         self.workers = workers
         self.scheduler = scheduler
+        self.connect_timeout_s = connect_timeout_s
         cores = os.cpu_count() or 1
         self.numba_threads = numba_threads or (max(1, cores // workers) if workers else None)
         self.stats = EngineStats()
@@ -258,7 +265,7 @@ class Engine:
             self._client = Client(self._cluster)
         else:
             try:
-                self._client = Client(self.scheduler, timeout='20s')
+                self._client = Client(self.scheduler, timeout=f'{self.connect_timeout_s:g}s')
             except (OSError, TimeoutError, ValueError) as exc:
                 raise EngineError(f'cannot reach the Dask scheduler at {self.scheduler!r}: '
                                   f'{exc}') from exc
