@@ -1,7 +1,9 @@
 """scripts/experiments.py as a program: the JSON schema it writes and how it refuses bad input.
 
 Runs the script as a subprocess on a one-test scenario, in-process only (the ROS backend has its
-own topic-level tests).
+own topic-level tests). The refusals of bad arguments call its ``main()`` in this process (the
+exit code and the message are the same; a subprocess would only add its start-up), except one,
+which checks the program's own exit code.
 """
 
 import json
@@ -45,6 +47,27 @@ def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env['PYTHONPATH'] = os.pathsep.join(dict.fromkeys(paths))
     return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
+
+
+def refused(*args: str, cwd: Path) -> tuple[int, str]:
+    """``main(args)`` in this process, run in ``cwd``: its exit code (argparse's ``SystemExit``
+    included) and what it wrote to stderr."""
+    import contextlib
+    import io
+
+    main = _experiments_main()
+    err = io.StringIO()
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stderr(err):
+            try:
+                code = main(list(args))
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        os.chdir(old)
+    return code, err.getvalue()
 
 
 @pytest.fixture
@@ -113,9 +136,9 @@ def test_unknown_scenario_key_is_refused(tmp_path: Path) -> None:
     ('--no-such-option',),
 ])
 def test_bad_arguments_exit_2(tmp_path: Path, args: tuple[str, ...]) -> None:
-    proc = run(*args, cwd=tmp_path)
-    assert proc.returncode == 2
-    assert 'error' in proc.stderr
+    code, stderr = refused(*args, cwd=tmp_path)
+    assert code == 2
+    assert 'error' in stderr
 
 
 RANDOM_KEYS = {
@@ -159,15 +182,15 @@ def test_random_suite_json_schema(tmp_path: Path) -> None:
 ])
 def test_random_suite_needs_seed_and_count(tmp_path: Path, args: tuple[str, ...],
                                            reason: str) -> None:
-    proc = run(*args, cwd=tmp_path)
-    assert proc.returncode == 2
-    assert reason in proc.stderr
+    code, stderr = refused(*args, cwd=tmp_path)
+    assert code == 2
+    assert reason in stderr
 
 
 def test_missing_file_is_refused(tmp_path: Path) -> None:
-    proc = run('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
-    assert proc.returncode == 2
-    assert 'nope.yaml' in proc.stderr
+    code, stderr = refused('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
+    assert code == 2
+    assert 'nope.yaml' in stderr
 
 
 # --- main() in this process, and the ROS backend -------------------------------------------
