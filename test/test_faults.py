@@ -34,6 +34,9 @@ from apf_msgs_py.launching import Graph
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'scripts' / 'launch.py'
 DEMO_GOAL = np.array([2.0, -2.0, 2.0])
+# The harness's flights (the demo scene, from (0, 8, 2)) fly 3 m toward the poles, in the
+# open: about 5 simulated seconds to the goal instead of the demo goal's 10, in real time.
+NEAR_GOAL = np.array([0.0, 5.0, 2.0])
 REAL_TIME = {'lockstep': False}
 WALL_S = 120.0          # budget of one wait (a loaded two-core machine)
 LAUNCH_WALL_S = 300.0   # a whole launch, kernels compiled from a cold cache included
@@ -41,7 +44,7 @@ FALL_M = 1.0            # how far the vehicle must fall once its rotors are cut
 
 
 def fly_a_while(h: GraphHarness, seconds: float = 1.0) -> None:
-    h.probe.send_goal(DEMO_GOAL)
+    h.probe.send_goal(NEAR_GOAL)
     h.wait_for(lambda: h.probe.status.state == 'TRACKING', WALL_S, 'the planner to track')
     h.wait_sim_time(h.probe.t_s + seconds, WALL_S)
 
@@ -295,7 +298,7 @@ def test_a_second_planner_makes_the_controller_hold(harnesses, tmp_path):
         h.wait_for(lambda: second_log.exists() and 'waiting for a goal' in second_log.read_text(),
                    WALL_S, 'the second planner to start')
         start = h.probe.position.copy()
-        h.probe.send_goal(DEMO_GOAL)
+        h.probe.send_goal(NEAR_GOAL)
         h.wait_for(lambda: 'two planners drive this vehicle' in h.log(names.CONTROLLER_NODE),
                    WALL_S, 'the controller to find two planners out')
         h.wait_for(lambda: 'two planners publish on /cmd_vel: holding position'
@@ -308,16 +311,16 @@ def test_a_second_planner_makes_the_controller_hold(harnesses, tmp_path):
     h.wait_for(lambda: 'one publisher on /cmd_vel again' in h.log(names.CONTROLLER_NODE),
                WALL_S, 'the controller to act on one planner again')
     h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the hold')
-    assert np.linalg.norm(h.probe.position - DEMO_GOAL) < 0.1
+    assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
 
 
 # --- real time at a factor --------------------------------------------------------------------
 
 def test_a_flight_at_twice_real_time_reaches_its_goal(harnesses):
     h = harnesses(sim={**REAL_TIME, 'real_time_factor': 2.0})
-    h.probe.send_goal(DEMO_GOAL)
+    h.probe.send_goal(NEAR_GOAL)
     t0 = h.probe.t_s
     h.wait_for(lambda: h.probe.status.state == 'REACHED' or h.probe.t_s - t0 > 30.0, WALL_S,
                'the goal at x2')
     assert h.probe.status.state == 'REACHED'
-    assert np.linalg.norm(h.probe.position - DEMO_GOAL) < 0.1
+    assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
