@@ -14,6 +14,7 @@ import subprocess
 import sys
 
 from graph_harness import lease_domain
+from launch_script import refused_launch
 import pytest
 
 from apf_experiments.core.runner import FlightSetup, fly
@@ -156,21 +157,26 @@ def run_launch(*flags: str, timeout_s: float = 60.0) -> subprocess.CompletedProc
                           timeout=timeout_s, check=False)
 
 
-def test_bad_flags_exit_before_starting_anything(tmp_path: Path) -> None:
+def test_bad_flags_exit_before_starting_anything(tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    # One refusal through the program (its exit code as a process), the others in process.
     proc = run_launch('--param', 'nonode:x=1')
     assert proc.returncode == 1 and "unknown node(s) ['nonode']" in proc.stderr
-    proc = run_launch('--goal', '1', 'nan', '2')
-    assert proc.returncode == 2 and '--goal must be finite' in proc.stderr
+    code, stderr = refused_launch(monkeypatch, '--goal', '1', 'nan', '2')
+    assert code == 2 and '--goal must be finite' in stderr
     (tmp_path / 'file').write_text('not a folder')
-    proc = run_launch('--record', str(tmp_path / 'file'))
-    assert proc.returncode == EXIT_GRAPH_FAILED and '--record' in proc.stderr
+    code, stderr = refused_launch(monkeypatch, '--record', str(tmp_path / 'file'))
+    assert code == EXIT_GRAPH_FAILED and '--record' in stderr
 
 
-def test_a_multi_vehicle_scenario_takes_its_own_goals_and_no_recording(tmp_path: Path) -> None:
-    proc = run_launch('--scenario', 'swap_4', '--fast', '--goal', '1', '1', '2')
-    assert proc.returncode == 1 and 'swap_4 test 1 lists 4 vehicles' in proc.stderr
-    proc = run_launch('--scenario', 'swap_4', '--fast', '--record', str(tmp_path / 'bag'))
-    assert proc.returncode == 1 and 'not recorded yet' in proc.stderr
+def test_a_multi_vehicle_scenario_takes_its_own_goals_and_no_recording(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    code, stderr = refused_launch(monkeypatch, '--scenario', 'swap_4', '--fast', '--goal', '1',
+                                  '1', '2')
+    assert code == 1 and 'swap_4 test 1 lists 4 vehicles' in stderr
+    code, stderr = refused_launch(monkeypatch, '--scenario', 'swap_4', '--fast', '--record',
+                                  str(tmp_path / 'bag'))
+    assert code == 1 and 'not recorded yet' in stderr
 
 
 def test_the_swap_4_flight_writes_the_multi_vehicle_summary(tmp_path: Path) -> None:

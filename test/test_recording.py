@@ -23,6 +23,7 @@ import time
 
 from ament_index_python.packages import get_package_share_directory
 from graph_harness import GraphHarness, lease_domain
+from launch_script import refused_launch
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
@@ -307,15 +308,15 @@ def test_bag_closes_when_the_launcher_is_stopped(tmp_path, sig):
 
 # --- bad input -------------------------------------------------------------------------------
 
-def test_record_into_an_unwritable_place_fails_before_flying(tmp_path):
+def test_record_into_an_unwritable_place_fails_before_flying(tmp_path, monkeypatch):
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a folder')
     with leased_domain() as domain_id:
-        proc = subprocess.run(launch_cmd(domain_id, '--goal', '0', '6', '2', '--fast', '--record',
-                                         str(blocker / 'bag'), '--out', str(tmp_path / 'out')),
-                              capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2
-    assert f'--record {blocker / "bag"}: cannot write a recording under {blocker}' in proc.stderr
+        code, stderr = refused_launch(monkeypatch, '--domain-id', str(domain_id), '--goal', '0',
+                                      '6', '2', '--fast', '--record', str(blocker / 'bag'),
+                                      '--out', str(tmp_path / 'out'))
+    assert code == 2
+    assert f'--record {blocker / "bag"}: cannot write a recording under {blocker}' in stderr
     assert not (tmp_path / 'out' / 'logs').exists(), 'the graph was started'
 
 
