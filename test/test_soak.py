@@ -28,7 +28,7 @@ from apf_msgs_py.core.obstacles import min_clearance
 
 ROOT = Path(__file__).resolve().parents[1]
 SOAK = ROOT / 'scripts' / 'soak.py'
-SMOKE_HOURS = 0.005  # 18 simulated s
+SMOKE_HOURS = 0.002  # 7.2 simulated s: the plumbing of every figure, not a soak
 SMOKE_WALL_S = 400.0
 NODES = (names.SIM_NODE, names.PLANNER_NODE, names.CONTROLLER_NODE)
 
