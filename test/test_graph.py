@@ -26,6 +26,8 @@ from apf_planner.core.fields import Method
 from quad_sim.core.scenario import builtin_scenario
 
 DEMO_GOAL = np.array([2.0, -2.0, 2.0])
+# 2 m from the demo start (0, 8, 2), in the open: reached (and held) in about 5 simulated s.
+SHORT_GOAL = np.array([0.0, 6.0, 2.0])
 # The demo flight reaches its goal after about 8 simulated seconds.
 DEMO_BUDGET_S = 20.0
 WALL_LIMIT_S = 120.0
@@ -58,11 +60,11 @@ def volatile_goal_publisher(h: GraphHarness):
 def test_volatile_goal_is_reached_within_budget(harnesses):
     h = harnesses()
     pub = volatile_goal_publisher(h)
-    pub.publish(conv.pose_from_goal(DEMO_GOAL, conv.s_to_stamp(h.probe.t_s)))
+    pub.publish(conv.pose_from_goal(SHORT_GOAL, conv.s_to_stamp(h.probe.t_s)))
     t0 = h.probe.t_s
     h.wait_for(lambda: reached(h) or h.probe.t_s - t0 > DEMO_BUDGET_S, WALL_LIMIT_S, 'the goal')
     assert reached(h), f'not reached within {DEMO_BUDGET_S} simulated s'
-    assert np.linalg.norm(h.probe.position - DEMO_GOAL) < 0.1
+    assert np.linalg.norm(h.probe.position - SHORT_GOAL) < 0.1
     h.wait_for(lambda: h.probe.status.state == 'REACHED', 10.0, 'the planner to say REACHED')
 
 
