@@ -179,10 +179,12 @@ def test_a_multi_vehicle_scenario_takes_its_own_goals_and_no_recording(
     assert code == 1 and 'not recorded yet' in stderr
 
 
-def test_the_swap_4_flight_writes_the_multi_vehicle_summary(tmp_path: Path) -> None:
+def test_the_swap_2_flight_writes_the_multi_vehicle_summary(tmp_path: Path) -> None:
+    # Two vehicles are enough for the summary's multi-vehicle keys and their plumbing (the
+    # 4-vehicle graph is flown in test_graph_swarm.py).
     lease = lease_domain()
     try:
-        proc = run_launch('--scenario', 'swap_4', '--fast', '--exit-on-reached', '--timeout',
+        proc = run_launch('--scenario', 'swap_2', '--fast', '--exit-on-reached', '--timeout',
                           str(LAUNCH_WALL_S - 60), '--out', str(tmp_path), '--domain-id',
                           str(lease.domain_id), timeout_s=LAUNCH_WALL_S)
     finally:
@@ -190,9 +192,9 @@ def test_the_swap_4_flight_writes_the_multi_vehicle_summary(tmp_path: Path) -> N
     assert proc.returncode == EXIT_REACHED, f'{proc.stdout}\n{proc.stderr}'
     s = json.loads((tmp_path / 'summary.json').read_text())
     assert list(s) == SUMMARY_KEYS[:-1] + list(SWARM_KEYS) + SUMMARY_KEYS[-1:]
-    assert s['vehicles'] == 4 and s['outcome'] == 'REACHED' and s['reached'] is True
+    assert s['vehicles'] == 2 and s['outcome'] == 'REACHED' and s['reached'] is True
     assert s['agent_collided'] is False and s['min_separation_m'] > 2 * VEHICLE_RADIUS_M
-    assert [list(v) for v in s['per_vehicle']] == [list(VEHICLE_KEYS)] * 4
+    assert [list(v) for v in s['per_vehicle']] == [list(VEHICLE_KEYS)] * 2
     assert s['time_to_goal_s'] == max(v['time_to_goal_s'] for v in s['per_vehicle'])
     assert (tmp_path / 'trajectory.png').exists()
 
