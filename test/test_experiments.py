@@ -49,7 +49,7 @@ def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
 
 
-def refused(*args: str, cwd: Path) -> tuple[int, str]:
+def in_process(*args: str, cwd: Path) -> tuple[int, str]:
     """``main(args)`` in this process, run in ``cwd``: its exit code (argparse's ``SystemExit``
     included) and what it wrote to stderr."""
     import contextlib
@@ -107,9 +107,10 @@ def test_json_schema_is_exact(tmp_path: Path, scenario_file: Path) -> None:
 
 def test_method_and_model_options(tmp_path: Path, scenario_file: Path) -> None:
     out = tmp_path / 'runs.json'
-    proc = run('--scenario', str(scenario_file), '--model', 'point', '--method', 'khatib',
-               '--json', str(out), cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
+    # In process: the options' effect on the JSON is the point (the program is run above).
+    code, stderr = in_process('--scenario', str(scenario_file), '--model', 'point',
+                              '--method', 'khatib', '--json', str(out), cwd=tmp_path)
+    assert code == 0, stderr
     doc = json.loads(out.read_text())
     assert doc['model'] == 'point'
     assert {r['method'] for r in doc['runs']} == {'khatib'}
@@ -136,7 +137,7 @@ def test_unknown_scenario_key_is_refused(tmp_path: Path) -> None:
     ('--no-such-option',),
 ])
 def test_bad_arguments_exit_2(tmp_path: Path, args: tuple[str, ...]) -> None:
-    code, stderr = refused(*args, cwd=tmp_path)
+    code, stderr = in_process(*args, cwd=tmp_path)
     assert code == 2
     assert 'error' in stderr
 
@@ -182,13 +183,13 @@ def test_random_suite_json_schema(tmp_path: Path) -> None:
 ])
 def test_random_suite_needs_seed_and_count(tmp_path: Path, args: tuple[str, ...],
                                            reason: str) -> None:
-    code, stderr = refused(*args, cwd=tmp_path)
+    code, stderr = in_process(*args, cwd=tmp_path)
     assert code == 2
     assert reason in stderr
 
 
 def test_missing_file_is_refused(tmp_path: Path) -> None:
-    code, stderr = refused('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
+    code, stderr = in_process('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
     assert code == 2
     assert 'nope.yaml' in stderr
 
