@@ -1,9 +1,9 @@
 """scripts/experiments.py as a program: the JSON schema it writes and how it refuses bad input.
 
 Runs the script as a subprocess on a one-test scenario, in-process only (the ROS backend has its
-own topic-level tests). The refusals of bad arguments call its ``main()`` in this process (the
-exit code and the message are the same; a subprocess would only add its start-up), except one,
-which checks the program's own exit code.
+own topic-level tests). The refusals of bad arguments and the options test call its ``main()``
+in this process (the exit code, the message and the JSON are the same; a subprocess would only
+add its start-up); one refusal still checks the program's own exit code.
 """
 
 import json
