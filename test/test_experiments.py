@@ -2,7 +2,10 @@
 
 Runs the script as a subprocess on a one-test scenario, in-process only; the ROS backend's
 library call (``run_ros``) flies one short row through ``scripts/launch.py`` on the shapes and on
-the LiDAR, on the topic tests' domain ids.
+the LiDAR, on the topic tests' domain ids. The refusals of bad arguments and the options test
+call the script's ``main()`` in this process (the exit code, the message and the JSON are the
+same; a subprocess would only add its start-up); one refusal still checks the program's own exit
+code.
 """
 
 import json
@@ -49,6 +52,27 @@ def run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
 
 
+def in_process(*args: str, cwd: Path) -> tuple[int, str]:
+    """``main(args)`` in this process, run in ``cwd``: its exit code (argparse's ``SystemExit``
+    included) and what it wrote to stderr."""
+    import contextlib
+    import io
+
+    main = _experiments_main()
+    err = io.StringIO()
+    old = Path.cwd()
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stderr(err):
+            try:
+                code = main(list(args))
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        os.chdir(old)
+    return code, err.getvalue()
+
+
 @pytest.fixture
 def scenario_file(tmp_path: Path) -> Path:
     path = tmp_path / 'small.yaml'
@@ -86,9 +110,10 @@ def test_json_schema_is_exact(tmp_path: Path, scenario_file: Path) -> None:
 
 def test_method_and_model_options(tmp_path: Path, scenario_file: Path) -> None:
     out = tmp_path / 'runs.json'
-    proc = run('--scenario', str(scenario_file), '--model', 'point', '--method', 'khatib',
-               '--json', str(out), cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
+    # In process: the options' effect on the JSON is the point (the program is run above).
+    code, stderr = in_process('--scenario', str(scenario_file), '--model', 'point',
+                              '--method', 'khatib', '--json', str(out), cwd=tmp_path)
+    assert code == 0, stderr
     doc = json.loads(out.read_text())
     assert doc['model'] == 'point'
     assert {r['method'] for r in doc['runs']} == {'khatib'}
@@ -117,9 +142,9 @@ def test_unknown_scenario_key_is_refused(tmp_path: Path) -> None:
     ('--scenario', str(SWAP_2), '--perception', 'lidar', '--workers', '2'),
 ])
 def test_bad_arguments_exit_2(tmp_path: Path, args: tuple[str, ...]) -> None:
-    proc = run(*args, cwd=tmp_path)
-    assert proc.returncode == 2
-    assert 'error' in proc.stderr
+    code, stderr = in_process(*args, cwd=tmp_path)
+    assert code == 2
+    assert 'error' in stderr
 
 
 RANDOM_KEYS = {
@@ -163,15 +188,15 @@ def test_random_suite_json_schema(tmp_path: Path) -> None:
 ])
 def test_random_suite_needs_seed_and_count(tmp_path: Path, args: tuple[str, ...],
                                            reason: str) -> None:
-    proc = run(*args, cwd=tmp_path)
-    assert proc.returncode == 2
-    assert reason in proc.stderr
+    code, stderr = in_process(*args, cwd=tmp_path)
+    assert code == 2
+    assert reason in stderr
 
 
 def test_missing_file_is_refused(tmp_path: Path) -> None:
-    proc = run('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
-    assert proc.returncode == 2
-    assert 'nope.yaml' in proc.stderr
+    code, stderr = in_process('--scenario', str(tmp_path / 'nope.yaml'), cwd=tmp_path)
+    assert code == 2
+    assert 'nope.yaml' in stderr
 
 
 # --- main() in this process, and the ROS backend -------------------------------------------
