@@ -145,7 +145,8 @@ MP_TRACK_MIN = 10
 MP_TRACK_GAIN = 11
 MP_TRACK_SCANS = 12
 MP_TRACK_POINTS = 13
-MP_SIZE = 14
+MP_TRACK_STRIDE = 14
+MP_SIZE = 15
 
 # Counters of the map (meta, int64).
 MT_COUNT = 0      # cells stored
@@ -206,6 +207,13 @@ class MapParams:
                                  'velocity is used', runtime=False)
     track_min_points: int = param(20, 1, 100000, 'returns matched to the previous scan that '
                                   'make a measurement of a cluster', runtime=False)
+    track_stride: int = param(2, 1, 64, 'the tracker matches the returns of every this many '
+                              'columns (1: all)', runtime=False)
+    """4: the association and the two normals per return cost about 7.5 ms of CPU a scan over
+    every column, three times the integration; every fourth column (0.8 deg apart) still gives
+    each cluster in reach enough pairs: on the moving seed-1 worlds 0-299 strides 1, 2 and 4 give
+    the same outcomes (44 of 46, collisions in 223 and 224), and a robust LiDAR flight costs 1.0
+    s of CPU instead of 2.2 (0.66 without tracking)."""
 
     def __post_init__(self) -> None:
         check_declared(self, 'map')
@@ -226,6 +234,7 @@ class MapParams:
         out[MP_TRACK_GAIN] = self.track_gain
         out[MP_TRACK_SCANS] = self.track_min_scans
         out[MP_TRACK_POINTS] = self.track_min_points
+        out[MP_TRACK_STRIDE] = self.track_stride
         return out
 
 
@@ -1031,8 +1040,9 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
         q = np.empty(3)
         nrm = np.empty(3)
         nrp = np.empty(3)
+        stride = max(int(mp[MP_TRACK_STRIDE]), 1)
         for k in range(nch):
-            for j in range(ncol):
+            for j in range(0, ncol, stride):
                 r = image[k, j]
                 if not (r >= r_min and r <= r_top and r < spec[L_RMAX]):
                     continue
@@ -1115,7 +1125,7 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
                 acc[c, 8] += nz * off
                 cnt[c] += 1
             for c in range(clusters):
-                if cnt[c] < mp[MP_TRACK_POINTS]:
+                if cnt[c] * stride < mp[MP_TRACK_POINTS]:  # pairs of every stride-th column
                     est[c, 0] = math.nan
                     continue
                 if sweep == 1 and math.isnan(est[c, 0]):
@@ -1131,7 +1141,7 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
         for c in range(clusters):
             if math.isnan(est[c, 0]):
                 continue
-            e = min(1.0, cnt[c] / TRACK_FULL_PAIRS)
+            e = min(1.0, cnt[c] * stride / TRACK_FULL_PAIRS)
             w = e * max(gain, 1.0 / (state[c, TV_SCANS] + e))
             for a in range(3):
                 state[c, TV_VX + a] += w * (est[c, a] - state[c, TV_VX + a])
