@@ -404,8 +404,10 @@ def _lidar_section(truth: Flights, lidar: Flights) -> list[str]:
             f'**{percent(moving.successes, moving.flights)}** success, **{moving.collisions}** '
             f'collision(s) (target: zero collisions, '
             f'**{"met" if moving.collisions == 0 else "not met"}**). The map sees a moving '
-            'obstacle where it is now (the cells it leaves are seen through and cleared) but does '
-            'not estimate its velocity, so the safety filter brakes for it as for a static one.',
+            'obstacle where it is now (the cells it leaves are seen through and cleared) and '
+            'tracks each cluster\'s horizontal velocity from scan to scan (`map.track_*`), which '
+            'the safety filter brakes for; a moving obstacle touching a static one is one '
+            'cluster with one velocity.',
             '',
             '| category | worlds | success (collisions) truth | success (collisions) lidar |',
             '|---|---|---|---|',
