@@ -450,16 +450,19 @@ class Launcher:
         print(('\r' + line) if tty else line, end='' if tty else '\n', flush=True)
 
     def _salvage(self, record: Path) -> None:
-        """The recorder died mid-flight: make what it wrote readable, and say what is there."""
+        """The recorder died mid-flight, or did not close its recording at the stop: make what
+        it wrote readable, and say what is there."""
+        why = (f'{names.RECORDER_NODE} died with exit code {self.recorder_died} during the flight'
+               if self.recorder_died is not None else
+               f'{names.RECORDER_NODE} did not close it at the stop (see its log)')
         try:
             count = salvage_bag(record)
         except (OSError, ValueError) as exc:
-            print(f'recording {record} INCOMPLETE ({names.RECORDER_NODE} died with exit code '
-                  f'{self.recorder_died}) and not readable: {exc}', file=sys.stderr, flush=True)
+            print(f'recording {record} INCOMPLETE ({why}) and not readable: {exc}',
+                  file=sys.stderr, flush=True)
             return
-        print(f'recording {record} INCOMPLETE: {names.RECORDER_NODE} died with exit code '
-              f'{self.recorder_died} during the flight; the {count} messages it wrote before '
-              'are readable (rewritten as a closed recording from its complete MCAP records)',
+        print(f'recording {record} INCOMPLETE: {why}; the {count} messages it wrote are '
+              'readable (rewritten as a closed recording from its complete MCAP records)',
               file=sys.stderr, flush=True)
 
     def _run_swarm(self) -> int:
@@ -491,13 +494,11 @@ class Launcher:
 
     def _report(self) -> None:
         out, record = self.options.out, self.options.record
-        if record is not None and self.recorder_died is not None:
-            self._salvage(record)
-        elif record is not None:
-            closed = (record / 'metadata.yaml').exists()
-            print(f'recording {record} ' + ('written' if closed else
-                  'NOT closed (no metadata.yaml; see the graph_recorder log)'),
-                  file=sys.stdout if closed else sys.stderr, flush=True)
+        if record is not None:
+            if self.recorder_died is None and (record / 'metadata.yaml').exists():
+                print(f'recording {record} written', flush=True)
+            else:  # died, or not closed at the stop: its complete records are still readable
+                self._salvage(record)
         if self.monitor is None or self.monitor.odom_count == 0:
             return
         s = self.summary()
