@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+import numba
 import numpy as np
 
 from apf_msgs_py.core.parameters import check_declared, param
@@ -115,8 +116,7 @@ class LidarSpec:
 
 
 def beam_angles(spec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(elevations (channels,), azimuths (columns,))`` of the beams, rad (plain numpy; the
-    kernels compute the same values inline)."""
+    """``(elevations (channels,), azimuths (columns,))`` of the beams, rad."""
     k = int(spec[L_CHANNELS])
     c = int(spec[L_COLUMNS])
     el = np.array([channel_elevation(spec, i) for i in range(k)])
@@ -124,6 +124,7 @@ def beam_angles(spec: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return el, az
 
 
+@numba.njit(cache=True)
 def channel_elevation(spec: np.ndarray, k: int) -> float:
     """Elevation of channel ``k``, rad."""
     n = int(spec[L_CHANNELS])
@@ -132,6 +133,7 @@ def channel_elevation(spec: np.ndarray, k: int) -> float:
     return float(spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (n - 1))
 
 
+@numba.njit(cache=True)
 def column_step(spec: np.ndarray) -> float:
     """Azimuth between two columns, rad: the field of view over the columns (360 deg wraps, so
     the last column is not the first again)."""
@@ -140,3 +142,25 @@ def column_step(spec: np.ndarray) -> float:
     if fov >= 2.0 * math.pi - 1e-12 or c == 1:
         return fov / c
     return fov / (c - 1)
+
+
+@numba.njit(cache=True)
+def beam_trig(spec):  # type: ignore[no-untyped-def]
+    """``(cos, sin of the channels' elevations (channels,), cos, sin of the columns' azimuths
+    (columns,), column step rad)``: what the sensor's ray casting and the map's beam geometry
+    both take."""
+    nch = int(spec[L_CHANNELS])
+    ncol = int(spec[L_COLUMNS])
+    step = column_step(spec)
+    ce = np.empty(nch)
+    se = np.empty(nch)
+    for k in range(nch):
+        el = channel_elevation(spec, k)
+        ce[k] = math.cos(el)
+        se[k] = math.sin(el)
+    ca = np.empty(ncol)
+    sa = np.empty(ncol)
+    for j in range(ncol):
+        ca[j] = math.cos(spec[L_HMIN] + j * step)
+        sa[j] = math.sin(spec[L_HMIN] + j * step)
+    return ce, se, ca, sa, step

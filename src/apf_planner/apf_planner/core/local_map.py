@@ -111,6 +111,8 @@ from apf_msgs_py.core.lidar_spec import (
     L_VMAX,
     L_VMIN,
     LidarSpec,
+    beam_trig,
+    column_step,
 )
 from apf_msgs_py.core.obstacles import (
     COL_CX,
@@ -351,9 +353,8 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     """``(column, azimuth offset rad)`` of the column nearest the sensor-frame direction
     (vx, vy, .); column -1 when outside the layout."""
     ncol = int(spec[L_COLUMNS])
-    fov = spec[L_HFOV]
-    full = fov >= 2.0 * math.pi - 1e-12
-    step = fov / ncol if (full or ncol == 1) else fov / (ncol - 1)
+    full = spec[L_HFOV] >= 2.0 * math.pi - 1e-12
+    step = column_step(spec)
     rel = math.atan2(vy, vx) - spec[L_HMIN]
     rel = rel % (2.0 * math.pi)
     j = int(math.floor(rel / step + 0.5))
@@ -824,29 +825,6 @@ def _segment_of(hard, cols, ctab, m, x, y, z, voxel):  # type: ignore[no-untyped
 
 
 @numba.njit(cache=True)
-def _trig(spec):  # type: ignore[no-untyped-def]
-    """Cosines and sines of the layout's elevations (channels) and azimuths (columns), as
-    :func:`quad_sim.core.lidar.beam_directions` takes them."""
-    nch = int(spec[L_CHANNELS])
-    ncol = int(spec[L_COLUMNS])
-    fov = spec[L_HFOV]
-    step = fov / ncol if (fov >= 2.0 * math.pi - 1e-12 or ncol == 1) else fov / (ncol - 1)
-    ce = np.empty(nch)
-    se = np.empty(nch)
-    for k in range(nch):
-        el = 0.5 * (spec[L_VMIN] + spec[L_VMAX]) if nch == 1 else \
-            spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
-        ce[k] = math.cos(el)
-        se[k] = math.sin(el)
-    ca = np.empty(ncol)
-    sa = np.empty(ncol)
-    for j in range(ncol):
-        ca[j] = math.cos(spec[L_HMIN] + j * step)
-        sa[j] = math.sin(spec[L_HMIN] + j * step)
-    return ce, se, ca, sa, step
-
-
-@numba.njit(cache=True)
 def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untyped-def]
     """The return at range ``r`` of beam (k, j) from ``o`` with ``rot``, in ``odom``."""
     bx = ce[k] * ca[j]
@@ -854,6 +832,37 @@ def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untype
     bz = se[k]
     for a in range(3):
         out[a] = o[a] + r * (rot[a, 0] * bx + rot[a, 1] * by + rot[a, 2] * bz)
+
+
+@numba.njit(cache=True)
+def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max, q, a,
+             t):  # type: ignore[no-untyped-def]
+    """Add to ``t`` (3,) the differences to ``q`` of the returns of beams (k -+ dk, j -+ dj),
+    signed by side, that lie within ``lim`` of it (the columns wrap round when ``full``);
+    returns how many did (``a``: scratch (3,))."""
+    nch = img.shape[0]
+    ncol = img.shape[1]
+    got = 0
+    for side in (-1, 1):
+        kk = k + side * dk
+        jj = j + side * dj
+        if full:
+            jj = jj % ncol
+        elif jj < 0 or jj >= ncol:
+            continue
+        if kk < 0 or kk >= nch:
+            continue
+        rr = img[kk, jj]
+        if not (rr >= r_min and rr < r_max):
+            continue
+        _beam_point(rr, o, rot, ce, se, ca, sa, kk, jj, a)
+        dd = math.sqrt((a[0] - q[0]) ** 2 + (a[1] - q[1]) ** 2 + (a[2] - q[2]) ** 2)
+        if dd > lim:
+            continue
+        for c in range(3):
+            t[c] += side * (a[c] - q[c])
+        got += 1
+    return got
 
 
 @numba.njit(cache=True)
@@ -866,50 +875,17 @@ def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_m
     channels to the next ones (a vertical tangent when there is no neighbouring channel: a
     single-channel sensor, a depth jump at the band's edge); a neighbour farther than four
     times its nominal spacing (incidence beyond 75 deg) is across a depth jump and not used."""
-    nch = img.shape[0]
-    ncol = img.shape[1]
     r0 = img[k, j]
     w = max(1, min(64, int(0.5 * voxel / (r0 * step) + 0.5)))
     a = np.empty(3)
-    b = np.empty(3)
     t1 = np.zeros(3)
     t2 = np.zeros(3)
-    got = 0
     lim = 4.0 * w * r0 * step + 3.0 * noise
-    for side in (-1, 1):
-        jj = j + side * w
-        if full:
-            jj = jj % ncol
-        elif jj < 0 or jj >= ncol:
-            continue
-        rr = img[k, jj]
-        if not (rr >= r_min and rr < r_max):
-            continue
-        _beam_point(rr, o, rot, ce, se, ca, sa, k, jj, a)
-        dd = math.sqrt((a[0] - q[0]) ** 2 + (a[1] - q[1]) ** 2 + (a[2] - q[2]) ** 2)
-        if dd > lim:
-            continue
-        for c in range(3):
-            t1[c] += side * (a[c] - q[c])
-        got += 1
-    if got == 0:
+    if _tangent(img, o, rot, ce, se, ca, sa, k, j, 0, w, full, lim, r_min, r_max, q, a,
+                t1) == 0:
         return False
-    got = 0
     lim = 4.0 * r0 * dv + 3.0 * noise
-    for side in (-1, 1):
-        kk = k + side
-        if kk < 0 or kk >= nch:
-            continue
-        rr = img[kk, j]
-        if not (rr >= r_min and rr < r_max):
-            continue
-        _beam_point(rr, o, rot, ce, se, ca, sa, kk, j, b)
-        dd = math.sqrt((b[0] - q[0]) ** 2 + (b[1] - q[1]) ** 2 + (b[2] - q[2]) ** 2)
-        if dd > lim:
-            continue
-        for c in range(3):
-            t2[c] += side * (b[c] - q[c])
-        got += 1
+    got = _tangent(img, o, rot, ce, se, ca, sa, k, j, 1, 0, full, lim, r_min, r_max, q, a, t2)
     if got == 0:
         t2[2] = 1.0
     n[0] = t1[1] * t2[2] - t1[2] * t2[1]
@@ -1017,7 +993,7 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
     # previous scan saw along the same line of sight (projective association).
     dt = t - tk[TK_T]
     if tk[TK_VALID] > 0.5 and 0.0 < dt <= TRACK_MAX_DT_S and clusters > 0:
-        ce, se, ca, sa, step = _trig(spec)
+        ce, se, ca, sa, step = beam_trig(spec)
         nch = int(spec[L_CHANNELS])
         ncol = int(spec[L_COLUMNS])
         dv = (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1) if nch > 1 else 0.0

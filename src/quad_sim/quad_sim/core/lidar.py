@@ -37,15 +37,15 @@ from apf_msgs_py.core.lidar_spec import (
     L_CHANNELS,
     L_COLUMNS,
     L_HFOV,
-    L_HMIN,
     L_POINT_R,
     L_RMAX,
     L_RMIN,
     L_SEED,
     L_SIGMA,
-    L_VMAX,
-    L_VMIN,
     LidarSpec,
+    beam_trig,
+    channel_elevation,
+    column_step,
 )
 from apf_msgs_py.core.obstacles import (
     COL_CX,
@@ -299,22 +299,11 @@ def beam_directions(spec, rot):  # type: ignore[no-untyped-def]
     ``rot`` (3, 3)."""
     nch = int(spec[L_CHANNELS])
     ncol = int(spec[L_COLUMNS])
-    fov = spec[L_HFOV]
-    step = fov / ncol if (fov >= 2.0 * math.pi - 1e-12 or ncol == 1) else fov / (ncol - 1)
-    ca = np.empty(ncol)
-    sa = np.empty(ncol)
-    for j in range(ncol):
-        az = spec[L_HMIN] + j * step
-        ca[j] = math.cos(az)
-        sa[j] = math.sin(az)
+    ces, ses, ca, sa, _ = beam_trig(spec)
     dirs = np.empty((nch, ncol, 3))
     for k in range(nch):
-        if nch == 1:
-            el = 0.5 * (spec[L_VMIN] + spec[L_VMAX])
-        else:
-            el = spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
-        ce = math.cos(el)
-        se = math.sin(el)
+        ce = ces[k]
+        se = ses[k]
         # world = rot @ (ce ca, ce sa, se)
         r0 = rot[0, 0] * ce
         r1 = rot[0, 1] * ce
@@ -375,9 +364,8 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
         band_w[j] = math.inf if full else w + AZIMUTH_MARGIN_RAD
     # Column j's band centre lies within ``dev`` of ``band_c[0] + j * step``: an obstacle's
     # candidate columns are then one index range around its wedge, not every column.
-    fov = spec[L_HFOV]
-    full_fov = fov >= 2.0 * math.pi - 1e-12
-    step = fov / ncol if (full_fov or ncol == 1) else fov / (ncol - 1)
+    full_fov = spec[L_HFOV] >= 2.0 * math.pi - 1e-12
+    step = column_step(spec)
     dev = 0.0
     for j in range(ncol):
         dev = max(dev, abs(_wrap(band_c[j] - (band_c[0] + j * step))) + band_w[j])
@@ -389,10 +377,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
     el_lo_k = np.empty(nch)
     el_hi_k = np.empty(nch)
     for k in range(nch):
-        if nch == 1:
-            el = 0.5 * (spec[L_VMIN] + spec[L_VMAX])
-        else:
-            el = spec[L_VMIN] + k * (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
+        el = channel_elevation(spec, k)
         el_lo_k[k] = el - tilt
         el_hi_k[k] = el + tilt
     # Nearest footprint first: a beam whose nearest hit so far (the ground's, or a nearer
