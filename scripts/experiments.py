@@ -59,7 +59,7 @@ run, after the keys above, the world's tags and what the flight left behind::
 robust method's grid searches, 0 for the other methods, null when the ROS graph does not say).
 
 The document ends with ``"perception": "truth" | "lidar"`` (``--perception``): what the planner
-flew on, every obstacle as its exact shape or the simulated LiDAR (a Velodyne VLP-16 at 10 Hz,
+flew on, every obstacle as its exact shape or the simulated LiDAR (an Ouster OS0-32 at 10 Hz,
 ``apf_msgs_py.core.lidar_spec``) and the planner's local map (``apf_experiments.core.perception``
 in process, ``scripts/launch.py --perception lidar`` over ROS).
 
@@ -134,7 +134,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         help='planner method for every test (default: each file\'s own)')
     parser.add_argument('--perception', choices=PERCEPTIONS, default='truth',
                         help='what the planner flies on: truth (every obstacle as its exact '
-                             'shape, the default) or lidar (the simulated VLP-16 and the local '
+                             'shape, the default) or lidar (the simulated OS0-32 and the local '
                              'map)')
     parser.add_argument('--json', type=Path, metavar='FILE', help='write the runs as JSON')
     parser.add_argument('--markdown', type=Path, metavar='FILE',

@@ -17,6 +17,7 @@ from apf_experiments.bench_core import (
     random_obstacles,
 )
 from apf_experiments.bench_results import SEED, BenchConfig
+from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_msgs_py.core.obstacles import COL_CX, COL_CY, COL_KIND, COL_RADIUS, KIND_CYLINDER
 from quad_sim.core.scenario import paper_suite
 
@@ -76,7 +77,7 @@ def test_the_perception_benchmarks_measure_a_scan_an_update_and_a_command() -> N
 
     cfg = BenchConfig(repeats=1, apf_calls=2000)
     scan = BENCHMARKS['lidar_scan_ms'](cfg)
-    assert scan.value > 0.0 and scan.details['beams'] == 16 * 1800
+    assert scan.value > 0.0 and scan.details['beams'] == LidarSpec().rays
     assert 0 < scan.details['returns'] <= scan.details['beams']
     update = BENCHMARKS['map_update_ms'](cfg)
     assert update.value > 0.0 and update.details['cells'] > 0 and update.details['clusters'] > 0

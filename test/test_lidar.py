@@ -176,7 +176,12 @@ def test_points_are_in_base_link() -> None:
     pts = lidar.points(geo.ObstacleSet.empty(), 0.0, origin, rot)
     world = pts @ rot.T + origin
     assert np.allclose(world[:, 2], 0.0, atol=1e-9)   # every return is on the ground
-    assert len(pts) == spec.columns * 7   # channels below the horizon within 100 m (not -1 deg)
+    # Channels below the horizon whose ground point lies within range (2 m up: 2 / sin(-el)).
+    # The OS0-32 has 15 (-45 .. -4.4 deg; -1.45 deg meets the ground at 79 m, beyond 50 m).
+    el, _ = beam_angles(spec.as_array())
+    reach = [e < 0.0 and 2.0 / math.sin(-e) <= spec.max_range_m for e in el]
+    assert sum(reach) == 15
+    assert len(pts) == spec.columns * sum(reach)
 
 
 def test_origin_inside_an_obstacle_sees_no_return_from_it() -> None:

@@ -37,8 +37,8 @@ def _cylinder_map(noise_m: float) -> tuple[geo.ObstacleSet, LocalMap]:
 
 
 def _probes() -> list[tuple[float, np.ndarray]]:
-    """(surface distance, point) around the cylinder, within the band the beams saw (+-15 deg
-    from 3 m away: z 1.7-2.3)."""
+    """(surface distance, point) around the cylinder, within the band every view saw (z 1.7-2.3:
+    the views are 1.5-2.5 m up, 3 m away, and a VLP-16's +-15 deg reach 0.8 m up and down)."""
     out = []
     for a in np.linspace(0.0, 2.0 * math.pi, 16, endpoint=False):
         for d in (0.4, 0.8, 1.5, 3.0):
@@ -51,9 +51,10 @@ def test_a_dense_cloud_of_one_cylinder_repels_like_the_cylinder() -> None:
     """Stated tolerance (noise-free cloud, 0.2 m voxels): the field set's point lies within
     0.02 m of the cylinder's surface distance and 8 deg of its normal, and the repulsive
     velocity term of every method is within 13 % of the shape's (vector error over its norm)
-    at 0.4 m from the surface, within 8 % from 0.8 m on; the terms scale as up to 1/rho^3,
+    at 0.4 m from the surface, within 10 % from 0.8 m on; the terms scale as up to 1/rho^3,
     so the 1-2 cm by which the chord between two columns lies inside the surface is what
-    remains near it."""
+    remains near it (on the VLP-16's 0.2 deg columns, 8 % from 0.8 m; the default OS0-32's
+    0.35 deg leave a longer chord: 9.1 %)."""
     cyl, local = _cylinder_map(0.0)
     assert local.clusters == 1
     assert local.cells > 200  # thousands of returns, a few hundred cells: one obstacle
@@ -71,11 +72,11 @@ def test_a_dense_cloud_of_one_cylinder_repels_like_the_cylinder() -> None:
             _, want = evaluate_velocity_terms(method, prm, p, goal, cyl)
             _, got = evaluate_velocity_terms(method, prm, p, goal, field)
             err = float(np.linalg.norm(got - want) / np.linalg.norm(want))
-            assert err < (0.13 if d < 0.8 else 0.08), (d, p, method, err)
+            assert err < (0.13 if d < 0.8 else 0.10), (d, p, method, err)
 
 
 def test_with_the_sensor_noise_the_distance_stays_within_three_sigma() -> None:
-    """With the VLP-16's 0.03 m range noise the nearest point of a few noisy cells is biased
+    """With the sensor's 0.03 m range noise the nearest point of a few noisy cells is biased
     toward the vehicle: the field set's distance is within 0.09 m (3 sigma) of the surface
     distance."""
     _, local = _cylinder_map(SPEC.range_noise_m)

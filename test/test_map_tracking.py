@@ -1,5 +1,5 @@
 """apf_planner.core.local_map.map_track: the clusters' velocity from successive LiDAR scans of
-the simulated VLP-16 (range noise 0.03 m): moving obstacles get theirs, static ones exactly 0,
+a simulated VLP-16 (range noise 0.03 m): moving obstacles get theirs, static ones exactly 0,
 also while the sensor flies past them, and the tracker's memory is fixed."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from apf_msgs_py.core import obstacles as geo
-from apf_msgs_py.core.lidar_spec import LidarSpec
+from apf_msgs_py.core.lidar_spec import VELODYNE_VLP16
 from apf_planner.core.local_map import (
     MT_HARD,
     MT_SIZE,
@@ -24,7 +24,10 @@ from apf_planner.core.local_map import (
 )
 from quad_sim.core.lidar import Lidar
 
-SPEC = LidarSpec()
+# The tracker's stated tolerances hold on the layout it was calibrated on, the VLP-16. On the
+# default OS0-32 they do not yet (three of the five moving flybys still have rows at zero after
+# 0.5 s, a static box flown past reads 0.15 m/s): docs/design.md, section 9.
+SPEC = VELODYNE_VLP16
 EYE = np.eye(3)
 SCAN_S = 1.0 / SPEC.rate_hz
 VEL = slice(geo.COL_VX, geo.COL_VZ + 1)

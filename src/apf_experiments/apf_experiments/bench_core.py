@@ -343,7 +343,7 @@ def _best_ms(run: Any, calls: int, repeats: int) -> tuple[float, float]:
 
 
 def bench_lidar_scan(cfg: BenchConfig) -> BenchResult:
-    """One scan of the default LiDAR (VLP-16: 16 x 1800 beams, noise on) among 50 obstacles
+    """One scan of the default LiDAR (Ouster OS0-32: 32 x 1024 beams, noise on) among 50 obstacles
     (about half the paper's points, half poles up to 1 m), level, 2 m up: ms. Target: under a
     tenth of the 100 ms scan period, on one core."""
     obstacles, spec, _ = _perception_scene()

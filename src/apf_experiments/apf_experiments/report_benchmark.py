@@ -366,7 +366,7 @@ def _lidar_section(truth: Flights, lidar: Flights) -> list[str]:
         '## On the LiDAR',
         '',
         f'The same {MODEL_TITLES[lidar.model]} flights with the planner flying on a simulated '
-        f'Velodyne VLP-16 ({spec.channels} channels over {spec.vertical_min_deg:+g} to '
+        f'Ouster OS0-32 ({spec.channels} channels over {spec.vertical_min_deg:+g} to '
         f'{spec.vertical_max_deg:+g} deg, {spec.columns} columns, {spec.rate_hz:g} Hz, '
         f'{spec.min_range_m:g}-{spec.max_range_m:g} m, range noise sigma '
         f'{spec.range_noise_m:g} m, the paper\'s points seen as '
@@ -399,7 +399,11 @@ def _lidar_section(truth: Flights, lidar: Flights) -> list[str]:
             f'**{percent(static.successes, static.flights)}** success of {static.flights}, '
             f'**{static.collisions}** collision(s): the target '
             f'(at least {100 * TARGET_LIDAR_SUCCESS:.0f} % and zero collisions) is '
-            f'**{"met" if met else "not met"}**.',
+            f'**{"met" if met else "not met"}**.'
+            + (' At 100 % these worlds no longer tell a better perception from a worse one '
+               'for robust: the moving worlds below, the VLP-16 (`lidar_spec.VELODYNE_VLP16`, '
+               'whose +-15 deg fan leaves climbs and descents blind) or denser worlds are the '
+               'harder tests.' if static.successes == static.flights else ''),
             f'- Moving-obstacle worlds ({moving.flights}): '
             f'**{percent(moving.successes, moving.flights)}** success, **{moving.collisions}** '
             f'collision(s) (target: zero collisions, '

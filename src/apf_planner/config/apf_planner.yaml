@@ -67,15 +67,15 @@ apf_planner:
       track_min_points: 20             # returns matched to the previous scan that make a ...
       track_stride: 2                  # the tracker matches every this many columns' returns
     lidar:                             # the beam layout the map clears along (the simulator's)
-      rate_hz: 10.0                    # scan rate, Hz of simulated time (VLP-16: 5-20)
-      channels: 16                     # number of channels (beams stacked vertically)
-      vertical_min_deg: -15.0          # elevation of the lowest channel, deg
-      vertical_max_deg: 15.0           # elevation of the highest channel, deg
-      columns: 1800                    # azimuth steps per scan (1800: 0.2 deg)
+      rate_hz: 10.0                    # scan rate, Hz of simulated time (OS0: 10 or 20)
+      channels: 32                     # number of channels (beams stacked vertically)
+      vertical_min_deg: -45.0          # elevation of the lowest channel, deg
+      vertical_max_deg: 45.0           # elevation of the highest channel, deg
+      columns: 1024                    # azimuth steps per scan (1024: 0.35 deg)
       horizontal_min_deg: -180.0       # azimuth of the first column, deg
       horizontal_fov_deg: 360.0        # horizontal field of view, deg
       min_range_m: 0.5                 # returns nearer than this are dropped, m
-      max_range_m: 100.0               # no return beyond this range, m
+      max_range_m: 50.0                # no return beyond this range, m
       range_noise_m: 0.03              # range noise, one standard deviation, m
       point_obstacle_radius_m: 0.1     # radius the sensor gives the paper's radius-0 point ...
       seed: 0                          # seed of the range noise

@@ -17,16 +17,16 @@ quad_sim:
     real_time_answer_wait_s: 0.5       # real time: wall s a tick waits for the controller
     lidar_enabled: false               # simulate the LiDAR and publish points (PointCloud2)
     motor_time_constant_s: 0.0
-    lidar:                             # simulated LiDAR (with lidar_enabled): Velodyne VLP-16
-      rate_hz: 10.0                    # scan rate, Hz of simulated time (VLP-16: 5-20)
-      channels: 16                     # number of channels (beams stacked vertically)
-      vertical_min_deg: -15.0          # elevation of the lowest channel, deg
-      vertical_max_deg: 15.0           # elevation of the highest channel, deg
-      columns: 1800                    # azimuth steps per scan (1800: 0.2 deg)
+    lidar:                             # simulated LiDAR (with lidar_enabled): Ouster OS0-32
+      rate_hz: 10.0                    # scan rate, Hz of simulated time (OS0: 10 or 20)
+      channels: 32                     # number of channels (beams stacked vertically)
+      vertical_min_deg: -45.0          # elevation of the lowest channel, deg
+      vertical_max_deg: 45.0           # elevation of the highest channel, deg
+      columns: 1024                    # azimuth steps per scan (1024: 0.35 deg)
       horizontal_min_deg: -180.0       # azimuth of the first column, deg
       horizontal_fov_deg: 360.0        # horizontal field of view, deg
       min_range_m: 0.5                 # returns nearer than this are dropped, m
-      max_range_m: 100.0               # no return beyond this range, m
+      max_range_m: 50.0                # no return beyond this range, m
       range_noise_m: 0.03              # range noise, one standard deviation, m
       point_obstacle_radius_m: 0.1     # radius the sensor gives the paper's radius-0 point ...
       seed: 0                          # seed of the range noise

@@ -1,7 +1,7 @@
 """The simulator node: Corke's quadrotor integrated from the rotor speeds it is sent.
 
 Publishes ``odom`` (nav_msgs/Odometry) at ``odom_rate_hz``, with ``lidar_enabled`` each scan of
-the simulated LiDAR (:mod:`quad_sim.core.lidar`, ``lidar.*`` parameters, a Velodyne VLP-16 at
+the simulated LiDAR (:mod:`quad_sim.core.lidar`, ``lidar.*`` parameters, an Ouster OS0-32 at
 10 Hz by default) on ``points`` (sensor_msgs/PointCloud2, x y z float32 in ``base_link``, stamped
 with the scan's simulated time and sent before the odometry of that stamp), the world's
 ``obstacles``

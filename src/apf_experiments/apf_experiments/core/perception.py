@@ -5,7 +5,7 @@ Perception ``truth`` is :mod:`apf_experiments.core.runner` as it is: the planner
 obstacle as an exact shape from the first instant. Perception ``lidar`` flies the same loop
 (:func:`fly_lidar_kernel` is :func:`apf_experiments.core.runner.fly_kernel` tick for tick) but
 the planner never sees the shapes: every ``1 / rate_hz`` of simulated time (10 Hz, the scan
-period of the default Velodyne VLP-16) the simulated sensor (:mod:`quad_sim.core.lidar`) casts
+period of the default Ouster OS0-32) the simulated sensor (:mod:`quad_sim.core.lidar`) casts
 its beams from the vehicle's position and attitude at that instant against the obstacles where
 they are then and the ground; its cloud, placed in ``odom`` with that pose, is integrated into
 the local map and the clusters' velocities are tracked (:mod:`apf_planner.core.local_map`,

@@ -4,14 +4,20 @@ The simulator casts these beams (:mod:`quad_sim.core.lidar`) and the planner's l
 (:mod:`apf_planner.core.local_map`) bins a cloud into the same beams to clear the free space it
 saw through, so the layout is part of the contract.
 
-The defaults are a **Velodyne VLP-16 ("Puck")** as its datasheet gives it (Velodyne LiDAR,
-VLP-16 User Manual and datasheet 63-9229): 16 channels over a vertical field of view of
-+-15 deg (2 deg apart), 360 deg horizontally, spinning at 10 Hz (5-20 Hz), where its azimuth
-resolution is 0.2 deg (1800 columns, about 288,000 points/s single return), range up to 100 m,
-range accuracy "up to +-3 cm (typical)", modelled here as Gaussian noise of sigma 0.03 m (the
-+-3 cm read as one standard deviation, the pessimistic reading). The datasheet gives no minimum
-range: 0.5 m is this project's choice, just outside the vehicle's own 0.48 m radius (a real
-driver masks self-returns of the airframe the same way).
+The defaults are an **Ouster OS0-32** (the OS0 is Ouster's ultra-wide spinning LiDAR, built
+for close-range robots and drones): 32 channels spread uniformly over a vertical field of view
+of +-45 deg (2.9 deg apart), 360 deg horizontally in 1024 columns (0.35 deg; its modes are 512,
+1024 or 2048 columns at 10 or 20 Hz) at 10 Hz, range up to 50 m (this project's reading of the
+OS0's range: it gives less for dark targets), range noise sigma 0.03 m (its precision is a few
+cm). Minimum range: 0.5 m, this project's choice, just outside the vehicle's own 0.48 m
+radius (a real driver masks self-returns of the airframe the same way).
+
+Why not the classic Velodyne VLP-16 (16 channels over +-15 deg, 1800 columns at 10 Hz, 100 m:
+:data:`VELODYNE_VLP16`, its datasheet's figures)? Its thin fan sees nothing steeper than 15 deg
+over or under the vehicle, and a quadrotor climbs and descends: on the 847 static seed-1 worlds
+robust on the VLP-16 reached 98.1 % with 5 collisions, every one a climb or a descent into a
+surface that fan never saw (docs/design.md, section 9), and on the OS0-32, 100 % with none, for
+about the same number of beams (32,768 against 28,800 a scan).
 
 Mounting: at the vehicle's centre, axes those of ``base_link`` (FLU); channel ``k`` has the
 elevation ``vertical_min_deg + k * spacing`` and column ``j`` the azimuth
@@ -51,18 +57,18 @@ L_SIZE = 12
 
 @dataclass(frozen=True)
 class LidarSpec:
-    """A multi-channel spinning LiDAR (defaults: Velodyne VLP-16 at 10 Hz, see the module
+    """A multi-channel spinning LiDAR (defaults: Ouster OS0-32 at 10 Hz, see the module
     docstring). Each field is also the simulator's ``lidar.*`` parameter."""
 
-    rate_hz: float = param(10.0, 0.5, 50.0, 'scan rate, Hz of simulated time (VLP-16: 5-20)',
+    rate_hz: float = param(10.0, 0.5, 50.0, 'scan rate, Hz of simulated time (OS0: 10 or 20)',
                            runtime=False)
-    channels: int = param(16, 1, 256, 'number of channels (beams stacked vertically)',
+    channels: int = param(32, 1, 256, 'number of channels (beams stacked vertically)',
                           runtime=False)
-    vertical_min_deg: float = param(-15.0, -90.0, 90.0, 'elevation of the lowest channel, deg',
+    vertical_min_deg: float = param(-45.0, -90.0, 90.0, 'elevation of the lowest channel, deg',
                                     runtime=False)
-    vertical_max_deg: float = param(15.0, -90.0, 90.0, 'elevation of the highest channel, deg',
+    vertical_max_deg: float = param(45.0, -90.0, 90.0, 'elevation of the highest channel, deg',
                                     runtime=False)
-    columns: int = param(1800, 1, 8192, 'azimuth steps per scan (1800: 0.2 deg)',
+    columns: int = param(1024, 1, 8192, 'azimuth steps per scan (1024: 0.35 deg)',
                          runtime=False)
     horizontal_min_deg: float = param(-180.0, -360.0, 360.0,
                                       'azimuth of the first column, deg', runtime=False)
@@ -70,7 +76,7 @@ class LidarSpec:
                                       runtime=False)
     min_range_m: float = param(0.5, 0.0, 10.0, 'returns nearer than this are dropped, m',
                                runtime=False)
-    max_range_m: float = param(100.0, 0.1, 1000.0, 'no return beyond this range, m',
+    max_range_m: float = param(50.0, 0.1, 1000.0, 'no return beyond this range, m',
                                runtime=False)
     range_noise_m: float = param(0.03, 0.0, 1.0, 'range noise, one standard deviation, m',
                                  runtime=False)
@@ -164,3 +170,11 @@ def beam_trig(spec):  # type: ignore[no-untyped-def]
         ca[j] = math.cos(spec[L_HMIN] + j * step)
         sa[j] = math.sin(spec[L_HMIN] + j * step)
     return ce, se, ca, sa, step
+
+
+VELODYNE_VLP16 = LidarSpec(channels=16, vertical_min_deg=-15.0, vertical_max_deg=15.0,
+                           columns=1800, max_range_m=100.0)
+"""A Velodyne VLP-16 ("Puck") as its datasheet gives it: 16 channels 2 deg apart over +-15 deg,
+0.2 deg azimuth steps at 10 Hz (5-20 Hz), range up to 100 m, "up to +-3 cm (typical)" (the
+same 0.03 m sigma). The default before the OS0-32; the map's velocity tracker was calibrated on
+it (test_map_tracking flies it)."""

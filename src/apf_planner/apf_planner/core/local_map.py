@@ -71,9 +71,9 @@ cluster copies it), which is what the robust method's braking limits read (``n .
    a direction no surface faces (along a flat wall) reads zero rather than noise. It is solved
    twice, the second time without the pairs the first leaves more than three sigma of noise off
    (the few matched across an edge). Only the horizontal velocity is estimated: the obstacles'
-   walls are vertical to the sensor's +-15 deg fan, which has almost no evidence of vertical
-   motion, and its noise would give static clusters phantom vertical speeds; the estimate is
-   capped at ``track_max_speed_m_s``.
+   walls are vertical, and a fan of a few tens of degrees has little evidence of vertical
+   motion on them (the tracker was calibrated on a +-15 deg VLP-16): its noise would give
+   static clusters phantom vertical speeds; the estimate is capped at ``track_max_speed_m_s``.
 3. *Association and filter.* A cluster's state (filtered velocity, scans measured) is that of
    the previous integration's cluster most of its columns belonged to (clusters are labelled
    anew at each integration; an obstacle moves less than a cell per scan). A measurement enters
@@ -176,11 +176,12 @@ class MapParams:
                             runtime=False)
     decay_s: float = param(60.0, 0.1, 3600.0,
                            'a cell without a return for this long is dropped, s', runtime=False)
-    """Long, because the VLP-16's +-15 deg fan sees only a thin band of a wall the vehicle is
-    close to, and nothing right under or over it: what was seen from farther away must stay
-    known (at 10 s the vehicle forgot the rest of a wall it stood at and searched for holes in
-    it). Moving obstacles do not leave trails for that long: the beams that now pass where they
-    were (returns beyond them, or no return at all) clear those cells."""
+    """Long, because a spinning LiDAR's fan sees only a band of a wall the vehicle is close to
+    (+-15 deg on a VLP-16, +-45 deg on the default OS0-32), and nothing right under or over it:
+    what was seen from farther away must stay known (at 10 s the vehicle forgot the rest of a
+    wall it stood at and searched for holes in it). Moving obstacles do not leave trails for
+    that long: the beams that now pass where they were (returns beyond them, or no return at
+    all) clear those cells."""
     hit_max: int = param(3, 1, 100, 'evidence cap: see-throughs that free a well-seen cell',
                          runtime=False)
     ground_band_m: float = param(0.15, 0.0, 5.0, 'returns this close above the ground are the '
@@ -1247,7 +1248,7 @@ def _readonly_set(rows: np.ndarray) -> ObstacleSet:
 
 
 MAX_CLOUD_POINTS = 2_000_000
-"""Largest cloud a map integrates (a VLP-16 scan is under 30,000 points)."""
+"""Largest cloud a map integrates (a scan of the default OS0-32 is under 33,000 points)."""
 
 
 def validate_cloud(points: object) -> np.ndarray:

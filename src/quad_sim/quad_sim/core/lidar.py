@@ -1,7 +1,7 @@
 """A simulated multi-channel spinning LiDAR: exact ray casting against the scene (numba, no ROS).
 
-Every beam of the layout (:class:`apf_msgs_py.core.lidar_spec.LidarSpec`, defaults a Velodyne
-VLP-16 at 10 Hz: 16 x 1800 beams) is cast from the vehicle's centre along its direction in
+Every beam of the layout (:class:`apf_msgs_py.core.lidar_spec.LidarSpec`, defaults an Ouster
+OS0-32 at 10 Hz: 32 x 1024 beams) is cast from the vehicle's centre along its direction in
 ``base_link`` rotated into ``odom`` by the vehicle's attitude, against every obstacle shape of the
 packed set (:mod:`apf_msgs_py.core.obstacles`: spheres, capped or unbounded vertical cylinders,
 yawed boxes, extruded polygons) and the ground plane ``z = ground_z``. A beam returns its
