@@ -140,12 +140,25 @@ def channel_elevation(spec: np.ndarray, k: int) -> float:
 
 
 @numba.njit(cache=True)
+def channel_spacing(spec: np.ndarray) -> float:
+    """Elevation between two channels, rad (0 for a single channel)."""
+    n = int(spec[L_CHANNELS])
+    return (spec[L_VMAX] - spec[L_VMIN]) / (n - 1) if n > 1 else 0.0
+
+
+@numba.njit(cache=True)
+def full_circle(spec: np.ndarray) -> bool:
+    """Whether the columns go all the way round (360 deg: the last is next to the first)."""
+    return bool(spec[L_HFOV] >= 2.0 * math.pi - 1e-12)
+
+
+@numba.njit(cache=True)
 def column_step(spec: np.ndarray) -> float:
     """Azimuth between two columns, rad: the field of view over the columns (360 deg wraps, so
     the last column is not the first again)."""
     fov = float(spec[L_HFOV])
     c = int(spec[L_COLUMNS])
-    if fov >= 2.0 * math.pi - 1e-12 or c == 1:
+    if full_circle(spec) or c == 1:
         return fov / c
     return fov / (c - 1)
 

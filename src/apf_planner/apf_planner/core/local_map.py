@@ -103,7 +103,6 @@ import numpy as np
 from apf_msgs_py.core.lidar_spec import (
     L_CHANNELS,
     L_COLUMNS,
-    L_HFOV,
     L_HMIN,
     L_RMAX,
     L_RMIN,
@@ -112,7 +111,9 @@ from apf_msgs_py.core.lidar_spec import (
     L_VMIN,
     LidarSpec,
     beam_trig,
+    channel_spacing,
     column_step,
+    full_circle,
 )
 from apf_msgs_py.core.obstacles import (
     COL_CX,
@@ -342,7 +343,7 @@ def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
     el = math.asin(max(-1.0, min(1.0, vz / r)))
     if nch == 1:
         return 0, el - 0.5 * (spec[L_VMIN] + spec[L_VMAX]), el
-    dv = (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1)
+    dv = channel_spacing(spec)
     k = int(math.floor((el - spec[L_VMIN]) / dv + 0.5))
     if k < 0 or k >= nch:
         return -1, 0.0, el
@@ -354,7 +355,7 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     """``(column, azimuth offset rad)`` of the column nearest the sensor-frame direction
     (vx, vy, .); column -1 when outside the layout."""
     ncol = int(spec[L_COLUMNS])
-    full = spec[L_HFOV] >= 2.0 * math.pi - 1e-12
+    full = full_circle(spec)
     step = column_step(spec)
     rel = math.atan2(vy, vx) - spec[L_HMIN]
     rel = rel % (2.0 * math.pi)
@@ -997,8 +998,8 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
         ce, se, ca, sa, step = beam_trig(spec)
         nch = int(spec[L_CHANNELS])
         ncol = int(spec[L_COLUMNS])
-        dv = (spec[L_VMAX] - spec[L_VMIN]) / (nch - 1) if nch > 1 else 0.0
-        full = spec[L_HFOV] >= 2.0 * math.pi - 1e-12
+        dv = channel_spacing(spec)
+        full = full_circle(spec)
         noise = spec[L_SIGMA]
         v_max = mp[MP_TRACK_MAX]
         r_min = spec[L_RMIN]

@@ -36,7 +36,6 @@ import numpy as np
 from apf_msgs_py.core.lidar_spec import (
     L_CHANNELS,
     L_COLUMNS,
-    L_HFOV,
     L_POINT_R,
     L_RMAX,
     L_RMIN,
@@ -46,6 +45,7 @@ from apf_msgs_py.core.lidar_spec import (
     beam_trig,
     channel_elevation,
     column_step,
+    full_circle,
 )
 from apf_msgs_py.core.obstacles import (
     COL_CX,
@@ -364,7 +364,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
         band_w[j] = math.inf if full else w + AZIMUTH_MARGIN_RAD
     # Column j's band centre lies within ``dev`` of ``band_c[0] + j * step``: an obstacle's
     # candidate columns are then one index range around its wedge, not every column.
-    full_fov = spec[L_HFOV] >= 2.0 * math.pi - 1e-12
+    full_fov = full_circle(spec)
     step = column_step(spec)
     dev = 0.0
     for j in range(ncol):
