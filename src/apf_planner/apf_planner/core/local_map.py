@@ -65,7 +65,10 @@ cluster copies it), which is what the robust method's braking limits read (``n .
    the one at ``q`` (a surface moves without turning: a return on another face, past an edge
    or a corner the previous view saw at grazing incidence or not at all, is not the same
    surface; without this check a box flown past closely got phantom speeds of 0.2 m/s) and the
-   offset is under that speed's travel plus three sigma of the range noise.
+   offset is under that speed's travel plus three sigma of the range noise. The returns matched
+   are those of every ``track_stride``-th column, and at most ``TRACK_RETURNS`` (300) of them
+   per cluster: a cluster with more (a near wall has thousands) is matched on every n-th of
+   its returns, spread over it, and each of its pairs counts n times in the thresholds below.
 2. *Per cluster: least squares.* ``v`` minimises ``sum (n . v dt - offset)^2`` over the
    cluster's pairs (at least ``track_min_points``), with a small ridge (1 % of the evidence):
    a direction no surface faces (along a flat wall) reads zero rather than noise. It is solved
@@ -213,11 +216,11 @@ class MapParams:
                                   'make a measurement of a cluster', runtime=False)
     track_stride: int = param(2, 1, 64, 'the tracker matches the returns of every this many '
                               'columns (1: all)', runtime=False)
-    """4: the association and the two normals per return cost about 7.5 ms of CPU a scan over
-    every column, three times the integration; every fourth column (0.8 deg apart) still gives
-    each cluster in reach enough pairs: on the moving seed-1 worlds 0-299 strides 1, 2 and 4 give
-    the same outcomes (44 of 46, collisions in 223 and 224), and a robust LiDAR flight costs 1.0
-    s of CPU instead of 2.2 (0.66 without tracking)."""
+    """2: on the VLP-16 the association and the two normals per return cost about 7.5 ms of
+    CPU a scan over every column, three times the integration; every second column still gives
+    each cluster in reach enough pairs (on the moving seed-1 worlds 0-299 strides 1 and 2 gave
+    the same outcomes, 44 of 46), while stride 4 missed test_map_tracking's tolerance on a box
+    and on a far small cylinder. ``TRACK_RETURNS`` bounds the rest of the cost."""
 
     def __post_init__(self) -> None:
         check_declared(self, 'map')
@@ -772,6 +775,15 @@ TRACK_FULL_PAIRS = 200.0
 fraction of one (a cluster seen by a few dozen beams, e.g. from very close or far away, or
 half out of the fan, moves its estimate little)."""
 
+TRACK_RETURNS = 300
+"""Most returns of one cluster a scan is matched on: a cluster with more (near, or large) is
+matched on every n-th of them, spread over it, and its pairs count n times. The association and
+the two normals per return are the tracker's cost: on the OS0-32 a scan of the seed-1 worlds has
+about 5,300 returns on clusters (every second column), and the cap leaves about 1,560. On 30
+of those flights' scans the tracker took 1.9 ms instead of 5.4; the moving worlds of seeds 1-6
+(859 flights) gave 15 collisions with the cap against 11 without (seed 1: 3 against 1; the
+seeds alone range from 1 to 4), and all 847 static seed-1 worlds reached, with no collision."""
+
 
 @numba.njit(cache=True)
 def _column_key(x, y, voxel):  # type: ignore[no-untyped-def]
@@ -869,19 +881,22 @@ def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max,
 
 @numba.njit(cache=True)
 def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_min, r_max,
-                      noise, full, n):  # type: ignore[no-untyped-def]
+                      noise, full, n, scratch):  # type: ignore[no-untyped-def]
     """The unit normal, toward the sensor, of the surface that beam (k, j) of image ``img``
     (taken from ``o`` with ``rot``) returned ``q`` from, into ``n``; False when its
     neighbours do not give one or the beam grazes it (``TRACK_MIN_INCIDENCE``). Tangents:
     along the channel over about half a voxel either side (one side will do), across the
     channels to the next ones (a vertical tangent when there is no neighbouring channel: a
     single-channel sensor, a depth jump at the band's edge); a neighbour farther than four
-    times its nominal spacing (incidence beyond 75 deg) is across a depth jump and not used."""
+    times its nominal spacing (incidence beyond 75 deg) is across a depth jump and not used.
+    ``scratch``: (3, 3) work space."""
     r0 = img[k, j]
     w = max(1, min(64, int(0.5 * voxel / (r0 * step) + 0.5)))
-    a = np.empty(3)
-    t1 = np.zeros(3)
-    t2 = np.zeros(3)
+    a = scratch[0]
+    t1 = scratch[1]
+    t2 = scratch[2]
+    t1[:] = 0.0
+    t2[:] = 0.0
     lim = 4.0 * w * r0 * step + 3.0 * noise
     if _tangent(img, o, rot, ce, se, ca, sa, k, j, 0, w, full, lim, r_min, r_max, q, a,
                 t1) == 0:
@@ -1018,7 +1033,12 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
         q = np.empty(3)
         nrm = np.empty(3)
         nrp = np.empty(3)
+        scratch = np.empty((3, 3))
         stride = max(int(mp[MP_TRACK_STRIDE]), 1)
+        # The returns on a cluster (of every stride-th column), and how many each cluster has.
+        cand = np.empty((cap, 2), dtype=np.int64)  # beam (k * ncol + j), its hard row
+        per = np.zeros(clusters, dtype=np.int64)
+        ncand = 0
         for k in range(nch):
             for j in range(0, ncol, stride):
                 r = image[k, j]
@@ -1030,51 +1050,71 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
                 g = _segment_of(hard, cols, ctab, m, p[0], p[1], p[2], voxel)
                 if g < 0:
                     continue
-                wx = p[0] - po[0]
-                wy = p[1] - po[1]
-                wz = p[2] - po[2]
-                vx = prot[0, 0] * wx + prot[1, 0] * wy + prot[2, 0] * wz
-                vy = prot[0, 1] * wx + prot[1, 1] * wy + prot[2, 1] * wz
-                vz = prot[0, 2] * wx + prot[1, 2] * wy + prot[2, 2] * wz
-                rr = math.sqrt(vx * vx + vy * vy + vz * vz)
-                if rr <= 0.0:
-                    continue
-                kk, jj, _, _, _ = _beam_of(spec, vx, vy, vz, rr)
-                if kk < 0:
-                    continue
-                r0 = tk_image[kk, jj]
-                if not (r0 >= r_min and r0 < spec[L_RMAX]):
-                    continue
-                _beam_point(r0, po, prot, ce, se, ca, sa, kk, jj, q)
-                dx = p[0] - q[0]
-                dy = p[1] - q[1]
-                dz = p[2] - q[2]
-                if dx * dx + dy * dy + dz * dz > d_gate * d_gate:
-                    continue
-                if not _reference_normal(tk_image, po, prot, ce, se, ca, sa, step, dv, kk, jj,
-                                         q, voxel, r_min, spec[L_RMAX], noise, full, nrm):
-                    continue
-                # The same surface now: its normal at p (a surface moves without turning; a
-                # return on another face than q's, past an edge or a corner, is not it).
-                if not _reference_normal(image, origin, rot, ce, se, ca, sa, step, dv, k, j,
-                                         p, voxel, r_min, spec[L_RMAX], noise, full, nrp):
-                    continue
-                same = nrm[0] * nrp[0] + nrm[1] * nrp[1] + nrm[2] * nrp[2]
-                if same < TRACK_SAME_SURFACE:
-                    continue
-                off = dx * nrm[0] + dy * nrm[1] + dz * nrm[2]
-                if abs(off) > r_gate:
-                    continue
-                gq = _segment_of(hard, cols, ctab, m, q[0], q[1], q[2], voxel)
-                c = hard_label[g]
-                if gq < 0 or hard_label[gq] != c:
-                    continue
-                pair_c[npair] = c
-                pair[npair, 0] = nrm[0]
-                pair[npair, 1] = nrm[1]
-                pair[npair, 2] = nrm[2]
-                pair[npair, 3] = off
-                npair += 1
+                cand[ncand, 0] = k * ncol + j
+                cand[ncand, 1] = g
+                ncand += 1
+                per[hard_label[g]] += 1
+        # A cluster is measured on every sub-th of its returns, at most TRACK_RETURNS of them.
+        sub = np.empty(clusters, dtype=np.int64)
+        for c in range(clusters):
+            sub[c] = max(1, (per[c] + TRACK_RETURNS - 1) // TRACK_RETURNS)
+        per[:] = 0
+        for i in range(ncand):
+            g = cand[i, 1]
+            c = hard_label[g]
+            per[c] += 1
+            if (per[c] - 1) % sub[c] != 0:
+                continue
+            k = cand[i, 0] // ncol
+            j = cand[i, 0] % ncol
+            r = image[k, j]
+            _beam_point(r, origin, rot, ce, se, ca, sa, k, j, p)
+            wx = p[0] - po[0]
+            wy = p[1] - po[1]
+            wz = p[2] - po[2]
+            vx = prot[0, 0] * wx + prot[1, 0] * wy + prot[2, 0] * wz
+            vy = prot[0, 1] * wx + prot[1, 1] * wy + prot[2, 1] * wz
+            vz = prot[0, 2] * wx + prot[1, 2] * wy + prot[2, 2] * wz
+            rr = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if rr <= 0.0:
+                continue
+            kk, jj, _, _, _ = _beam_of(spec, vx, vy, vz, rr)
+            if kk < 0:
+                continue
+            r0 = tk_image[kk, jj]
+            if not (r0 >= r_min and r0 < spec[L_RMAX]):
+                continue
+            _beam_point(r0, po, prot, ce, se, ca, sa, kk, jj, q)
+            dx = p[0] - q[0]
+            dy = p[1] - q[1]
+            dz = p[2] - q[2]
+            if dx * dx + dy * dy + dz * dz > d_gate * d_gate:
+                continue
+            if not _reference_normal(tk_image, po, prot, ce, se, ca, sa, step, dv, kk, jj,
+                                     q, voxel, r_min, spec[L_RMAX], noise, full, nrm,
+                                     scratch):
+                continue
+            # The same surface now: its normal at p (a surface moves without turning; a
+            # return on another face than q's, past an edge or a corner, is not it).
+            if not _reference_normal(image, origin, rot, ce, se, ca, sa, step, dv, k, j,
+                                     p, voxel, r_min, spec[L_RMAX], noise, full, nrp,
+                                     scratch):
+                continue
+            same = nrm[0] * nrp[0] + nrm[1] * nrp[1] + nrm[2] * nrp[2]
+            if same < TRACK_SAME_SURFACE:
+                continue
+            off = dx * nrm[0] + dy * nrm[1] + dz * nrm[2]
+            if abs(off) > r_gate:
+                continue
+            gq = _segment_of(hard, cols, ctab, m, q[0], q[1], q[2], voxel)
+            if gq < 0 or hard_label[gq] != c:
+                continue
+            pair_c[npair] = c
+            pair[npair, 0] = nrm[0]
+            pair[npair, 1] = nrm[1]
+            pair[npair, 2] = nrm[2]
+            pair[npair, 3] = off
+            npair += 1
         # Least squares per cluster, twice: the second without the pairs the first explains
         # worse than the noise (the few associated across an edge).
         est = np.zeros((clusters, 3))
@@ -1103,7 +1143,7 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
                 acc[c, 8] += nz * off
                 cnt[c] += 1
             for c in range(clusters):
-                if cnt[c] * stride < mp[MP_TRACK_POINTS]:  # pairs of every stride-th column
+                if cnt[c] * stride * sub[c] < mp[MP_TRACK_POINTS]:  # pairs of the returns kept
                     est[c, 0] = math.nan
                     continue
                 if sweep == 1 and math.isnan(est[c, 0]):
@@ -1119,7 +1159,7 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
         for c in range(clusters):
             if math.isnan(est[c, 0]):
                 continue
-            e = min(1.0, cnt[c] * stride / TRACK_FULL_PAIRS)
+            e = min(1.0, cnt[c] * stride * sub[c] / TRACK_FULL_PAIRS)
             w = e * max(gain, 1.0 / (state[c, TV_SCANS] + e))
             for a in range(3):
                 state[c, TV_VX + a] += w * (est[c, a] - state[c, TV_VX + a])
