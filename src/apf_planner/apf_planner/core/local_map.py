@@ -66,9 +66,9 @@ cluster copies it), which is what the robust method's braking limits read (``n .
    or a corner the previous view saw at grazing incidence or not at all, is not the same
    surface; without this check a box flown past closely got phantom speeds of 0.2 m/s) and the
    offset is under that speed's travel plus three sigma of the range noise. The returns matched
-   are those of every ``track_stride``-th column, and at most ``TRACK_RETURNS`` (300) of them
-   per cluster: a cluster with more (a near wall has thousands) is matched on every n-th of
-   its returns, spread over it, and each of its pairs counts n times in the thresholds below.
+   are those of every ``track_stride``-th column; a cluster with at least twice
+   ``TRACK_RETURNS`` (150) of them (a near wall has thousands) is matched on every n-th, spread
+   over it, and each of its pairs counts n times in the thresholds below.
 2. *Per cluster: least squares.* ``v`` minimises ``sum (n . v dt - offset)^2`` over the
    cluster's pairs (at least ``track_min_points``), with a small ridge (1 % of the evidence):
    a direction no surface faces (along a flat wall) reads zero rather than noise. It is solved
@@ -775,14 +775,17 @@ TRACK_FULL_PAIRS = 200.0
 fraction of one (a cluster seen by a few dozen beams, e.g. from very close or far away, or
 half out of the fan, moves its estimate little)."""
 
-TRACK_RETURNS = 300
-"""Most returns of one cluster a scan is matched on: a cluster with more (near, or large) is
-matched on every n-th of them, spread over it, and its pairs count n times. The association and
-the two normals per return are the tracker's cost: on the OS0-32 a scan of the seed-1 worlds has
-about 5,300 returns on clusters (every second column), and the cap leaves about 1,560. On 30
-of those flights' scans the tracker took 1.9 ms instead of 5.4; the moving worlds of seeds 1-6
-(859 flights) gave 15 collisions with the cap against 11 without (seed 1: 3 against 1; the
-seeds alone range from 1 to 4), and all 847 static seed-1 worlds reached, with no collision."""
+TRACK_RETURNS = 150
+"""A cluster with at least twice this many returns in a scan (of the matched columns) is matched
+on every n-th of them, n = returns // TRACK_RETURNS, spread over it (150 to 299 remain), and
+each of its pairs counts n times; a smaller one on all of its returns. The association and the
+two normals per return are the tracker's cost: on the OS0-32 a scan of the seed-1 worlds has
+about 5,300 returns on clusters (every second column; a near wall has thousands), and the rule
+leaves about 1,160. Over the scans of 30 seed-1 flights the tracker took 1.4 ms a scan instead of
+5.4. A cluster that gives fewer returns keeps its precision (test_map_tracking's box 6 m from a
+VLP-16 is not thinned: a cap at 150 that thinned it missed its 0.12 m/s). On the moving worlds
+of seeds 1-6 (859 flights) robust collided in 9, against 11 with no cap (the seeds alone range
+from 0 to 5), and all 847 static seed-1 worlds reached with none."""
 
 
 @numba.njit(cache=True)
@@ -849,15 +852,19 @@ def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untype
 
 
 @numba.njit(cache=True)
-def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max, q, a,
-             t):  # type: ignore[no-untyped-def]
-    """Add to ``t`` (3,) the differences to ``q`` of the returns of beams (k -+ dk, j -+ dj),
-    signed by side, that lie within ``lim`` of it (the columns wrap round when ``full``);
-    returns how many did (``a``: scratch (3,))."""
+def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max, qx, qy,
+             qz):  # type: ignore[no-untyped-def]
+    """``(tx, ty, tz, got)``: the sum of the differences to ``q`` of the returns of beams
+    (k -+ dk, j -+ dj), signed by side, that lie within ``lim`` of it (the columns wrap round
+    when ``full``), and how many did."""
     nch = img.shape[0]
     ncol = img.shape[1]
     got = 0
-    for side in (-1, 1):
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    for h in range(2):
+        side = 2 * h - 1
         kk = k + side * dk
         jj = j + side * dj
         if full:
@@ -869,58 +876,64 @@ def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max,
         rr = img[kk, jj]
         if not (rr >= r_min and rr < r_max):
             continue
-        _beam_point(rr, o, rot, ce, se, ca, sa, kk, jj, a)
-        dd = math.sqrt((a[0] - q[0]) ** 2 + (a[1] - q[1]) ** 2 + (a[2] - q[2]) ** 2)
+        bx = ce[kk] * ca[jj]
+        by = ce[kk] * sa[jj]
+        bz = se[kk]
+        ax = o[0] + rr * (rot[0, 0] * bx + rot[0, 1] * by + rot[0, 2] * bz)
+        ay = o[1] + rr * (rot[1, 0] * bx + rot[1, 1] * by + rot[1, 2] * bz)
+        az = o[2] + rr * (rot[2, 0] * bx + rot[2, 1] * by + rot[2, 2] * bz)
+        dd = math.sqrt((ax - qx) ** 2 + (ay - qy) ** 2 + (az - qz) ** 2)
         if dd > lim:
             continue
-        for c in range(3):
-            t[c] += side * (a[c] - q[c])
+        tx += side * (ax - qx)
+        ty += side * (ay - qy)
+        tz += side * (az - qz)
         got += 1
-    return got
+    return tx, ty, tz, got
 
 
 @numba.njit(cache=True)
 def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_min, r_max,
-                      noise, full, n, scratch):  # type: ignore[no-untyped-def]
+                      noise, full, n):  # type: ignore[no-untyped-def]
     """The unit normal, toward the sensor, of the surface that beam (k, j) of image ``img``
     (taken from ``o`` with ``rot``) returned ``q`` from, into ``n``; False when its
     neighbours do not give one or the beam grazes it (``TRACK_MIN_INCIDENCE``). Tangents:
     along the channel over about half a voxel either side (one side will do), across the
     channels to the next ones (a vertical tangent when there is no neighbouring channel: a
     single-channel sensor, a depth jump at the band's edge); a neighbour farther than four
-    times its nominal spacing (incidence beyond 75 deg) is across a depth jump and not used.
-    ``scratch``: (3, 3) work space."""
+    times its nominal spacing (incidence beyond 75 deg) is across a depth jump and not used."""
     r0 = img[k, j]
     w = max(1, min(64, int(0.5 * voxel / (r0 * step) + 0.5)))
-    a = scratch[0]
-    t1 = scratch[1]
-    t2 = scratch[2]
-    t1[:] = 0.0
-    t2[:] = 0.0
+    qx = q[0]
+    qy = q[1]
+    qz = q[2]
     lim = 4.0 * w * r0 * step + 3.0 * noise
-    if _tangent(img, o, rot, ce, se, ca, sa, k, j, 0, w, full, lim, r_min, r_max, q, a,
-                t1) == 0:
+    t1x, t1y, t1z, got = _tangent(img, o, rot, ce, se, ca, sa, k, j, 0, w, full, lim, r_min,
+                                  r_max, qx, qy, qz)
+    if got == 0:
         return False
     lim = 4.0 * r0 * dv + 3.0 * noise
-    got = _tangent(img, o, rot, ce, se, ca, sa, k, j, 1, 0, full, lim, r_min, r_max, q, a, t2)
+    t2x, t2y, t2z, got = _tangent(img, o, rot, ce, se, ca, sa, k, j, 1, 0, full, lim, r_min,
+                                  r_max, qx, qy, qz)
     if got == 0:
-        t2[2] = 1.0
-    n[0] = t1[1] * t2[2] - t1[2] * t2[1]
-    n[1] = t1[2] * t2[0] - t1[0] * t2[2]
-    n[2] = t1[0] * t2[1] - t1[1] * t2[0]
-    norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        t2z = 1.0
+    nx = t1y * t2z - t1z * t2y
+    ny = t1z * t2x - t1x * t2z
+    nz = t1x * t2y - t1y * t2x
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
     if not norm > 0.0:
         return False
-    ux = o[0] - q[0]
-    uy = o[1] - q[1]
-    uz = o[2] - q[2]
+    ux = o[0] - qx
+    uy = o[1] - qy
+    uz = o[2] - qz
     ru = math.sqrt(ux * ux + uy * uy + uz * uz)
-    cos = (n[0] * ux + n[1] * uy + n[2] * uz) / (norm * ru)
+    cos = (nx * ux + ny * uy + nz * uz) / (norm * ru)
     if abs(cos) < TRACK_MIN_INCIDENCE:
         return False
     s = 1.0 / norm if cos > 0.0 else -1.0 / norm
-    for c in range(3):
-        n[c] *= s
+    n[0] = nx * s
+    n[1] = ny * s
+    n[2] = nz * s
     return True
 
 
@@ -1033,7 +1046,6 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
         q = np.empty(3)
         nrm = np.empty(3)
         nrp = np.empty(3)
-        scratch = np.empty((3, 3))
         stride = max(int(mp[MP_TRACK_STRIDE]), 1)
         # The returns on a cluster (of every stride-th column), and how many each cluster has.
         cand = np.empty((cap, 2), dtype=np.int64)  # beam (k * ncol + j), its hard row
@@ -1054,10 +1066,10 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
                 cand[ncand, 1] = g
                 ncand += 1
                 per[hard_label[g]] += 1
-        # A cluster is measured on every sub-th of its returns, at most TRACK_RETURNS of them.
+        # A cluster is matched on every sub-th of its returns (TRACK_RETURNS to twice that).
         sub = np.empty(clusters, dtype=np.int64)
         for c in range(clusters):
-            sub[c] = max(1, (per[c] + TRACK_RETURNS - 1) // TRACK_RETURNS)
+            sub[c] = max(1, per[c] // TRACK_RETURNS)
         per[:] = 0
         for i in range(ncand):
             g = cand[i, 1]
@@ -1091,14 +1103,12 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
             if dx * dx + dy * dy + dz * dz > d_gate * d_gate:
                 continue
             if not _reference_normal(tk_image, po, prot, ce, se, ca, sa, step, dv, kk, jj,
-                                     q, voxel, r_min, spec[L_RMAX], noise, full, nrm,
-                                     scratch):
+                                     q, voxel, r_min, spec[L_RMAX], noise, full, nrm):
                 continue
             # The same surface now: its normal at p (a surface moves without turning; a
             # return on another face than q's, past an edge or a corner, is not it).
             if not _reference_normal(image, origin, rot, ce, se, ca, sa, step, dv, k, j,
-                                     p, voxel, r_min, spec[L_RMAX], noise, full, nrp,
-                                     scratch):
+                                     p, voxel, r_min, spec[L_RMAX], noise, full, nrp):
                 continue
             same = nrm[0] * nrp[0] + nrm[1] * nrp[1] + nrm[2] * nrp[2]
             if same < TRACK_SAME_SURFACE:
