@@ -14,6 +14,7 @@ from apf_planner.core.local_map import (
     MT_SIZE,
     TK_SIZE,
     TR_SIZE,
+    TRACK_RETURNS,
     TV_SIZE,
     LocalMap,
     MapParams,
@@ -77,6 +78,43 @@ def test_a_moving_obstacle_gets_its_velocity(obstacle: geo.ObstacleSpec, o0: lis
             err = np.linalg.norm(r[:, VEL] - truth, axis=1)
             assert err.max() < 0.12, (k, r[np.argmax(err), VEL], truth)
             assert not r[:, geo.COL_VZ].any()
+
+
+def _returns_per_matched_column(obstacles: geo.ObstacleSet, o: list[float]) -> float:
+    """Returns above the ground band of one scan from ``o``, per matched column (the count the
+    tracker's thinning compares with ``TRACK_RETURNS``)."""
+    cloud = Lidar(SPEC).points(obstacles, 0.0, np.asarray(o, dtype=np.float64), EYE, 0)
+    above = cloud[:, 2] + o[2] > MapParams().ground_band_m
+    return float(above.sum()) / MapParams().track_stride
+
+
+@pytest.mark.parametrize('sensor_v', [[0, 0, 0], [0.5, 0, 0]])
+def test_a_cluster_thinned_for_its_many_returns_keeps_the_stated_tolerance(
+        sensor_v: list[float]) -> None:
+    """A wide cylinder 2.5 m from the sensor gives several times 2 x TRACK_RETURNS returns on
+    the matched columns, so the tracker matches only every n-th of them: every row still
+    carries the true velocity within 0.12 m/s from 0.5 s on, held still or flown toward."""
+    obstacles = geo.ObstacleSet.of([geo.cylinder([3.5, 0.0], 1.0, 0.0, 5.0,
+                                                 velocity=[0.0, 0.6, 0.0])])
+    o0 = [0.0, 0.0, 2.0]
+    assert _returns_per_matched_column(obstacles, o0) >= 4 * TRACK_RETURNS  # thinned, n >= 4
+    truth = obstacles.rows[0, VEL]
+    _, rows = _fly(obstacles, o0, sensor_v, 15)
+    for k, r in enumerate(rows[5:], start=5):
+        err = np.linalg.norm(r[:, VEL] - truth, axis=1)
+        assert err.max() < 0.12, (k, r[np.argmax(err), VEL], truth)
+
+
+def test_a_thinned_static_wall_stays_exactly_static_while_the_sensor_flies_along_it() -> None:
+    """A 6 m wall 2 m away is thinned too (its returns are many times 2 x TRACK_RETURNS): flown
+    along at 1.5 m/s, its velocity stays exactly 0."""
+    obstacles = geo.ObstacleSet.of([geo.box([0.0, 2.25, 1.5], [6.0, 0.5, 3.0], 0.0)])
+    o0 = [-3.0, 0.0, 2.0]
+    assert _returns_per_matched_column(obstacles, o0) >= 4 * TRACK_RETURNS
+    _, rows = _fly(obstacles, o0, [1.5, 0, 0], 40)
+    assert all(len(r) for r in rows)
+    for r in rows:
+        assert not r[:, VEL].any()
 
 
 STATIC = [

@@ -67,7 +67,7 @@ cluster copies it), which is what the robust method's braking limits read (``n .
    surface; without this check a box flown past closely got phantom speeds of 0.2 m/s) and the
    offset is under that speed's travel plus three sigma of the range noise. The returns matched
    are those of every ``track_stride``-th column; a cluster with at least twice
-   ``TRACK_RETURNS`` (150) of them (a near wall has thousands) is matched on every n-th, spread
+   ``TRACK_RETURNS`` (300) of them (a near wall has thousands) is matched on every n-th, spread
    over it, and each of its pairs counts n times in the thresholds below.
 2. *Per cluster: least squares.* ``v`` minimises ``sum (n . v dt - offset)^2`` over the
    cluster's pairs (at least ``track_min_points``), with a small ridge (1 % of the evidence):
@@ -775,17 +775,18 @@ TRACK_FULL_PAIRS = 200.0
 fraction of one (a cluster seen by a few dozen beams, e.g. from very close or far away, or
 half out of the fan, moves its estimate little)."""
 
-TRACK_RETURNS = 150
+TRACK_RETURNS = 300
 """A cluster with at least twice this many returns in a scan (of the matched columns) is matched
-on every n-th of them, n = returns // TRACK_RETURNS, spread over it (150 to 299 remain), and
+on every n-th of them, n = returns // TRACK_RETURNS, spread over it (300 to 599 remain), and
 each of its pairs counts n times; a smaller one on all of its returns. The association and the
 two normals per return are the tracker's cost: on the OS0-32 a scan of the seed-1 worlds has
 about 5,300 returns on clusters (every second column; a near wall has thousands), and the rule
-leaves about 1,160. Over the scans of 30 seed-1 flights the tracker took 1.4 ms a scan instead of
-5.4. A cluster that gives fewer returns keeps its precision (test_map_tracking's box 6 m from a
-VLP-16 is not thinned: a cap at 150 that thinned it missed its 0.12 m/s). On the moving worlds
-of seeds 1-6 (859 flights) robust collided in 9, against 11 with no cap (the seeds alone range
-from 0 to 5), and all 847 static seed-1 worlds reached with none."""
+leaves about 1,800. Over the scans of 30 seed-1 flights the tracker took 1.8 ms a scan instead of
+5.4. Thinning further costs precision that test_map_tracking sees: at 150 a wide cylinder 2.5 m
+away, approached at 0.5 m/s, read 0.124 m/s off (tolerance 0.12), and a static wall flown along
+read 0.19 m/s along itself (a direction only the wall's ends measure). On the moving worlds of
+seeds 1-6 (859 flights) robust collided in 13, against 11 with no thinning (seed 1: 4 against
+1; the seeds alone range from 1 to 4: not a difference these worlds can show)."""
 
 
 @numba.njit(cache=True)
