@@ -7,7 +7,7 @@ and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.co
 the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
 its JSON), and the 6-DOF flights once more on the simulated LiDAR and the planner's local map
 (``--perception lidar``; ``--lidar-methods`` chooses the methods: ``robust`` by default, since
-a LiDAR flight costs about 45 ms of CPU per simulated second against 0.5 ms on the shapes and
+a LiDAR flight costs about 50 ms of CPU per simulated second against 0.5 ms on the shapes and
 the paper's methods' stuck flights last their whole 60 s: the robust rows take about 8 of the
 report's 11 minutes on two cores, and all four methods about three times that). Then writes the
 report: success and collision rates, median time to goal and path ratio per suite, per world
