@@ -107,7 +107,7 @@ class FlightMonitor(Node):
         self._goal_t_s = 0.0
         qos.subscribe_user_input(self.hot_path.subscribe, PoseStamped, names.GOAL_POSE,
                                  self._on_goal)
-        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True)
+        self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.MONITOR, raw=True)
         self._service_executor = SingleThreadedExecutor(context=self.context)
         self._service_executor.add_node(self)
         self._next_service_s = 0.0

@@ -31,6 +31,17 @@ STATE = QoSProfile(
 )
 COMMAND = STATE
 
+# What a monitor judges sample by sample (the launcher's flight monitor, the test probe): the
+# same offer, a deeper queue. A Python callback that falls behind the lockstep for a moment
+# (fast mode sends odometry at several times 250 Hz) would lose the oldest of STATE's 10
+# samples, and with them perhaps the closest approach: 200 is 0.8 s of odometry at 250 Hz.
+MONITOR = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=200,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
 # What late joiners need (the simulator's obstacles, the project's goal sender): latched.
 LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
