@@ -337,7 +337,7 @@ def _root(parent, i):  # type: ignore[no-untyped-def]
     return i
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
     """``(channel, elevation offset rad, elevation)`` of the channel nearest the sensor-frame
     direction whose z component is ``vz`` over its length ``r``; channel -1 when outside the
@@ -353,7 +353,7 @@ def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
     return k, el - (spec[L_VMIN] + k * dv), el
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     """``(column, azimuth offset rad)`` of the column nearest the sensor-frame direction
     (vx, vy, .); column -1 when outside the layout."""
@@ -377,7 +377,7 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     return j, d_az
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
     """``(channel, column, elevation offset rad, azimuth offset rad, elevation)`` of the beam
     nearest the sensor-frame direction (vx, vy, vz)/r; channel -1 when outside the layout."""
@@ -390,7 +390,7 @@ def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
     return k, j, d_el, d_az, el
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def cloud_image(mp, spec, points, origin, rot):  # type: ignore[no-untyped-def]
     """Step 1 of an integration: the nearest return (m) per beam of the sensor layout, for a
     cloud (N, 3) in ``odom`` taken from ``origin`` with the body->odom ``rot``; ``max_range_m``
@@ -796,7 +796,7 @@ def _column_key(x, y, voxel):  # type: ignore[no-untyped-def]
             | (int(math.floor(y / voxel)) + _OFF))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _column_table(cols, m):  # type: ignore[no-untyped-def]
     """A hash of the first row of each column of ``cols[:m]`` (rows of a column consecutive,
     as the hard set has them)."""
@@ -811,7 +811,7 @@ def _column_table(cols, m):  # type: ignore[no-untyped-def]
     return ctab
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _column_first(ctab, cols, key):  # type: ignore[no-untyped-def]
     """The first row of column ``key`` (-1: none)."""
     mask = ctab.shape[0] - 1
@@ -823,7 +823,7 @@ def _column_first(ctab, cols, key):  # type: ignore[no-untyped-def]
     return -1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _segment_of(hard, cols, ctab, m, x, y, z, voxel):  # type: ignore[no-untyped-def]
     """The hard row whose segment holds (x, y, z) within half a voxel (-1: none)."""
     key = _column_key(x, y, voxel)
@@ -842,7 +842,7 @@ def _segment_of(hard, cols, ctab, m, x, y, z, voxel):  # type: ignore[no-untyped
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untyped-def]
     """The return at range ``r`` of beam (k, j) from ``o`` with ``rot``, in ``odom``."""
     bx = ce[k] * ca[j]
@@ -852,7 +852,7 @@ def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untype
         out[a] = o[a] + r * (rot[a, 0] * bx + rot[a, 1] * by + rot[a, 2] * bz)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy', inline='always')
 def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max, qx, qy,
              qz):  # type: ignore[no-untyped-def]
     """``(tx, ty, tz, got)``: the sum of the differences to ``q`` of the returns of beams
@@ -893,7 +893,7 @@ def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max,
     return tx, ty, tz, got
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy', inline='always')
 def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_min, r_max,
                       noise, full, n):  # type: ignore[no-untyped-def]
     """The unit normal, toward the sensor, of the surface that beam (k, j) of image ``img``
@@ -938,7 +938,7 @@ def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_m
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _ridge_solve(acc, c, dt, out):  # type: ignore[no-untyped-def]
     """Solve (A + ridge I) v dt = b for cluster ``c`` of ``acc`` (A's six entries xx yy zz xy
     xz yz, then b (3)) into ``out``."""
@@ -965,7 +965,7 @@ def _ridge_solve(acc, c, dt, out):  # type: ignore[no-untyped-def]
     out[2] = (c02 * b0 + c12 * b1 + c22 * b2) / (det * dt)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _predecessors(hard_label, cols, m, clusters, tk, tk_rows):  # type: ignore[no-untyped-def]
     """Each cluster's cluster in the previous integration (-1: new): the one most of its rows'
     columns belonged to (ties to the lowest label)."""
@@ -997,7 +997,7 @@ def _predecessors(hard_label, cols, m, clusters, tk, tk_rows):  # type: ignore[n
     return pred
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z, tk,
               tk_image, tk_rows, tk_vel):  # type: ignore[no-untyped-def]
     """Estimate each cluster's velocity from this scan against the previous one and write it
