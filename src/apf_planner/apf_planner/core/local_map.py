@@ -245,7 +245,7 @@ class MapParams:
         return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def table_size(capacity):  # type: ignore[no-untyped-def]
     """Slots of the hash table for ``capacity`` cells: a power of two, at least twice it."""
     size = 1
@@ -259,7 +259,7 @@ def table_size(capacity):  # type: ignore[no-untyped-def]
 # --------------------------------------------------------------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def fov_filter(mp, spec, v):  # type: ignore[no-untyped-def]
     """Limit ``v`` (3,) in place so the vehicle climbs or descends no steeper than the
     sensor's fan reaches (``vertical_min_deg`` / ``vertical_max_deg``), plus
@@ -286,7 +286,7 @@ def fov_filter(mp, spec, v):  # type: ignore[no-untyped-def]
     return 0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def cell_key(x, y, z, voxel):  # type: ignore[no-untyped-def]
     """The int64 key of the cell holding (x, y, z)."""
     ix = int(math.floor(x / voxel)) + _OFF
@@ -295,7 +295,7 @@ def cell_key(x, y, z, voxel):  # type: ignore[no-untyped-def]
     return (ix << (2 * _BITS)) | (iy << _BITS) | iz
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _slot(key, mask):  # type: ignore[no-untyped-def]
     """Home slot of ``key``: a murmur3-style finaliser, so that every bit of the packed
     (ix, iy, iz) reaches the low bits the mask keeps."""
@@ -307,7 +307,7 @@ def _slot(key, mask):  # type: ignore[no-untyped-def]
     return h & mask
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _find(table, keys, key):  # type: ignore[no-untyped-def]
     mask = table.shape[0] - 1
     s = _slot(key, mask)
@@ -320,7 +320,7 @@ def _find(table, keys, key):  # type: ignore[no-untyped-def]
         s = (s + 1) & mask
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _insert_slot(table, keys, key, idx):  # type: ignore[no-untyped-def]
     mask = table.shape[0] - 1
     s = _slot(key, mask)
@@ -329,7 +329,7 @@ def _insert_slot(table, keys, key, idx):  # type: ignore[no-untyped-def]
     table[s] = idx
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _root(parent, i):  # type: ignore[no-untyped-def]
     while parent[i] != i:
         parent[i] = parent[parent[i]]
@@ -353,6 +353,24 @@ def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
     return k, el - (spec[L_VMIN] + k * dv), el
 
 
+_TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _wrap_two_pi(x):  # type: ignore[no-untyped-def]
+    """``x % (2 pi)``, bit for bit, without the floating modulo for |x| < 4 pi (the angles here:
+    an atan2 less the layout's first azimuth), where it is one subtraction or addition, exact
+    as fmod's is (Sterbenz), and rounded as Python's sign fix-up rounds it."""
+    if x >= 0.0:
+        if x < _TWO_PI:
+            return x
+        if x < 2.0 * _TWO_PI:
+            return x - _TWO_PI
+    elif x > -_TWO_PI:
+        return x + _TWO_PI
+    return x % _TWO_PI
+
+
 @numba.njit(cache=True, error_model='numpy')
 def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     """``(column, azimuth offset rad)`` of the column nearest the sensor-frame direction
@@ -360,11 +378,11 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     ncol = int(spec[L_COLUMNS])
     full = full_circle(spec)
     step = column_step(spec)
-    rel = math.atan2(vy, vx) - spec[L_HMIN]
-    rel = rel % (2.0 * math.pi)
+    rel = _wrap_two_pi(math.atan2(vy, vx) - spec[L_HMIN])
     j = int(math.floor(rel / step + 0.5))
     if full:
-        j = j % ncol
+        if j >= ncol:  # j <= ncol, since rel < 2 pi
+            j -= ncol
     elif rel > 2.0 * math.pi - 0.5 * step:
         j = 0
         rel -= 2.0 * math.pi
@@ -373,7 +391,7 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
             return -1, 0.0
         j = ncol - 1
     d_az = rel - j * step
-    d_az = (d_az + math.pi) % (2.0 * math.pi) - math.pi
+    d_az = _wrap_two_pi(d_az + math.pi) - math.pi
     return j, d_az
 
 
@@ -419,7 +437,7 @@ def cloud_image(mp, spec, points, origin, rot):  # type: ignore[no-untyped-def]
     return image
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def image_of_ranges(mp, spec, ranges):  # type: ignore[no-untyped-def]
     """:func:`cloud_image` of a sensor's own range image (channels, columns; ``inf`` = no
     return): the same image without binning the points (an organized cloud)."""
@@ -432,7 +450,7 @@ def image_of_ranges(mp, spec, ranges):  # type: ignore[no-untyped-def]
     return image
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _key_order(keys, sorted_upto, count):  # type: ignore[no-untyped-def]
     """The indices of ``keys[:count]`` in key order, when ``keys[:sorted_upto]`` is already in
     key order (checked; a full sort otherwise): the new cells are sorted and merged in."""
@@ -454,7 +472,7 @@ def _key_order(keys, sorted_upto, count):  # type: ignore[no-untyped-def]
     return order
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _permute(keys, pts, score, t_hit, order):  # type: ignore[no-untyped-def]
     """Reorder the first ``len(order)`` cells so that cell ``m`` is the old ``order[m]``."""
     n = order.shape[0]
@@ -468,7 +486,7 @@ def _permute(keys, pts, score, t_hit, order):  # type: ignore[no-untyped-def]
     t_hit[:n] = t2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_label, image,
                   points, origin, rot, t, ground_z):  # type: ignore[no-untyped-def]
     """Integrate one cloud ``points`` (N, 3) in ``odom``, taken at time ``t`` (s) from
@@ -661,7 +679,7 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_lab
     _permute(keys, pts, score, t_hit, order)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _segment_point(hard, i, p):  # type: ignore[no-untyped-def]
     """The point of hard segment ``i`` nearest ``p`` and its distance."""
     x = hard[i, COL_CX]
@@ -671,7 +689,7 @@ def _segment_point(hard, i, p):  # type: ignore[no-untyped-def]
     return x, y, z, d
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def map_field_rows(hard, hard_label, meta, p, reach, voxel, out):  # type: ignore[no-untyped-def]
     """The field set at ``p`` (3,): one radius-0 sphere per cluster, at the cluster's surface
     point nearest ``p``, for the clusters within ``reach`` (m), into ``out`` (>= clusters,
@@ -789,7 +807,7 @@ seeds 1-6 (859 flights) robust collided in 13, against 11 with no thinning (seed
 1; the seeds alone range from 1 to 4: not a difference these worlds can show)."""
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _column_key(x, y, voxel):  # type: ignore[no-untyped-def]
     """The column key (ix, iy) of the cells holding (x, y): ``cell_key >> _BITS``."""
     return (((int(math.floor(x / voxel)) + _OFF) << _BITS)
