@@ -163,6 +163,25 @@ def column_step(spec: np.ndarray) -> float:
     return fov / (c - 1)
 
 
+TWO_PI = 2.0 * math.pi
+
+
+@numba.njit(cache=True, error_model='numpy')
+def wrap_two_pi(x):  # type: ignore[no-untyped-def]
+    """``x % (2 pi)`` bit for bit, without the floating modulo (a library call, the larger part
+    of binning a point into its column) for |x| < 4 pi, the azimuths of the sensor and the
+    map's binning: one subtraction or addition there, exact as fmod's is (Sterbenz's lemma),
+    and rounded as Python's sign fix-up rounds it."""
+    if x >= 0.0:
+        if x < TWO_PI:
+            return x
+        if x < 2.0 * TWO_PI:
+            return x - TWO_PI
+    elif x > -TWO_PI:
+        return x + TWO_PI
+    return x % TWO_PI
+
+
 @numba.njit(cache=True)
 def beam_trig(spec):  # type: ignore[no-untyped-def]
     """``(cos, sin of the channels' elevations (channels,), cos, sin of the columns' azimuths

@@ -117,6 +117,7 @@ from apf_msgs_py.core.lidar_spec import (
     channel_spacing,
     column_step,
     full_circle,
+    wrap_two_pi,
 )
 from apf_msgs_py.core.obstacles import (
     COL_CX,
@@ -353,24 +354,6 @@ def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
     return k, el - (spec[L_VMIN] + k * dv), el
 
 
-_TWO_PI = 2.0 * math.pi
-
-
-@numba.njit(cache=True, error_model='numpy')
-def _wrap_two_pi(x):  # type: ignore[no-untyped-def]
-    """``x % (2 pi)``, bit for bit, without the floating modulo for |x| < 4 pi (the angles here:
-    an atan2 less the layout's first azimuth), where it is one subtraction or addition, exact
-    as fmod's is (Sterbenz), and rounded as Python's sign fix-up rounds it."""
-    if x >= 0.0:
-        if x < _TWO_PI:
-            return x
-        if x < 2.0 * _TWO_PI:
-            return x - _TWO_PI
-    elif x > -_TWO_PI:
-        return x + _TWO_PI
-    return x % _TWO_PI
-
-
 @numba.njit(cache=True, error_model='numpy')
 def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     """``(column, azimuth offset rad)`` of the column nearest the sensor-frame direction
@@ -378,7 +361,7 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
     ncol = int(spec[L_COLUMNS])
     full = full_circle(spec)
     step = column_step(spec)
-    rel = _wrap_two_pi(math.atan2(vy, vx) - spec[L_HMIN])
+    rel = wrap_two_pi(math.atan2(vy, vx) - spec[L_HMIN])
     j = int(math.floor(rel / step + 0.5))
     if full:
         if j >= ncol:  # j <= ncol, since rel < 2 pi
@@ -391,7 +374,7 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
             return -1, 0.0
         j = ncol - 1
     d_az = rel - j * step
-    d_az = _wrap_two_pi(d_az + math.pi) - math.pi
+    d_az = wrap_two_pi(d_az + math.pi) - math.pi
     return j, d_az
 
 
@@ -845,7 +828,13 @@ def _column_first(ctab, cols, key):  # type: ignore[no-untyped-def]
 def _segment_of(hard, cols, ctab, m, x, y, z, voxel):  # type: ignore[no-untyped-def]
     """The hard row whose segment holds (x, y, z) within half a voxel (-1: none)."""
     key = _column_key(x, y, voxel)
-    h = _column_first(ctab, cols, key)
+    return _segment_in(hard, cols, m, _column_first(ctab, cols, key), key, z, voxel)
+
+
+@numba.njit(cache=True, error_model='numpy')
+def _segment_in(hard, cols, m, h, key, z, voxel):  # type: ignore[no-untyped-def]
+    """The row of column ``key`` (its first row ``h``, -1: none) whose segment holds height
+    ``z`` within half a voxel (-1: none)."""
     if h < 0:
         return -1
     best = -1
@@ -1070,6 +1059,8 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
         cand = np.empty((cap, 2), dtype=np.int64)  # beam (k * ncol + j), its hard row
         per = np.zeros(clusters, dtype=np.int64)
         ncand = 0
+        last_key = -1  # neighbouring returns mostly share a column: its lookup is reused
+        last_h = -1
         for k in range(nch):
             for j in range(0, ncol, stride):
                 r = image[k, j]
@@ -1078,7 +1069,11 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
                 _beam_point(r, origin, rot, ce, se, ca, sa, k, j, p)
                 if p[2] <= floor_z:
                     continue
-                g = _segment_of(hard, cols, ctab, m, p[0], p[1], p[2], voxel)
+                key = _column_key(p[0], p[1], voxel)
+                if key != last_key:
+                    last_key = key
+                    last_h = _column_first(ctab, cols, key)
+                g = _segment_in(hard, cols, m, last_h, key, p[2], voxel)
                 if g < 0:
                     continue
                 cand[ncand, 0] = k * ncol + j

@@ -46,6 +46,7 @@ from apf_msgs_py.core.lidar_spec import (
     channel_elevation,
     column_step,
     full_circle,
+    wrap_two_pi,
 )
 from apf_msgs_py.core.obstacles import (
     COL_CX,
@@ -74,7 +75,7 @@ the band up to the curvature of the beam arc, far below this)."""
 _EPS = 1e-12
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _splitmix(x):  # type: ignore[no-untyped-def]
     x = x + np.uint64(0x9E3779B97F4A7C15)
     x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
@@ -82,7 +83,7 @@ def _splitmix(x):  # type: ignore[no-untyped-def]
     return x ^ (x >> np.uint64(31))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def gaussian(seed, scan, ray):  # type: ignore[no-untyped-def]
     """A number of mean 0 and variance 1 that depends only on (seed, scan, ray): the sum of the
     four 16-bit uniforms of one splitmix64 hash, standardised (Irwin-Hall of order 4: within
@@ -97,7 +98,7 @@ def gaussian(seed, scan, ray):  # type: ignore[no-untyped-def]
     return (total - 2.0) * 1.7320508075688772
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _slab(o, d, lo, hi):  # type: ignore[no-untyped-def]
     """Parameter interval of the line ``o + t d`` within ``lo <= x <= hi`` (infinite bounds
     allowed); ``(1, -1)`` if empty."""
@@ -114,7 +115,7 @@ def _slab(o, d, lo, hi):  # type: ignore[no-untyped-def]
     return min(ta, tb), max(ta, tb)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _enter(t0, t1):  # type: ignore[no-untyped-def]
     """The entry parameter of the interval [t0, t1] seen from outside (t0 >= 0), else inf (no
     hit ahead, or the origin inside the solid)."""
@@ -123,7 +124,7 @@ def _enter(t0, t1):  # type: ignore[no-untyped-def]
     return math.inf
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _circle_interval(cx, cy, r, ox, oy, dx, dy):  # type: ignore[no-untyped-def]
     """Parameter interval of the line within the vertical cylinder of axis (cx, cy), radius r."""
     a = dx * dx + dy * dy
@@ -142,7 +143,7 @@ def _circle_interval(cx, cy, r, ox, oy, dx, dy):  # type: ignore[no-untyped-def]
     return (-b - s) / a, (-b + s) / a
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _inside_polygon(vertices, start, count, x, y):  # type: ignore[no-untyped-def]
     inside = False
     for k in range(count):
@@ -157,7 +158,7 @@ def _inside_polygon(vertices, start, count, x, y):  # type: ignore[no-untyped-de
     return inside
 
 
-@numba.njit(cache=True, inline='always')
+@numba.njit(cache=True, error_model='numpy', inline='always')
 def ray_hit(rows, vertices, i, ox, oy, oz, dx, dy, dz, point_r):  # type: ignore[no-untyped-def]
     """Distance (m) along the unit ray ``o + t d`` to where it enters obstacle ``i``; ``inf``
     if it misses it, or if ``o`` lies inside it. Radius-0 spheres and cylinders are cast with
@@ -241,7 +242,7 @@ def ray_hit(rows, vertices, i, ox, oy, oz, dx, dy, dz, point_r):  # type: ignore
     return best
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _footprint(rows, vertices, i, point_r):  # type: ignore[no-untyped-def]
     """Horizontal bounding circle (cx, cy, r) and z bounds (z_lo, z_hi) of obstacle ``i``."""
     kind = int(rows[i, COL_KIND])
@@ -267,7 +268,7 @@ def _footprint(rows, vertices, i, point_r):  # type: ignore[no-untyped-def]
     return cx, cy, math.sqrt(r2), rows[i, COL_ZMIN], rows[i, COL_ZMAX]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _polygon_wedge(xs, ys, count, ox, oy):  # type: ignore[no-untyped-def]
     """``(centre, half width)`` (rad) of the azimuths the closed polygon ``xs, ys`` (``count``
     vertices) spans seen from (ox, oy); half width pi when it winds around the origin. Along a
@@ -279,7 +280,7 @@ def _polygon_wedge(xs, ys, count, ox, oy):  # type: ignore[no-untyped-def]
     for k in range(1, count + 1):
         kk = k % count
         a = math.atan2(ys[kk] - oy, xs[kk] - ox) - a0
-        d = (a - prev + math.pi) % (2.0 * math.pi) - math.pi
+        d = _wrap(a - prev)
         prev += d
         lo = min(lo, prev)
         hi = max(hi, prev)
@@ -288,12 +289,12 @@ def _polygon_wedge(xs, ys, count, ox, oy):  # type: ignore[no-untyped-def]
     return a0 + 0.5 * (lo + hi), 0.5 * (hi - lo)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def _wrap(a):  # type: ignore[no-untyped-def]
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    return wrap_two_pi(a + math.pi) - math.pi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def beam_directions(spec, rot):  # type: ignore[no-untyped-def]
     """Unit beam directions in ``odom`` (channels, columns, 3) for the body->world rotation
     ``rot`` (3, 3)."""
@@ -321,7 +322,7 @@ def beam_directions(spec, rot):  # type: ignore[no-untyped-def]
     return dirs
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
                 ranges):  # type: ignore[no-untyped-def]
     """One scan from ``origin`` (3,) with the body->world rotation ``rot`` (3, 3) into
@@ -457,7 +458,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
         if k_hi < 0:
             continue
         for jj in range(j_lo, j_hi + 1):
-            j = jj % ncol
+            j = jj if 0 <= jj < ncol else jj % ncol
             if not everywhere and abs(_wrap(band_c[j] - phi)) > band_w[j] + beta:
                 continue
             for k in range(k_lo, k_hi + 1):
@@ -479,7 +480,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
             ranges[k, j] = t if (t >= r_min and t <= r_max) else math.inf
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model='numpy')
 def ranges_to_points(spec, ranges, out):  # type: ignore[no-untyped-def]
     """The returns of a range image as points in ``base_link`` (m) into ``out`` (>= rays, 3), in
     channel-major beam order; returns how many."""
