@@ -13,6 +13,7 @@ from apf_planner.core.local_map import (
     MT_HARD,
     MT_SIZE,
     TK_SIZE,
+    TN_SIZE,
     TR_SIZE,
     TRACK_RETURNS,
     TV_SIZE,
@@ -22,6 +23,7 @@ from apf_planner.core.local_map import (
     map_integrate,
     map_track,
     table_size,
+    track_state,
 )
 from quad_sim.core.lidar import Lidar
 
@@ -171,10 +173,7 @@ def test_the_kernel_path_and_the_node_path_give_the_same_velocities() -> None:
     meta = np.zeros(MT_SIZE, dtype=np.int64)
     hard = np.zeros((cap, geo.OBSTACLE_COLS))
     label = np.zeros(cap, dtype=np.int64)
-    tk = np.zeros(TK_SIZE)
-    tk_image = np.zeros((SPEC.channels, SPEC.columns))
-    tk_rows = np.zeros((cap, TR_SIZE), dtype=np.int64)
-    tk_vel = np.zeros((cap, TV_SIZE))
+    tk, tk_image, tk_rows, tk_vel, tk_norm = track_state(SPEC.channels, SPEC.columns, cap)
     moved_any = False
     for k in range(12):
         t = k * SCAN_S
@@ -187,7 +186,7 @@ def test_the_kernel_path_and_the_node_path_give_the_same_velocities() -> None:
         map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, label, image,
                       cloud, o, EYE, t, 0.0)
         map_track(mp, spec, meta, hard, label, image, o, EYE, t, 0.0, tk, tk_image, tk_rows,
-                  tk_vel)
+                  tk_vel, tk_norm)
         node = local.hard_set().rows
         np.testing.assert_allclose(node, hard[:meta[MT_HARD]], rtol=0.0, atol=1e-9)
         moved_any |= bool(node[:, VEL].any())
@@ -204,18 +203,63 @@ def test_the_trackers_memory_is_fixed_and_bounded_by_the_capacity() -> None:
     lidar = Lidar(SPEC)
     local = LocalMap(params, SPEC)
     shapes = [a.shape for a in (local.track, local.track_image, local.track_rows,
-                                local.track_vel)]
+                                local.track_vel, local.track_norm)]
     assert shapes == [(TK_SIZE,), (SPEC.channels, SPEC.columns), (300, TR_SIZE),
-                      (300, TV_SIZE)]
+                      (300, TV_SIZE), (2, SPEC.channels, SPEC.columns, TN_SIZE)]
     for k, x in enumerate(np.linspace(-12.0, 12.0, 25)):
         o = np.array([x, 0.0, 2.0])
         t = k * SCAN_S
         local.integrate(lidar.points(poles.moved(t), 0.0, o, EYE, k) + o, o, EYE, t, 0.0)
         assert local.cells <= 300 and local.clusters <= 300
         assert [a.shape for a in (local.track, local.track_image, local.track_rows,
-                                  local.track_vel)] == shapes
+                                  local.track_vel, local.track_norm)] == shapes
         assert np.all(np.linalg.norm(local.hard_set().rows[:, VEL], axis=1)
                       <= params.track_max_speed_m_s)
     assert local.dropped > 0
     local.clear()
     assert local.cells == 0 and not local.track.any()
+
+
+def test_the_cached_normals_change_no_velocity_and_clear_forgets_them() -> None:
+    """The tracker reuses the normal a scan computed at a return as the next scan's reference
+    normal in the same beam (``track_norm``): against a map whose cache is emptied before
+    every scan the velocities are the same bit for bit, and they are read (a map whose cached
+    normals are reversed before each scan gets other velocities). After ``clear`` a map gives
+    what a new map gives on the same scans (no stamp of the scans before is taken for this
+    one's)."""
+    # The thinned cylinder (most of its returns' normals are not computed), the sensor creeping
+    # toward it.
+    obstacles = geo.ObstacleSet.of([geo.cylinder([3.5, 0.0], 1.0, 0.0, 5.0,
+                                                 velocity=[0.0, 0.6, 0.0])])
+    lidar = Lidar(SPEC)
+    scans = []
+    for k in range(15):
+        t = k * SCAN_S
+        o = np.array([0.05 * k, 0.0, 2.0])
+        scans.append((lidar.points(obstacles.moved(t), 0.0, o, EYE, k) + o, o, t))
+    cached, emptied, reversed_ = (LocalMap(None, SPEC) for _ in range(3))
+    differs = 0
+    for k, (cloud, o, t) in enumerate(scans):
+        emptied.track_norm[:] = 0.0
+        # Scan k + 1 reads the normals of stamp k (scan k's), in buffer k % 2.
+        readable = reversed_.track_norm[k % 2]
+        valid = readable[..., 3] == k
+        readable[valid, :3] *= -1.0
+        for local in (cached, emptied, reversed_):
+            local.integrate(cloud, o, EYE, t, 0.0)
+        assert np.array_equal(cached.hard_set().rows, emptied.hard_set().rows)
+        differs += not np.array_equal(cached.hard_set().rows, reversed_.hard_set().rows)
+    assert differs > 0
+    assert np.abs(cached.hard_set().rows[:, VEL]).max() > 0.3  # it did track
+    # Three scans of a box in the cylinder's place leave stamps 1-3 behind, then clear.
+    other = LocalMap(None, SPEC)
+    box = geo.ObstacleSet.of([geo.box([3.3, 0.0, 2.5], [1.0, 1.2, 2.5], 0.5,
+                                      velocity=[-0.3, 0.2, 0.0])])
+    for k, (_, o, t) in enumerate(scans[:3]):
+        other.integrate(lidar.points(box.moved(t), 0.0, o, EYE, k) + o, o, EYE, t, 0.0)
+    other.clear()
+    fresh = LocalMap(None, SPEC)
+    for cloud, o, t in scans[:8]:
+        other.integrate(cloud, o, EYE, t, 0.0)
+        fresh.integrate(cloud, o, EYE, t, 0.0)
+        assert np.array_equal(other.hard_set().rows, fresh.hard_set().rows)

@@ -60,9 +60,6 @@ from apf_planner.core.local_map import (
     MP_VOXEL,
     MT_HARD,
     MT_SIZE,
-    TK_SIZE,
-    TR_SIZE,
-    TV_SIZE,
     MapParams,
     fov_filter,
     image_of_ranges,
@@ -70,6 +67,7 @@ from apf_planner.core.local_map import (
     map_integrate,
     map_track,
     table_size,
+    track_state,
 )
 from apf_planner.core.params import P_RO
 from apf_planner.core.robust import (
@@ -143,10 +141,7 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
     no_vertices = np.zeros((0, 2))
     nch = int(spec[L_CHANNELS])
     ncol = int(spec[L_COLUMNS])
-    tk = np.zeros(TK_SIZE)
-    tk_image = np.zeros((nch, ncol))
-    tk_rows = np.zeros((capacity, TR_SIZE), dtype=np.int64)
-    tk_vel = np.zeros((capacity, TV_SIZE))
+    tk, tk_image, tk_rows, tk_vel, tk_norm = track_state(nch, ncol, capacity)
     ranges = np.empty((nch, ncol))
     body = np.empty((nch * ncol, 3))
     world = np.empty((nch * ncol, 3))
@@ -200,7 +195,7 @@ def fly_lidar_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_p
             map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_label,
                           image, world[:n], origin, rot, t, ground_z)
             map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z, tk,
-                      tk_image, tk_rows, tk_vel)
+                      tk_image, tk_rows, tk_vel, tk_norm)
             scans += 1
         if tick % control_per_plan == 0:
             dist = math.sqrt((p[0] - goal[0]) ** 2 + (p[1] - goal[1]) ** 2

@@ -746,7 +746,8 @@ TK_O = 2          # its sensor origin (3), m
 TK_ROT = 5        # its body->odom rotation (3, 3) row-major
 TK_ROWS = 14      # its hard rows
 TK_CLUSTERS = 15  # its clusters
-TK_SIZE = 16
+TK_SCAN = 16      # calls so far (the stamp of the normals this scan computes)
+TK_SIZE = 17
 
 # The previous integration's hard rows (tk_rows, int64 (capacity, TR_SIZE)).
 TR_COLUMN = 0     # column key (ix, iy) of the row
@@ -758,6 +759,16 @@ TR_SIZE = 2
 TV_VX = 0         # filtered velocity (3), m/s
 TV_SCANS = 3      # scans with a measurement
 TV_SIZE = 4
+
+# The surface normals the tracker computed at this scan's and the previous scan's returns
+# (tk_norm, float64 (2, channels, columns, TN_SIZE)), buffer ``scan % 2`` for scan ``scan``:
+# a normal of this scan's image at a return is the reference normal the next scan needs when
+# its return projects into the same beam (a third of them in the seed-1 flights, all when
+# hovering), so it is computed once. Stamp ``scan`` when there is one, ``-scan`` when
+# ``_reference_normal`` found none, anything else: not computed.
+TN_N = 0          # the unit normal (3)
+TN_STAMP = 3
+TN_SIZE = 4
 
 TRACK_MAX_DT_S = 1.0
 """Scans farther apart than this give no measurement (the tracker only carries its state)."""
@@ -1006,15 +1017,16 @@ def _predecessors(hard_label, cols, m, clusters, tk, tk_rows):  # type: ignore[n
 
 @numba.njit(cache=True, error_model='numpy')
 def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z, tk,
-              tk_image, tk_rows, tk_vel):  # type: ignore[no-untyped-def]
+              tk_image, tk_rows, tk_vel, tk_norm):  # type: ignore[no-untyped-def]
     """Estimate each cluster's velocity from this scan against the previous one and write it
     into the hard set's velocity columns (``COL_VX..COL_VZ`` of rows ``0 ..
     meta[MT_HARD]-1``): called right after :func:`map_integrate` with the same ``image``,
-    ``origin``, ``rot``, ``t`` and ``ground_z``. The tracker's state is ``tk`` (TK_SIZE,),
-    ``tk_image`` (the layout's channels, columns), ``tk_rows`` (capacity, TR_SIZE) and
-    ``tk_vel`` (capacity, TV_SIZE), zeros at the start; see the module docstring."""
+    ``origin``, ``rot``, ``t`` and ``ground_z``. The tracker's state is :func:`track_state`'s
+    arrays, zeros at the start; see the module docstring."""
     if mp[MP_TRACK] < 0.5:
         return  # the hard set keeps map_integrate's zero velocities
+    scan = tk[TK_SCAN] + 1.0
+    now = int(scan) % 2
     voxel = mp[MP_VOXEL]
     m = meta[MT_HARD]
     clusters = meta[MT_CLUSTERS]
@@ -1116,14 +1128,23 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
             dz = p[2] - q[2]
             if dx * dx + dy * dy + dz * dz > d_gate * d_gate:
                 continue
-            if not _reference_normal(tk_image, po, prot, ce, se, ca, sa, step, dv, kk, jj,
-                                     q, voxel, r_min, spec[L_RMAX], noise, full, nrm):
+            stamp = tk_norm[1 - now, kk, jj, TN_STAMP]
+            if stamp == scan - 1.0:
+                for a in range(3):
+                    nrm[a] = tk_norm[1 - now, kk, jj, TN_N + a]
+            elif stamp == 1.0 - scan or not _reference_normal(
+                    tk_image, po, prot, ce, se, ca, sa, step, dv, kk, jj, q, voxel, r_min,
+                    spec[L_RMAX], noise, full, nrm):
                 continue
             # The same surface now: its normal at p (a surface moves without turning; a
             # return on another face than q's, past an edge or a corner, is not it).
-            if not _reference_normal(image, origin, rot, ce, se, ca, sa, step, dv, k, j,
-                                     p, voxel, r_min, spec[L_RMAX], noise, full, nrp):
+            got = _reference_normal(image, origin, rot, ce, se, ca, sa, step, dv, k, j, p,
+                                    voxel, r_min, spec[L_RMAX], noise, full, nrp)
+            tk_norm[now, k, j, TN_STAMP] = scan if got else -scan
+            if not got:
                 continue
+            for a in range(3):
+                tk_norm[now, k, j, TN_N + a] = nrp[a]
             same = nrm[0] * nrp[0] + nrm[1] * nrp[1] + nrm[2] * nrp[2]
             if same < TRACK_SAME_SURFACE:
                 continue
@@ -1220,6 +1241,17 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
             tk[TK_ROT + 3 * a + b] = rot[a, b]
     tk[TK_ROWS] = m
     tk[TK_CLUSTERS] = clusters
+    tk[TK_SCAN] = scan
+
+
+@numba.njit(cache=True, error_model='numpy')
+def track_state(channels, columns, capacity):  # type: ignore[no-untyped-def]
+    """The tracker's state for :func:`map_track`, zeros: ``(tk (TK_SIZE,), tk_image (channels,
+    columns), tk_rows (capacity, TR_SIZE), tk_vel (capacity, TV_SIZE), tk_norm (2, channels,
+    columns, TN_SIZE))``."""
+    return (np.zeros(TK_SIZE), np.zeros((channels, columns)),
+            np.zeros((capacity, TR_SIZE), dtype=np.int64), np.zeros((capacity, TV_SIZE)),
+            np.zeros((2, channels, columns, TN_SIZE)))
 
 
 # --------------------------------------------------------------------------------------------
@@ -1245,10 +1277,8 @@ class LocalMap:
         self.hard = np.zeros((cap, OBSTACLE_COLS))
         self.hard_label = np.zeros(cap, dtype=np.int64)
         self._field = np.zeros((cap, OBSTACLE_COLS))
-        self.track = np.zeros(TK_SIZE)
-        self.track_image = np.zeros((self.sensor.channels, self.sensor.columns))
-        self.track_rows = np.zeros((cap, TR_SIZE), dtype=np.int64)
-        self.track_vel = np.zeros((cap, TV_SIZE))
+        (self.track, self.track_image, self.track_rows, self.track_vel,
+         self.track_norm) = track_state(self.sensor.channels, self.sensor.columns, cap)
         self.stamp_s: float | None = None
         """Time of the last cloud integrated (None: none yet)."""
 
@@ -1266,7 +1296,7 @@ class LocalMap:
                       float(t_s), float(ground_z_m))
         map_track(self._mp, self._spec, self.meta, self.hard, self.hard_label, image, o, rot,
                   float(t_s), float(ground_z_m), self.track, self.track_image, self.track_rows,
-                  self.track_vel)
+                  self.track_vel, self.track_norm)
         self.stamp_s = float(t_s)
 
     def clear(self) -> None:
@@ -1274,6 +1304,7 @@ class LocalMap:
         self.meta[:] = 0
         self.table[:] = _EMPTY
         self.track[:] = 0.0
+        self.track_norm[:] = 0.0  # its stamps restart with the scan count
         self.stamp_s = None
 
     @property
