@@ -7,9 +7,9 @@ and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.co
 the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
 its JSON), and the 6-DOF flights once more on the simulated LiDAR and the planner's local map
 (``--perception lidar``; ``--lidar-methods`` chooses the methods: ``robust`` by default, since
-a LiDAR flight costs about 50 ms of CPU per simulated second against 0.5 ms on the shapes and
-the paper's methods' stuck flights last their whole 60 s: the robust rows take about 8 of the
-report's 11 minutes on two cores, and all four methods about three times that). Then writes the
+a LiDAR flight costs about 40 ms of CPU per simulated second against 0.5 ms on the shapes and
+the paper's methods' stuck flights last their whole 60 s: the robust rows take about 6 of the
+report's 8 minutes on two cores, and all four methods about three times that). Then writes the
 report: success and collision rates, median time to goal and path ratio per suite, per world
 category and for the moving-obstacle worlds; success against obstacle density; a typical failure
 of each method; and every failure of ``robust`` with a diagnosis. Then, on the
@@ -93,7 +93,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--lidar-methods', nargs='*', choices=METHODS, default=['robust'],
                         metavar='METHOD',
                         help='methods also flown on the simulated LiDAR (6-DOF, both suites; '
-                             'default: robust, whose rows take about 8 of the report\'s 11 '
+                             'default: robust, whose rows take about 6 of the report\'s 8 '
                              'minutes on 2 cores; all four about three times that; none: no '
                              'perception rows)')
     args = parser.parse_args(argv)
