@@ -91,10 +91,11 @@ cluster copies it), which is what the robust method's braking limits read (``n .
 
 Bounded memory: the previous range image, its pose, the normals computed at its returns and
 this scan's (two images of them: a normal this scan computes at a return is the next scan's
-reference normal when its return projects into the same beam, computed once), and per row /
-per cluster a few numbers (``capacity`` of each); deterministic (no randomness, fixed order). Left as it is: a moving
-obstacle that touches a static one is one cluster with one velocity (a mixture of both); a
-cluster's trail of cells hidden behind its front (an approaching obstacle) moves with it.
+reference normal when its return projects into the same beam, computed once), and per row / per
+cluster a few numbers (``capacity`` of each); deterministic (no randomness, fixed order). Left
+as it is: a moving obstacle that touches a static one is one cluster with one velocity (a
+mixture of both); a cluster's trail of cells hidden behind its front (an approaching obstacle)
+moves with it.
 """
 
 from __future__ import annotations
@@ -795,12 +796,13 @@ on every n-th of them, n = returns // TRACK_RETURNS, spread over it (300 to 599 
 each of its pairs counts n times; a smaller one on all of its returns. The association and the
 two normals per return are the tracker's cost: on the OS0-32 a scan of the seed-1 worlds has
 about 5,300 returns on clusters (every second column; a near wall has thousands), and the rule
-leaves about 1,800. Over the scans of 30 seed-1 flights the tracker took 1.8 ms a scan instead of
-5.4 (0.82 ms since, with the same output: no zero-division checks, reused normals). Thinning further costs precision that test_map_tracking sees: at 150 a wide cylinder 2.5 m
-away, approached at 0.5 m/s, read 0.124 m/s off (tolerance 0.12), and a static wall flown along
-read 0.19 m/s along itself (a direction only the wall's ends measure). On the moving worlds of
-seeds 1-6 (859 flights) robust collided in 13, against 11 with no thinning (seed 1: 4 against
-1; the seeds alone range from 1 to 4: not a difference these worlds can show)."""
+leaves about 1,800. Over the scans of 30 seed-1 flights the tracker took 1.8 ms a scan instead
+of 5.4 (0.82 ms since, with the same output: no zero-division checks, reused normals). Thinning
+further costs precision that test_map_tracking sees: at 150 a wide cylinder 2.5 m away,
+approached at 0.5 m/s, read 0.124 m/s off (tolerance 0.12), and a static wall flown along read
+0.19 m/s along itself (a direction only the wall's ends measure). On the moving worlds of seeds
+1-6 (859 flights) robust collided in 13, against 11 with no thinning (seed 1: 4 against 1; the
+seeds alone range from 1 to 4: not a difference these worlds can show)."""
 
 
 @numba.njit(cache=True, error_model='numpy')
