@@ -435,6 +435,10 @@ class QuadSimNode(ParameterNode):
                 f'lidar.rate_hz {spec.rate_hz:g} must divide the odometry rate '
                 f'{1.0 / self._period_s:g} Hz')
         self._lidar = Lidar(spec)
+        # The scan's kernels loaded (or compiled) now, as _warm_up loads the stepping's: the
+        # first real-time scan must not be seconds late.
+        self._lidar.points(self._obstacles0, self._ground_z_m, self.vehicles[0].state[POSITION],
+                           np.eye(3), 0)
         self._scan_every = round(every)
         self._scan_index = 0
         self._points_pub = self.create_publisher(PointCloud2, names.POINTS, qos.CLOUD_OUT)
