@@ -166,6 +166,11 @@ MT_HARD = 3       # rows of the hard set
 MT_CLEARED = 4    # cells freed by clearing, last integration
 MT_SIZE = 5
 
+# Every kernel here compiles with error_model='numpy': numba's default checks each floating
+# division for a zero divisor (to raise ZeroDivisionError), and those checks were most of the
+# tracker's cost. Every divisor here is a positive voxel, range, step, count or determinant, or
+# is guarded, so no result changes (the quad_sim sensor's kernels do the same).
+
 _OFF = 1 << 20
 _BITS = 21
 _MASK = (1 << _BITS) - 1

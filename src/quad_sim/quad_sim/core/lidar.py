@@ -74,6 +74,11 @@ AZIMUTH_MARGIN_RAD = 0.01
 the band up to the curvature of the beam arc, far below this)."""
 _EPS = 1e-12
 
+# The kernels compile with error_model='numpy' (no zero-divisor checks, as the planner's map):
+# every division here is by a direction component or a denominator checked against _EPS, by the
+# y extent of a polygon edge that crosses the point's y, by a horizontal distance beyond a
+# footprint's radius, or by the column step.
+
 
 @numba.njit(cache=True, error_model='numpy')
 def _splitmix(x):  # type: ignore[no-untyped-def]
