@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from apf_msgs_py.core import obstacles as geo
-from apf_msgs_py.core.lidar_spec import L_SIZE, LidarSpec, beam_angles
+from apf_msgs_py.core.lidar_spec import L_SIZE, TWO_PI, LidarSpec, beam_angles, wrap_two_pi
 from quad_sim.core.dynamics import rotation_matrix
 from quad_sim.core.lidar import Lidar, gaussian, ray_hit
 
@@ -195,3 +195,18 @@ def test_spec_is_validated() -> None:
         LidarSpec(channels=0)
     with pytest.raises(ValueError, match='vertical_min_deg'):
         LidarSpec(vertical_min_deg=10.0, vertical_max_deg=-10.0)
+
+
+def test_the_azimuth_wrap_is_pythons_modulo_bit_for_bit() -> None:
+    """``wrap_two_pi`` (the sensor's culling and the map's binning) skips the floating modulo
+    for |x| < 4 pi: it must give Python's ``x % (2 pi)`` exactly, at the boundaries too."""
+    rng = np.random.default_rng(7)
+    edges = [0.0, -0.0, TWO_PI, -TWO_PI, 2 * TWO_PI, -2 * TWO_PI, math.pi, -math.pi, 1e-300,
+             -1e-300, -1e-17, 1e300, -1e300]
+    near = [np.nextafter(e, s) for e in (TWO_PI, -TWO_PI, 2 * TWO_PI, -2 * TWO_PI)
+            for s in (-math.inf, math.inf)]
+    steps = np.arange(-20, 20) * 1e-15
+    xs = np.concatenate([rng.uniform(-30.0, 30.0, 20000), edges, near, TWO_PI + steps,
+                         -TWO_PI + steps])
+    for x in xs:
+        assert wrap_two_pi(float(x)) == float(x) % TWO_PI, x
