@@ -182,6 +182,13 @@ def wrap_two_pi(x):  # type: ignore[no-untyped-def]
     return x % TWO_PI
 
 
+@numba.njit(cache=True, error_model='numpy')
+def wrap_pi(x):  # type: ignore[no-untyped-def]
+    """``x`` wrapped into [-pi, pi): ``(x + pi) % (2 pi) - pi``, bit for bit (see
+    :func:`wrap_two_pi`)."""
+    return wrap_two_pi(x + math.pi) - math.pi
+
+
 @numba.njit(cache=True)
 def beam_trig(spec):  # type: ignore[no-untyped-def]
     """``(cos, sin of the channels' elevations (channels,), cos, sin of the columns' azimuths

@@ -120,6 +120,7 @@ from apf_msgs_py.core.lidar_spec import (
     channel_spacing,
     column_step,
     full_circle,
+    wrap_pi,
     wrap_two_pi,
 )
 from apf_msgs_py.core.obstacles import (
@@ -382,7 +383,7 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
             return -1, 0.0
         j = ncol - 1
     d_az = rel - j * step
-    d_az = wrap_two_pi(d_az + math.pi) - math.pi
+    d_az = wrap_pi(d_az)
     return j, d_az
 
 

@@ -46,7 +46,7 @@ from apf_msgs_py.core.lidar_spec import (
     channel_elevation,
     column_step,
     full_circle,
-    wrap_two_pi,
+    wrap_pi,
 )
 from apf_msgs_py.core.obstacles import (
     COL_CX,
@@ -285,18 +285,13 @@ def _polygon_wedge(xs, ys, count, ox, oy):  # type: ignore[no-untyped-def]
     for k in range(1, count + 1):
         kk = k % count
         a = math.atan2(ys[kk] - oy, xs[kk] - ox) - a0
-        d = _wrap(a - prev)
+        d = wrap_pi(a - prev)
         prev += d
         lo = min(lo, prev)
         hi = max(hi, prev)
     if abs(prev) > math.pi or hi - lo >= 2.0 * math.pi:
         return 0.0, math.pi
     return a0 + 0.5 * (lo + hi), 0.5 * (hi - lo)
-
-
-@numba.njit(cache=True, error_model='numpy')
-def _wrap(a):  # type: ignore[no-untyped-def]
-    return wrap_two_pi(a + math.pi) - math.pi
 
 
 @numba.njit(cache=True, error_model='numpy')
@@ -365,7 +360,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
                 full = True
             angles[m] = math.atan2(hy, hx)
         c = angles[1]
-        w = max(abs(_wrap(angles[0] - c)), abs(_wrap(angles[2] - c)))
+        w = max(abs(wrap_pi(angles[0] - c)), abs(wrap_pi(angles[2] - c)))
         band_c[j] = c
         band_w[j] = math.inf if full else w + AZIMUTH_MARGIN_RAD
     # Column j's band centre lies within ``dev`` of ``band_c[0] + j * step``: an obstacle's
@@ -374,7 +369,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
     step = column_step(spec)
     dev = 0.0
     for j in range(ncol):
-        dev = max(dev, abs(_wrap(band_c[j] - (band_c[0] + j * step))) + band_w[j])
+        dev = max(dev, abs(wrap_pi(band_c[j] - (band_c[0] + j * step))) + band_w[j])
     # Channel k's beams lie within ``tilt`` of its elevation in odom (tilt: the angle between
     # the body's z axis and odom's); channels are culled by an obstacle's elevation interval.
     tilt = math.acos(max(-1.0, min(1.0, rot[2, 2]))) + 1e-6
@@ -435,7 +430,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
             j_lo = 0
             j_hi = ncol - 1
         else:
-            rel = _wrap(phi - band_c[0])
+            rel = wrap_pi(phi - band_c[0])
             if full_fov and rel < 0.0:
                 rel += 2.0 * math.pi
             j_lo = int(math.floor((rel - beta - dev) / step))
@@ -464,7 +459,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
             continue
         for jj in range(j_lo, j_hi + 1):
             j = jj if 0 <= jj < ncol else jj % ncol
-            if not everywhere and abs(_wrap(band_c[j] - phi)) > band_w[j] + beta:
+            if not everywhere and abs(wrap_pi(band_c[j] - phi)) > band_w[j] + beta:
                 continue
             for k in range(k_lo, k_hi + 1):
                 if ranges[k, j] <= near:
