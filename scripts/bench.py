@@ -13,10 +13,10 @@ best repeat (the least disturbed by other processes on the machine); the median 
 in the JSON details. Wall time comes from ``time.perf_counter``; simulated time from the runner's
 results, never from the clock.
 
-Benchmarks are named functions in :data:`apf_experiments.bench_core.BENCHMARKS` (in-process
-cores) and :func:`apf_experiments.bench_graph.graph_benchmarks` (the three-node ROS graph, run
-with ``--graph``). Each takes a :class:`~apf_experiments.bench_results.BenchConfig` and returns a
-:class:`~apf_experiments.bench_results.BenchResult`; adding one is adding an entry.
+Benchmarks are named functions in :data:`apf_experiments.perf.core.BENCHMARKS` (in-process
+cores) and :func:`apf_experiments.perf.graph.graph_benchmarks` (the three-node ROS graph, run
+with ``--graph``). Each takes a :class:`~apf_experiments.perf.results.BenchConfig` and returns a
+:class:`~apf_experiments.perf.results.BenchResult`; adding one is adding an entry.
 
 JSON keys read by other tools (top level): ``apf_evals_per_s`` (object keyed by obstacle count
 "2", "10", "100", "1000"), ``sim_rtf_single``, ``batch_scenario_s_per_s``. ``details`` holds the
@@ -25,7 +25,7 @@ per-benchmark measurements, ``environment`` the machine and library versions. Gr
 ``graph_latency_p99_ms_viz_off`` (off), ``graph_latency_p99_ms_recording`` (with --record),
 ``graph_hostile_on_time_pct`` (setpoints on time under a hostile flood of every input topic) and
 ``graph_rtf_swarm4`` (the 4-vehicle swap through the graph in lockstep, reported).
-Sweep keys (``apf_experiments.bench_sweep``): ``sweep_flights_per_s`` (robust flights per wall s
+Sweep keys (``apf_experiments.perf.sweep``): ``sweep_flights_per_s`` (robust flights per wall s
 on 1000 seed-1 worlds, 6-DOF, world generation included, serial), ``sweep_flights_per_s_workers2``
 (the same on a local Dask cluster of two workers) and ``sweep_workers2_ratio`` (their ratio).
 """
@@ -38,9 +38,9 @@ from pathlib import Path
 import sys
 import time
 
-from apf_experiments.bench_core import BENCHMARKS
-from apf_experiments.bench_graph import graph_benchmarks
-from apf_experiments.bench_results import (
+from apf_experiments.perf.core import BENCHMARKS
+from apf_experiments.perf.graph import graph_benchmarks
+from apf_experiments.perf.results import (
     BenchConfig,
     BenchResult,
     bench_document,

@@ -3,7 +3,8 @@
 
 Flies ``khatib``, ``virtual``, ``new`` and ``robust`` on the 6-DOF and the point model over the
 paper suite (all 48 rows of Tables I-VIII, each method on every row, not each table's own method)
-and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.core.worlds``), with
+and over worlds ``0 .. count - 1`` of the random generator (``apf_experiments.worlds.generator``),
+with
 the in-process runner of ``scripts/experiments.py`` (the same flights and the same run records as
 its JSON), and the 6-DOF flights once more on the simulated LiDAR and the planner's local map
 (``--perception lidar``; ``--lidar-methods`` chooses the methods: ``robust`` by default, since
@@ -14,7 +15,7 @@ report: success and collision rates, median time to goal and path ratio per suit
 category and for the moving-obstacle worlds; success against obstacle density; a typical failure
 of each method; and every failure of ``robust`` with a diagnosis. Then, on the
 6-DOF model, every method over the shipped multi-vehicle scenarios and ``--swarm-count``
-multi-vehicle worlds of the seed (``apf_experiments.core.swarm_worlds``): success, agent and
+multi-vehicle worlds of the seed (``apf_experiments.worlds.swarm``): success, agent and
 obstacle collisions, median time and path ratio per number of vehicles. Every number
 and every statement about the numbers in the report is computed here, so the report stays true when
 the code changes: rerun the command.
@@ -25,7 +26,8 @@ Example (the command behind ``docs/benchmark.md``)::
 
 ``--workers N`` flies on a local Dask cluster of N worker processes, ``--scheduler ADDRESS`` on an
 existing one (``tcp://host:8786``, as ``dask scheduler`` prints it); the worlds are then generated
-on the workers and the run records are those of a serial run (``apf_experiments.distributed``),
+on the workers and the run records are those of a serial run
+(``apf_experiments.runs.distributed``),
 the LiDAR rows' too. The diagnosed re-flights of the failures and the multi-vehicle section stay
 in this process.
 
@@ -45,13 +47,8 @@ import shlex
 import sys
 import time
 
-from apf_experiments.analysis import Diagnosis, diagnose
-from apf_experiments.backends import recorded_flight, run_swarm_inprocess
-from apf_experiments.core.benchmark import failure_kind
-from apf_experiments.distributed import Engine
-from apf_experiments.flight_figures import plot_flight
-from apf_experiments.record import SUITE_PAPER, SUITE_RANDOM, SUITE_SWARM, RunRecord, RunsDocument
-from apf_experiments.report_benchmark import (
+from apf_experiments.reports.analysis import Diagnosis, diagnose
+from apf_experiments.reports.benchmark import (
     METHODS,
     MODELS,
     BenchmarkRun,
@@ -66,8 +63,19 @@ from apf_experiments.report_benchmark import (
     write_report,
     write_runs_json,
 )
-from apf_experiments.report_swarm import swarm_section
-from apf_experiments.suites import MODEL_TITLES, Row, generate_swarm_worlds, generate_worlds
+from apf_experiments.reports.flight_figures import plot_flight
+from apf_experiments.reports.swarm import swarm_section
+from apf_experiments.runs.backends import recorded_flight, run_swarm_inprocess
+from apf_experiments.runs.distributed import Engine
+from apf_experiments.runs.record import (
+    SUITE_PAPER,
+    SUITE_RANDOM,
+    SUITE_SWARM,
+    RunRecord,
+    RunsDocument,
+)
+from apf_experiments.runs.scores import failure_kind
+from apf_experiments.runs.suites import MODEL_TITLES, Row, generate_swarm_worlds, generate_worlds
 from quad_sim.core.scenario import Scenario, paper_suite, swarm_suite
 
 ROOT = Path(__file__).resolve().parents[1]

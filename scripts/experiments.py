@@ -2,13 +2,14 @@
 """Fly the paper's experiments (Tables I-VIII), random worlds or scenario files.
 
 Every test of every scenario is flown once, in-process (the numba closed loop of
-``apf_experiments.core.runner``, on all cores) or through the three-node ROS graph
+``apf_experiments.sim.runner``, on all cores) or through the three-node ROS graph
 (``scripts/launch.py`` per flight, at most ``--jobs`` graphs at a time on distinct domain ids). The
 results go to a JSON file, a Markdown report that sets them against the paper's "reach goal"
 column, and figures.
 
 ``--suite random --seed S --count N`` flies worlds 0 .. N-1 of the seeded generator
-(``apf_experiments.core.worlds``: clutter, symmetric starts, gaps, U-walls, goals near obstacles
+(``apf_experiments.worlds.generator``: clutter, symmetric starts, gaps, U-walls, goals near
+obstacles
 and obstacles crossing the path, each with a collision-free path checked when it is generated),
 each with the generated scenario's method (``robust``) unless ``--method`` says otherwise. Its
 report groups the runs by world category and lists every failure; its figures are top views of
@@ -30,10 +31,11 @@ Examples::
 
 ``--suite swarm`` flies the shipped multi-vehicle scenarios (antipodal swaps of 2, 4, 8 and 16
 vehicles, a swap around a pole, two groups crossing through a gap) and, with ``--seed S --count
-N``, multi-vehicle worlds 0 .. N-1 of ``apf_experiments.core.swarm_worlds`` (3 to 8 vehicles in
+N``, multi-vehicle worlds 0 .. N-1 of ``apf_experiments.worlds.swarm`` (3 to 8 vehicles in
 the random worlds' clutter), every vehicle of a test in one closed loop
-(``apf_experiments.core.swarm_runner``). Its runs carry ``vehicles``, ``min_separation_m``,
-``agent_collided`` and ``per_vehicle`` before ``ground_impact_m_s`` (``apf_experiments.record``).
+(``apf_experiments.sim.swarm_runner``). Its runs carry ``vehicles``, ``min_separation_m``,
+``agent_collided`` and ``per_vehicle`` before ``ground_impact_m_s``
+(``apf_experiments.runs.record``).
 
 The JSON holds one model's runs::
 
@@ -60,7 +62,7 @@ robust method's grid searches, 0 for the other methods, null when the ROS graph 
 
 The document ends with ``"perception": "truth" | "lidar"`` (``--perception``): what the planner
 flew on, every obstacle as its exact shape or the simulated LiDAR (an Ouster OS0-32 at 10 Hz,
-``apf_msgs_py.core.lidar_spec``) and the planner's local map (``apf_experiments.core.perception``
+``apf_msgs_py.core.lidar_spec``) and the planner's local map (``apf_experiments.sim.perception``
 in process, ``scripts/launch.py --perception lidar`` over ROS).
 
 ``ground_impact_m_s`` stays the last key of every run (after the random suite's): the vertical
@@ -71,7 +73,7 @@ ground (a CRASHED run with null left the physically possible states instead).
 ``--scheduler ADDRESS`` on an existing one (``dask scheduler`` prints the address,
 ``tcp://host:8786``; ``dask worker ADDRESS`` joins a machine to it), in blocks of 64 flights,
 on the shapes or (``--perception lidar``) on the LiDAR; random worlds are generated on the
-workers too. The JSON is the serial run's, byte for byte (``apf_experiments.distributed``).
+workers too. The JSON is the serial run's, byte for byte (``apf_experiments.runs.distributed``).
 ``--perception lidar`` flies single-vehicle tests only (``--suite swarm`` and scenario files
 with ``vehicles`` are refused).
 
@@ -91,21 +93,28 @@ import sys
 import tempfile
 import time
 
-from apf_experiments.backends import (
+from apf_experiments.reports.flight_figures import make_plots
+from apf_experiments.reports.paper import write_markdown
+from apf_experiments.reports.random_worlds import run_summary_line, write_random_markdown
+from apf_experiments.reports.swarm import write_swarm_markdown
+from apf_experiments.runs.backends import (
     BACKENDS,
     ModelRun,
     check_ros_environment,
     run_inprocess,
     run_ros,
 )
-from apf_experiments.core.perception import PERCEPTIONS, Perception
-from apf_experiments.distributed import Engine, EngineError, run_random, run_rows
-from apf_experiments.flight_figures import make_plots
-from apf_experiments.record import RunsDocument
-from apf_experiments.report_paper import write_markdown
-from apf_experiments.report_random import run_summary_line, write_random_markdown
-from apf_experiments.report_swarm import write_swarm_markdown
-from apf_experiments.suites import SUITES, Row, UsageError, load_suite, rows_of, write_world_files
+from apf_experiments.runs.distributed import Engine, EngineError, run_random, run_rows
+from apf_experiments.runs.record import RunsDocument
+from apf_experiments.runs.suites import (
+    SUITES,
+    Row,
+    UsageError,
+    load_suite,
+    rows_of,
+    write_world_files,
+)
+from apf_experiments.sim.perception import PERCEPTIONS, Perception
 from quad_sim.core.scenario import METHODS, Scenario
 
 MODELS = ('6dof', 'point', 'both')

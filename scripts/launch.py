@@ -25,8 +25,8 @@ import os
 from pathlib import Path
 import sys
 
-from apf_experiments.launcher import Launcher, LaunchError, LaunchOptions
-from apf_experiments.suites import UsageError
+from apf_experiments.graph.launcher import Launcher, LaunchError, LaunchOptions
+from apf_experiments.runs.suites import UsageError
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -27,8 +27,8 @@ import sys
 
 import numpy as np
 
-from apf_experiments.bag_flight import BagError, Flight, read_flight
-from apf_experiments.topview import plot_top_view
+from apf_experiments.graph.bag_flight import BagError, Flight, read_flight
+from apf_experiments.reports.topview import plot_top_view
 from apf_planner.core.params import ApfParams
 
 PLOTS = ('trajectory.png', 'speed.png', 'clearance.png', 'rotor_speeds.png')

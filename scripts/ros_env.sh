@@ -16,9 +16,10 @@ fi
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/src/apf_msgs_py/dds/fastdds_localhost.xml}"
 # Numba's cache checks only the timestamp of a kernel's own file, not of the kernels it inlines
-# from other modules (the runner inlines the planner's): a cache folder per digest of every core
-# source keeps an edit from running stale machine code.
-digest="$(cat "$root"/src/*/*/core/*.py 2>/dev/null | cksum | cut -d' ' -f1)"
+# from other modules (the runner inlines the planner's): a cache folder per digest of every kernel
+# source (every core, and the sim and worlds rooms of apf_experiments) keeps an edit from
+# running stale machine code.
+digest="$( { find "$root/src" -path "*/core/*.py"; find "$root/src/apf_experiments/apf_experiments/sim" "$root/src/apf_experiments/apf_experiments/worlds" -name "*.py"; } 2>/dev/null | LC_ALL=C sort | xargs cat | cksum | cut -d" " -f1)"
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$root/build/numba_cache/$digest}"
 export PYTHONUNBUFFERED=1
 exec "$@"

@@ -3,7 +3,7 @@
 
 Fast (lockstep) mode; a new goal between free points of the world whenever the last one ends.
 Reports goals sent and reached, outcomes, each node's resident memory at start and end, deadline
-misses and log lines per node (library: ``apf_experiments.soak``).
+misses and log lines per node (library: ``apf_experiments.graph.soak``).
 
 Examples::
 
@@ -21,7 +21,13 @@ import argparse
 from pathlib import Path
 import sys
 
-from apf_experiments.soak import SoakOptions, main_exit_code, report_text, run_soak, write_report
+from apf_experiments.graph.soak import (
+    SoakOptions,
+    main_exit_code,
+    report_text,
+    run_soak,
+    write_report,
+)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -6,7 +6,7 @@ Usage::
     scripts/ros_env.sh python scripts/sweep.py SPEC.yaml --json OUT.json \\
         [--workers N | --scheduler ADDRESS] [--markdown F] [--plot F]
 
-The spec (``apf_experiments.sweep``; unknown keys are an error)::
+The spec (``apf_experiments.runs.sweep``; unknown keys are an error)::
 
     method: robust            # any method
     model: 6dof               # 6dof | point
@@ -38,8 +38,8 @@ from pathlib import Path
 import sys
 import time
 
-from apf_experiments.distributed import Engine, EngineError
-from apf_experiments.sweep import SpecError, load_spec, markdown, plot, run_sweep, write_json
+from apf_experiments.runs.distributed import Engine, EngineError
+from apf_experiments.runs.sweep import SpecError, load_spec, markdown, plot, run_sweep, write_json
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:

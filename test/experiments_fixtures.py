@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from apf_experiments.core.runner import FlightResult
-from apf_experiments.suites import Row
+from apf_experiments.runs.suites import Row
+from apf_experiments.sim.runner import FlightResult
 from apf_msgs_py.core.progress import Outcome
 from quad_sim.core.scenario import Scenario, load_scenario
 

@@ -24,7 +24,7 @@ import time
 import rclpy
 from rclpy.context import Context
 
-from apf_experiments.flight_monitor import FlightMonitor
+from apf_experiments.graph.flight_monitor import FlightMonitor
 from apf_msgs_py import names
 from apf_msgs_py.launching import DomainLease, Graph
 
@@ -133,7 +133,7 @@ class SwarmHarness:
     def __init__(self, log_dir: Path, scenario: str, vehicles: int,
                  planner: dict | None = None, alone: frozenset = frozenset(),
                  lockstep: bool = True) -> None:
-        from apf_experiments.launch_swarm import vehicle_monitor
+        from apf_experiments.graph.launch_swarm import vehicle_monitor
         from apf_msgs_py.launching import SwarmGraph
 
         self.lease = lease_domain()

@@ -17,7 +17,7 @@ SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
 def refused_launch(monkeypatch: pytest.MonkeyPatch, *flags: str) -> tuple[int, str]:
     """``launch.py FLAGS`` in process: its exit code (argparse's ``SystemExit`` included) and
     what it wrote to stderr. Fails if it got as far as starting the graph."""
-    from apf_experiments.launcher import Launcher
+    from apf_experiments.graph.launcher import Launcher
 
     # By its path: ``launch`` is also the name of ROS 2's launch package.
     spec = importlib.util.spec_from_file_location('apf_launch_script', SCRIPTS / 'launch.py')

@@ -1,4 +1,4 @@
-"""apf_experiments.analysis: explain, the saddle/minimum classification, the diagnosis of a
+"""apf_experiments.reports.analysis: explain, the saddle/minimum classification, the diagnosis of a
 recorded flight and what the escape planner finds from where it stopped."""
 
 from pathlib import Path
@@ -7,7 +7,7 @@ from experiments_fixtures import flight, rows_of_pole, straight
 import numpy as np
 import pytest
 
-from apf_experiments.analysis import (
+from apf_experiments.reports.analysis import (
     FIELD_SCENES,
     closest_approach,
     diagnose,
@@ -17,7 +17,7 @@ from apf_experiments.analysis import (
     obstacle_words,
     stationary_points,
 )
-from apf_experiments.field_figures import field_grids
+from apf_experiments.reports.field_figures import field_grids
 from apf_msgs_py.core.obstacles import ObstacleSet, box, cylinder, prism
 from apf_msgs_py.core.progress import Outcome
 from apf_planner.core.params import ApfParams

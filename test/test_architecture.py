@@ -9,11 +9,14 @@ From the floor up (docs/architecture.md):
 2. ``apf_planner``, ``quad_controller``, ``quad_sim``: the algorithms and their thin nodes. Each
    imports the contract and itself, never one of the other two. Their ``core`` subpackages import
    only ``apf_msgs_py.core`` and their own core.
-3. ``apf_experiments``: what composes them (in-process loop, random worlds, reports, the
-   launcher's flight monitor). Its ``core`` imports only cores.
+3. ``apf_experiments``: what composes them, in rooms that import one way too (``ROOMS``, lowest
+   first: a room imports its own modules, the rooms below it and the package's top-level
+   modules). ``sim`` and ``worlds`` are cores (they import only cores); only ``graph`` imports
+   ROS.
 4. ``scripts/``: programs over all of the above.
 
 Every import counts, function-local ones included. ``core`` modules also import no ROS at all.
+No module imports another module's private (``_``-prefixed) name.
 """
 
 from __future__ import annotations
@@ -31,6 +34,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PROJECT = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim', 'apf_experiments')
 ALGORITHMS = ('apf_planner', 'quad_controller', 'quad_sim')
+ROOMS = ('sim', 'worlds', 'runs', 'reports', 'graph', 'perf')
+"""The rooms of ``apf_experiments``, lowest first."""
+CORE_ROOMS = ('sim', 'worlds')
+"""Rooms of ``apf_experiments`` that are cores: numpy and numba only, cores below them."""
+ROS_ROOMS = ('graph',)
+"""The one room of ``apf_experiments`` that uses ROS."""
+FLOOR = ('apf_experiments', 'apf_experiments.plotting')
+"""The top-level modules of ``apf_experiments``, which every room may import; the rest is in
+rooms."""
 ROS_ROOTS = frozenset({'rclpy', 'rcl_interfaces', 'rosidl_runtime_py', 'builtin_interfaces',
                        'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs',
                        'visualization_msgs', 'diagnostic_msgs', 'rosgraph_msgs'})
@@ -60,12 +72,19 @@ def allowed(importer: str, imported: str) -> bool:
     """Whether module ``importer`` may import ``imported`` (dotted names; ``importer`` is
     ``scripts.NAME`` for a script)."""
     if imported.split('.')[0] not in PROJECT:
-        return not (_is_core(importer) and imported.split('.')[0] in ROS_ROOTS)
+        if imported.split('.')[0] not in ROS_ROOTS:
+            return True
+        return not _is_core(importer) and (importer.split('.')[0] != 'apf_experiments'
+                                           or room_of(importer) in ROS_ROOMS)
     if importer.startswith('scripts.'):
         return True
     top = importer.split('.')[0]
     if top == 'apf_experiments':
-        return not _is_core(importer) or _is_core(imported)
+        if _is_core(importer) and not _is_core(imported):
+            return False
+        if imported.split('.')[0] != 'apf_experiments':
+            return True
+        return _room_rank(room_of(imported)) <= _room_rank(room_of(importer))
     if top == 'apf_msgs_py':
         if _is_under(importer, 'apf_msgs_py.core'):
             return _is_under(imported, 'apf_msgs_py.core')
@@ -77,9 +96,24 @@ def allowed(importer: str, imported: str) -> bool:
     raise AssertionError(f'module {importer} is in no layer')
 
 
+def room_of(module: str) -> str | None:
+    """The room of an ``apf_experiments`` module (None: the package's floor, its top-level
+    modules)."""
+    parts = module.split('.')
+    return parts[1] if len(parts) > 2 and parts[1] in ROOMS else None
+
+
+def _room_rank(room: str | None) -> int:
+    return -1 if room is None else ROOMS.index(room)
+
+
 def _is_core(module: str) -> bool:
     parts = module.split('.')
-    return len(parts) >= 2 and parts[0] in PROJECT and parts[1] == 'core'
+    if len(parts) < 2 or parts[0] not in PROJECT:
+        return False
+    if parts[0] == 'apf_experiments':
+        return parts[1] in CORE_ROOMS
+    return parts[1] == 'core'
 
 
 def module_name(path: Path) -> str:
@@ -109,6 +143,57 @@ def violations(files: Iterable[Path]) -> list[str]:
     return sorted(set(found))
 
 
+def private_uses(source: str, importer: str) -> Iterator[str]:
+    """Each private (``_``-prefixed, not dunder) name of another project module that
+    ``source`` imports or reads as ``module._name``."""
+    def private(name: str) -> bool:
+        return name.startswith('_') and not name.startswith('__')
+
+    modules = {}
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.name.split('.')[0] in PROJECT:
+                    modules[alias.asname or alias.name] = alias.name
+        elif isinstance(node, ast.ImportFrom) and node.module \
+                and node.module.split('.')[0] in PROJECT and node.module != importer:
+            for alias in node.names:
+                if private(alias.name):
+                    yield f'{node.module}.{alias.name}'
+                else:
+                    modules[alias.asname or alias.name] = f'{node.module}.{alias.name}'
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and private(node.attr) \
+                and isinstance(node.value, ast.Name) and node.value.id in modules \
+                and modules[node.value.id] != importer:
+            yield f'{modules[node.value.id]}.{node.attr}'
+
+
+def test_no_module_uses_another_modules_private_names() -> None:
+    found = sorted({f'{path.relative_to(ROOT)}: {name}' for path in project_sources()
+                    for name in private_uses(path.read_text(), module_name(path))})
+    assert found == []
+
+
+def test_private_uses_sees_both_forms() -> None:
+    source = ('from apf_experiments.sim.runner import _goal, fly\n'
+              'from apf_experiments.graph import launcher\n'
+              'launcher._dead()\nfly._x\n')
+    assert set(private_uses(source, 'scripts.x')) == {
+        'apf_experiments.sim.runner._goal', 'apf_experiments.graph.launcher._dead',
+        'apf_experiments.sim.runner.fly._x'}
+    assert list(private_uses('from a.b import _c\n', 'scripts.x')) == []
+
+
+def test_every_module_of_apf_experiments_is_in_a_room() -> None:
+    modules = [module_name(f) for f in project_sources()
+               if module_name(f).startswith('apf_experiments')]
+    assert len(modules) > 30
+    assert [m for m in modules if room_of(m) is None and m not in FLOOR
+            and m.split('.')[-1] not in ROOMS] == []
+
+
 def test_every_import_points_down() -> None:
     files = project_sources()
     assert len(files) > 40  # the walk found the tree
@@ -122,11 +207,15 @@ def test_every_import_points_down() -> None:
     ('quad_sim.node', 'apf_planner.core.grid'),                 # simulator -> planner
     ('quad_sim.core.dynamics', 'quad_controller.core.mixer'),   # sideways, in the cores
     ('quad_controller.core.controller', 'apf_msgs_py.conversions'),  # core -> node layer
-    ('apf_planner.core.fields', 'apf_experiments.core.runner'),  # up to the top
+    ('apf_planner.core.fields', 'apf_experiments.sim.runner'),  # up to the top
     ('apf_msgs_py.launching', 'apf_planner.node'),              # the old cycle
-    ('apf_experiments.core.runner', 'apf_planner.node'),        # top core -> a node
+    ('apf_experiments.sim.runner', 'apf_planner.node'),        # top core -> a node
     ('quad_sim.core.scenario', 'rclpy'),                        # a core importing ROS
     ('apf_planner.core.robust', 'visualization_msgs.msg'),
+    ('apf_experiments.sim.runner', 'apf_experiments.runs.record'),   # room -> a higher room
+    ('apf_experiments.reports.paper', 'apf_experiments.graph.launcher'),
+    ('apf_experiments.runs.backends', 'rclpy'),                 # ROS outside the graph room
+    ('apf_experiments.worlds.rules', 'apf_msgs_py.launching'),  # a core room -> a node layer
 ])
 def test_the_checker_refuses_an_upward_or_sideways_edge(importer: str, imported: str) -> None:
     assert not allowed(importer, imported)
@@ -136,10 +225,14 @@ def test_the_checker_refuses_an_upward_or_sideways_edge(importer: str, imported:
     ('apf_planner.core.fields', 'apf_msgs_py.core.obstacles'),
     ('apf_planner.node', 'apf_msgs_py.hot_path'),
     ('quad_sim.node', 'quad_sim.core.dynamics'),
-    ('apf_experiments.core.runner', 'quad_controller.core.controller'),
-    ('apf_experiments.flight_monitor', 'apf_planner.obstacle_registry'),
+    ('apf_experiments.sim.runner', 'quad_controller.core.controller'),
+    ('apf_experiments.graph.flight_monitor', 'apf_planner.obstacle_registry'),
     ('scripts.launch', 'quad_sim.node'),
     ('apf_msgs_py.core.progress', 'numba'),
+    ('apf_experiments.graph.launcher', 'apf_experiments.reports.topview'),
+    ('apf_experiments.runs.sweep', 'apf_experiments.plotting'),
+    ('apf_experiments.runs.backends', 'apf_msgs_py.launching'),
+    ('apf_experiments.graph.hostile', 'rclpy'),
 ])
 def test_the_checker_accepts_a_downward_edge(importer: str, imported: str) -> None:
     assert allowed(importer, imported)

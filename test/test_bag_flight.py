@@ -1,4 +1,5 @@
-"""Reading a recorded flight back (:mod:`apf_experiments.bag_flight`) from a bag written here,
+"""Reading a recorded flight back (:mod:`apf_experiments.graph.bag_flight`) from a bag written
+here,
 message by message, with the contract's own conversions (no graph needed)."""
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from apf_experiments.bag_flight import (
+from apf_experiments.graph.bag_flight import (
     CMD_VEL,
     GOAL,
     OBSTACLES,

@@ -1,5 +1,5 @@
 """A recording cut short (its recorder killed) is made readable by rosbags again
-(:func:`apf_experiments.bag_salvage.salvage_bag`), without DDS."""
+(:func:`apf_experiments.graph.bag_salvage.salvage_bag`), without DDS."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
-from apf_experiments.bag_salvage import salvage_bag
+from apf_experiments.graph.bag_salvage import salvage_bag
 
 # 1 kB messages: about six of rosbags' 1 MB chunks, the unit a recorder writes to its file.
 COUNT = 6_000

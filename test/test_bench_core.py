@@ -1,11 +1,11 @@
-"""The in-process benchmarks' inputs (:mod:`apf_experiments.bench_core`): the random obstacle
+"""The in-process benchmarks' inputs (:mod:`apf_experiments.perf.core`): the random obstacle
 fields and the paper batch are what the figures claim; no timing is asserted."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from apf_experiments.bench_core import (
+from apf_experiments.perf.core import (
     BATCH_START_JITTER_M,
     BENCHMARKS,
     EVAL_CLEARANCE_M,
@@ -16,7 +16,7 @@ from apf_experiments.bench_core import (
     paper_batch,
     random_obstacles,
 )
-from apf_experiments.bench_results import SEED, BenchConfig
+from apf_experiments.perf.results import SEED, BenchConfig
 from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_msgs_py.core.obstacles import COL_CX, COL_CY, COL_KIND, COL_RADIUS, KIND_CYLINDER
 from quad_sim.core.scenario import paper_suite
@@ -73,7 +73,7 @@ def test_the_paper_batch_tiles_the_48_rows_with_jittered_starts() -> None:
 
 
 def test_the_perception_benchmarks_measure_a_scan_an_update_and_a_command() -> None:
-    from apf_experiments.bench_results import BenchConfig
+    from apf_experiments.perf.results import BenchConfig
 
     cfg = BenchConfig(repeats=1, apf_calls=2000)
     scan = BENCHMARKS['lidar_scan_ms'](cfg)

@@ -1,4 +1,4 @@
-"""The graph benchmarks' pure parts (:mod:`apf_experiments.bench_graph`): reading the simulator's
+"""The graph benchmarks' pure parts (:mod:`apf_experiments.perf.graph`): reading the simulator's
 latency line, the median p99, the registry. The launches themselves run in ``make bench``."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from apf_experiments.bench_graph import (
+from apf_experiments.perf.graph import (
     GRAPH_BENCHMARK_NAMES,
     LatencyRun,
     SetpointRun,

@@ -1,4 +1,4 @@
-"""The benchmarks' shared pieces (:mod:`apf_experiments.bench_results`): best and median, the
+"""The benchmarks' shared pieces (:mod:`apf_experiments.perf.results`): best and median, the
 targets and their verdicts, the printed table and the JSON document. No timing is asserted."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from apf_experiments.bench_results import (
+from apf_experiments.perf.results import (
     MAX_TARGETS,
     SEED,
     TARGETS,

@@ -1,4 +1,4 @@
-"""The sweep throughput benchmark (apf_experiments.bench_sweep): one shared measurement behind its
+"""The sweep throughput benchmark (apf_experiments.perf.sweep): one shared measurement behind its
 three keys, the world cache off while it runs; no timing is asserted."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import os
 
 import pytest
 
-from apf_experiments import bench_sweep
-from apf_experiments.bench_results import BenchConfig
-from apf_experiments.world_cache import ENV_SWITCH, cache_enabled
+from apf_experiments.perf import sweep as bench_sweep
+from apf_experiments.perf.results import BenchConfig
+from apf_experiments.worlds.cache import ENV_SWITCH, cache_enabled
 
 
 def test_three_keys_from_one_small_measurement(monkeypatch: pytest.MonkeyPatch) -> None:

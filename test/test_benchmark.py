@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from apf_experiments.core.benchmark import (
+from apf_experiments.runs.scores import (
     FAILURE_KINDS,
     density_bins,
     failure_counts,

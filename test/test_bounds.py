@@ -11,7 +11,7 @@ import pytest
 from rclpy.serialization import serialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
-from apf_experiments.hostile import catalogue
+from apf_experiments.graph.hostile import catalogue
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, obstacle_markers, serialized
 from apf_msgs_py.core.parameters import ParameterValueError

@@ -1,4 +1,5 @@
-"""The Dask engine (apf_experiments.distributed): a distributed run gives the serial run's records,
+"""The Dask engine (apf_experiments.runs.distributed): a distributed run gives the serial run's
+records,
 byte for byte and in the same order, on a local cluster, on an existing one, and when a worker
 dies in the middle; on the shapes and on the LiDAR (its sensor and map travel with the tasks)."""
 
@@ -16,10 +17,10 @@ import time
 from distributed import Client, LocalCluster
 import pytest
 
-from apf_experiments import distributed as engine_mod
-from apf_experiments.backends import run_inprocess
-from apf_experiments.core.perception import Perception
-from apf_experiments.distributed import (
+from apf_experiments.reports.benchmark import benchmark_rows, fly_all, fly_all_on_engine
+from apf_experiments.runs import distributed as engine_mod
+from apf_experiments.runs.backends import run_inprocess
+from apf_experiments.runs.distributed import (
     Engine,
     EngineError,
     fly_block_task,
@@ -28,9 +29,9 @@ from apf_experiments.distributed import (
     row_blocks,
     run_random,
 )
-from apf_experiments.report_benchmark import benchmark_rows, fly_all, fly_all_on_engine
-from apf_experiments.suites import Row, rows_of
-from apf_experiments.world_cache import cached_world
+from apf_experiments.runs.suites import Row, rows_of
+from apf_experiments.sim.perception import Perception
+from apf_experiments.worlds.cache import cached_world
 from apf_msgs_py.core.lidar_spec import LidarSpec
 from apf_planner.core.local_map import MapParams
 from quad_sim.core.scenario import paper_suite

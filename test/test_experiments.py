@@ -211,7 +211,7 @@ def _experiments_main():
 
 
 def test_model_both_and_compare_json(tmp_path: Path, scenario_file: Path) -> None:
-    from apf_experiments.record import RunsDocument
+    from apf_experiments.runs.record import RunsDocument
 
     main = _experiments_main()
     runs = tmp_path / 'runs.json'
@@ -261,8 +261,8 @@ tests:
 
 
 def test_run_ros_flies_one_row_through_launch_py(tmp_path: Path) -> None:
-    from apf_experiments.backends import run_ros
-    from apf_experiments.suites import rows_of
+    from apf_experiments.runs.backends import run_ros
+    from apf_experiments.runs.suites import rows_of
     from quad_sim.core.scenario import load_scenario
 
     pytest.importorskip('rclpy')
@@ -284,9 +284,9 @@ def test_run_ros_flies_one_row_on_the_lidar(tmp_path: Path) -> None:
     """--backend ros --perception lidar: launch.py flies the row with the planner on points
     alone, and the record is the in-process lidar flight's but for the graph's timing (same
     outcome; the same path to 2 % and clearance to 5 cm)."""
-    from apf_experiments.backends import run_inprocess, run_ros
-    from apf_experiments.core.perception import Perception
-    from apf_experiments.suites import rows_of
+    from apf_experiments.runs.backends import run_inprocess, run_ros
+    from apf_experiments.runs.suites import rows_of
+    from apf_experiments.sim.perception import Perception
     from quad_sim.core.scenario import load_scenario
 
     pytest.importorskip('rclpy')

@@ -27,7 +27,7 @@ from graph_harness import GraphHarness, lease_domain
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from apf_experiments.bag_flight import read_flight
+from apf_experiments.graph.bag_flight import read_flight
 from apf_msgs_py import names, qos
 from apf_msgs_py.launching import Graph
 

@@ -18,7 +18,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from visualization_msgs.msg import Marker, MarkerArray
 
-from apf_experiments.core.runner import FlightSetup, fly
+from apf_experiments.sim.runner import FlightSetup, fly
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos
 from apf_msgs_py.core.progress import FlightState, Outcome

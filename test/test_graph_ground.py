@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from apf_experiments.core.runner import FlightSetup, fly
+from apf_experiments.sim.runner import FlightSetup, fly
 from apf_msgs_py.core.progress import FlightState, Outcome
 from apf_planner.core.fields import Method
 from apf_planner.core.params import ApfParams

@@ -11,9 +11,9 @@ from graph_harness import SwarmHarness
 import numpy as np
 import pytest
 
-from apf_experiments.core.runner import FlightSetup
-from apf_experiments.core.swarm_runner import fly_swarm
-from apf_experiments.launch_swarm import min_separation_m
+from apf_experiments.graph.launch_swarm import min_separation_m
+from apf_experiments.sim.runner import FlightSetup
+from apf_experiments.sim.swarm_runner import fly_swarm
 from apf_msgs_py import names
 from apf_msgs_py.core.progress import FlightState
 from apf_msgs_py.core.vehicle import QuadrotorParams

@@ -1,5 +1,6 @@
 """Hostile input over real topics, in REAL-TIME mode (the simulator's default, ``lockstep`` off):
-while the graph flies, :mod:`apf_experiments.hostile` floods every input topic (``goal_pose``,
+while the graph flies, :mod:`apf_experiments.graph.hostile` floods every input topic
+(``goal_pose``,
 ``obstacles``, ``cmd_vel``, ``cmd_rotor_speeds``) with invalid messages at 200 Hz for a few
 seconds. The vehicle must fly on as without it: odometry finite, the vehicle inside the
 workspace and above z = 0, every refusal counted (the planner's status, the nodes' logs and
@@ -19,7 +20,7 @@ from graph_harness import GraphHarness
 import numpy as np
 import pytest
 
-from apf_experiments.hostile import start_hostile
+from apf_experiments.graph.hostile import start_hostile
 from apf_msgs_py import names, qos
 from apf_msgs_py.core.progress import FlightState
 from apf_planner.core.params import WorkspaceParams

@@ -1,4 +1,5 @@
-"""The launcher library (:mod:`apf_experiments.launcher`) and ``scripts/launch.py`` end to end.
+"""The launcher library (:mod:`apf_experiments.graph.launcher`) and ``scripts/launch.py`` end to
+end.
 
 The summary is judged on hand-made flight facts (the monitor's state at the end of a flight),
 including the reached-but-collided rule; then one real launch of the demo flight over DDS, on a
@@ -17,8 +18,7 @@ from graph_harness import lease_domain
 from launch_script import refused_launch
 import pytest
 
-from apf_experiments.core.runner import FlightSetup, fly
-from apf_experiments.launcher import (
+from apf_experiments.graph.launcher import (
     EXIT_GRAPH_FAILED,
     EXIT_REACHED,
     FlightFacts,
@@ -28,7 +28,8 @@ from apf_experiments.launcher import (
     progress_line,
     summary_line,
 )
-from apf_experiments.record import SWARM_KEYS, VEHICLE_KEYS
+from apf_experiments.runs.record import SWARM_KEYS, VEHICLE_KEYS
+from apf_experiments.sim.runner import FlightSetup, fly
 from apf_msgs_py.core.progress import FlightState, ProgressRule
 from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_planner.core.fields import Method

@@ -32,8 +32,8 @@ from rosbags.typesys import Stores, get_typestore
 from visualization_msgs.msg import MarkerArray
 import yaml
 
-from apf_experiments.core.runner import FlightSetup, fly
-from apf_experiments.flight_monitor import FlightMonitor
+from apf_experiments.graph.flight_monitor import FlightMonitor
+from apf_experiments.sim.runner import FlightSetup, fly
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos
 from apf_msgs_py.core.obstacles import ObstacleSet, ObstacleSpec, cylinder, min_clearance

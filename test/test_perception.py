@@ -1,4 +1,4 @@
-"""apf_experiments.core.perception (the runner on the LiDAR) and apf_planner.perception (the
+"""apf_experiments.sim.perception (the runner on the LiDAR) and apf_planner.perception (the
 planner node's cloud input), without DDS."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from apf_experiments.core.perception import Perception, fly_lidar, scan_every
-from apf_experiments.core.runner import FlightSetup
+from apf_experiments.sim.perception import Perception, fly_lidar, scan_every
+from apf_experiments.sim.runner import FlightSetup
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names
 from apf_msgs_py.core import obstacles as geo

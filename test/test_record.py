@@ -1,11 +1,12 @@
-"""apf_experiments.record: the run record and the runs document, exactly as the JSON holds them."""
+"""apf_experiments.runs.record: the run record and the runs document, exactly as the JSON holds
+them."""
 
 import json
 from pathlib import Path
 
 import pytest
 
-from apf_experiments.record import (
+from apf_experiments.runs.record import (
     CRASH_KEYS,
     ERROR,
     PAPER_KEYS,

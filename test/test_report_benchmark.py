@@ -1,10 +1,10 @@
-"""apf_experiments.report_benchmark: the choice of a typical failure and the report sections on
+"""apf_experiments.reports.benchmark: the choice of a typical failure and the report sections on
 small hand-made runs."""
 
 from test_record import paper_record, random_record
 
-from apf_experiments.analysis import Diagnosis
-from apf_experiments.report_benchmark import (
+from apf_experiments.reports.analysis import Diagnosis
+from apf_experiments.reports.benchmark import (
     Flights,
     _category_table,
     _robust_failure_section,

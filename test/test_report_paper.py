@@ -1,13 +1,13 @@
-"""apf_experiments.report_paper: the paper report's content on small hand-made runs."""
+"""apf_experiments.reports.paper: the paper report's content on small hand-made runs."""
 
 from pathlib import Path
 
 from experiments_fixtures import rows_of_pole
 import numpy as np
 
-from apf_experiments.backends import ModelRun
-from apf_experiments.record import RunsDocument
-from apf_experiments.report_paper import write_markdown
+from apf_experiments.reports.paper import write_markdown
+from apf_experiments.runs.backends import ModelRun
+from apf_experiments.runs.record import RunsDocument
 
 
 def _runs(rows, model, reached, finals):

@@ -1,12 +1,11 @@
-"""apf_experiments.report_random: the random-suite report and its shared cells."""
+"""apf_experiments.reports.random_worlds: the random-suite report and its shared cells."""
 
 from dataclasses import replace
 from pathlib import Path
 
 from test_record import random_record
 
-from apf_experiments.backends import ModelRun
-from apf_experiments.report_random import (
+from apf_experiments.reports.random_worlds import (
     failure_line,
     num_text,
     percent,
@@ -14,6 +13,7 @@ from apf_experiments.report_random import (
     summary_cells,
     write_random_markdown,
 )
+from apf_experiments.runs.backends import ModelRun
 
 
 class _Row:

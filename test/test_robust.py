@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from apf_experiments.core.runner import FlightSetup, Model, fly
+from apf_experiments.sim.runner import FlightSetup, Model, fly
 from apf_msgs_py.core.obstacles import (
     ObstacleSet,
     box,

@@ -1,4 +1,4 @@
-"""In-process closed loop (apf_experiments.core.runner): batch = sequential, the paper's rows,
+"""In-process closed loop (apf_experiments.sim.runner): batch = sequential, the paper's rows,
 outcomes.
 
 The paper rows below pin the agreement with the paper (docs/design.md §4 and §6) so that a
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from apf_experiments.core.runner import (
+from apf_experiments.sim.runner import (
     FlightSetup,
     Model,
     fly,

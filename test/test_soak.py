@@ -1,4 +1,5 @@
-"""The long-run check (:mod:`apf_experiments.soak`, ``scripts/soak.py``): its goal drawing, its
+"""The long-run check (:mod:`apf_experiments.graph.soak`, ``scripts/soak.py``): its goal drawing,
+its
 verdict, and a short run of the real graph (a few simulated seconds instead of an hour)."""
 
 from __future__ import annotations
@@ -12,9 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from apf_experiments.core.world_rules import WorldParams
-from apf_experiments.core.worlds import random_world
-from apf_experiments.soak import (
+from apf_experiments.graph.soak import (
     CRITERIA,
     MEMORY_GROWTH_LIMIT_MB,
     GoalPicker,
@@ -23,6 +22,8 @@ from apf_experiments.soak import (
     judge,
     rss_mb,
 )
+from apf_experiments.worlds.generator import random_world
+from apf_experiments.worlds.rules import WorldParams
 from apf_msgs_py import names
 from apf_msgs_py.core.obstacles import min_clearance
 

@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from apf_experiments.backends import run_inprocess, swarm_flight, swarm_record
-from apf_experiments.core.runner import FlightResult, FlightSetup, fly
-from apf_experiments.core.swarm_runner import MAX_VEHICLES, fly_swarm, swarm_outcome
-from apf_experiments.core.swarm_worlds import SPACING_M, VEHICLES, random_swarm_world
-from apf_experiments.record import SWARM_KEYS, VEHICLE_KEYS, RunRecord
-from apf_experiments.suites import Row, load_suite, rows_of
+from apf_experiments.runs.backends import run_inprocess, swarm_flight, swarm_record
+from apf_experiments.runs.record import SWARM_KEYS, VEHICLE_KEYS, RunRecord
+from apf_experiments.runs.suites import Row, load_suite, rows_of
+from apf_experiments.sim.runner import FlightResult, FlightSetup, fly
+from apf_experiments.sim.swarm_runner import MAX_VEHICLES, fly_swarm, swarm_outcome
+from apf_experiments.worlds.swarm import SPACING_M, VEHICLES, random_swarm_world
 from apf_msgs_py.core.obstacles import ObstacleSet, cylinder
 from apf_msgs_py.core.progress import Outcome
 from apf_planner.core.fields import Method
@@ -74,7 +74,7 @@ def test_inputs_are_checked():
                   ObstacleSet.of([]))
 
 
-def _result(outcome):
+def flight_result(outcome):
     return FlightResult(outcome=outcome, reached=outcome is Outcome.REACHED,
                         collided=outcome is Outcome.COLLIDED, time_to_goal_s=None,
                         final_distance_m=0.0, path_length_m=0.0, min_clearance_m=1.0,
@@ -85,12 +85,12 @@ def _result(outcome):
 def test_outcome_of_the_flight_as_a_whole():
     r, s, c, t, x = (Outcome.REACHED, Outcome.STUCK, Outcome.COLLIDED, Outcome.TIMEOUT,
                      Outcome.CRASHED)
-    assert swarm_outcome([_result(r), _result(r)], False) is r
-    assert swarm_outcome([_result(r), _result(r)], True) is c  # the separation decides
-    assert swarm_outcome([_result(r), _result(c)], False) is c
-    assert swarm_outcome([_result(c), _result(x)], True) is x
-    assert swarm_outcome([_result(r), _result(t), _result(s)], False) is s
-    assert swarm_outcome([_result(r), _result(t)], False) is t
+    assert swarm_outcome([flight_result(r), flight_result(r)], False) is r
+    assert swarm_outcome([flight_result(r), flight_result(r)], True) is c  # the separation decides
+    assert swarm_outcome([flight_result(r), flight_result(c)], False) is c
+    assert swarm_outcome([flight_result(c), flight_result(x)], True) is x
+    assert swarm_outcome([flight_result(r), flight_result(t), flight_result(s)], False) is s
+    assert swarm_outcome([flight_result(r), flight_result(t)], False) is t
 
 
 def test_swarm_record_keys_and_round_trip():

@@ -1,4 +1,5 @@
-"""Gain studies (apf_experiments.sweep, scripts/sweep.py): the spec's checks, the combinations,
+"""Gain studies (apf_experiments.runs.sweep, scripts/sweep.py): the spec's checks, the
+combinations,
 the front and the best one, and the same JSON serially and on two local workers."""
 
 from __future__ import annotations
@@ -11,8 +12,8 @@ from typing import Any
 import pytest
 import yaml
 
-from apf_experiments.distributed import Engine
-from apf_experiments.sweep import (
+from apf_experiments.runs.distributed import Engine
+from apf_experiments.runs.sweep import (
     SpecError,
     best_index,
     combinations,

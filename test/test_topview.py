@@ -1,4 +1,5 @@
-"""apf_experiments.topview: every obstacle shape drawn as its true cut at the given altitude."""
+"""apf_experiments.reports.topview: every obstacle shape drawn as its true cut at the given
+altitude."""
 
 import math
 from pathlib import Path
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 from apf_experiments.plotting import pyplot
-from apf_experiments.topview import (
+from apf_experiments.reports.topview import (
     MOVER_COLOUR,
     POINT_RADIUS_M,
     cut,

@@ -1,4 +1,4 @@
-"""The world cache (apf_experiments.world_cache): the generator's worlds, read back unchanged."""
+"""The world cache (apf_experiments.worlds.cache): the generator's worlds, read back unchanged."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import cloudpickle
 import numpy as np
 import pytest
 
-from apf_experiments import world_cache
-from apf_experiments.core.worlds import WorldParams, random_world
-from apf_experiments.world_cache import cached_world, entry_path, generator_key
+from apf_experiments.worlds import cache as world_cache
+from apf_experiments.worlds.cache import cached_world, entry_path, generator_key
+from apf_experiments.worlds.generator import WorldParams, random_world
 from quad_sim.core.scenario import Scenario, scenario_to_yaml
 
 
@@ -49,7 +49,7 @@ def test_the_key_holds_the_generators_source_and_parameters(cache_dir: Path) -> 
     assert entry_path(1, 0) != entry_path(1, 0, WorldParams(max_attempts=59))
     assert entry_path(1, 0) != entry_path(2, 0) != entry_path(1, 1)
     assert generator_key() in str(entry_path(1, 0))
-    assert 'apf_experiments.core.worlds' in world_cache.GENERATOR_MODULES
+    assert 'apf_experiments.worlds.generator' in world_cache.GENERATOR_MODULES
 
 
 def test_a_broken_or_foreign_entry_is_generated_again(cache_dir: Path) -> None:

@@ -1,11 +1,11 @@
-"""The validity rules of the random worlds (``apf_experiments.core.world_rules``): the free-path
+"""The validity rules of the random worlds (``apf_experiments.worlds.rules``): the free-path
 check over the robust method's escape search box and the clearance rules. (Every generated world
 obeying them is checked in test_worlds.py.)"""
 
 import numpy as np
 import pytest
 
-from apf_experiments.core.world_rules import (
+from apf_experiments.worlds.rules import (
     WorldParams,
     escape_search_box,
     free_path,

@@ -7,15 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from apf_experiments.core.world_categories import RedrawError, draw_world
-from apf_experiments.core.world_rules import (
+from apf_experiments.worlds.categories import RedrawError, draw_world
+from apf_experiments.worlds.generator import CATEGORIES, world_rng
+from apf_experiments.worlds.rules import (
     WorldParams,
     free_path,
     geometry,
     is_moving,
     path_exists,
 )
-from apf_experiments.core.worlds import CATEGORIES, world_rng
 from apf_msgs_py.core.obstacles import ObstacleSet, box, cylinder
 from apf_planner.core.params import ApfParams
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from apf_experiments.core.worlds import (
+from apf_experiments.worlds.generator import (
     CATEGORIES,
     WorldParams,
     free_path,

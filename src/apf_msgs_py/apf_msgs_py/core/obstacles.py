@@ -425,7 +425,7 @@ class ObstacleSet:
 
 
 @numba.njit(cache=True)
-def _extruded(dr, ux, uy, pz, z_min, z_max):  # type: ignore[no-untyped-def]
+def extruded_distance(dr, ux, uy, pz, z_min, z_max):  # type: ignore[no-untyped-def]
     """Signed distance and outward normal of a vertical extrusion over [z_min, z_max], given the
     signed horizontal distance ``dr`` to its footprint and the unit horizontal normal (ux, uy)."""
     above = pz - z_max
@@ -515,7 +515,7 @@ def solid_distance(kind, cx, cy, cz, radius, hx, hy, hz, yaw, z_min, z_max, px, 
         else:
             ux = dx / r
             uy = dy / r
-        return _extruded(r - radius, ux, uy, pz, z_min, z_max)
+        return extruded_distance(r - radius, ux, uy, pz, z_min, z_max)
     if kind == KIND_BOX:
         c = math.cos(yaw)
         s = math.sin(yaw)
@@ -566,7 +566,7 @@ def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped
     dr, ux, uy = _polygon_signed_distance(
         vertices, int(rows[i, COL_VSTART]), int(rows[i, COL_VCOUNT]), px, py
     )
-    return _extruded(dr, ux, uy, pz, rows[i, COL_ZMIN], rows[i, COL_ZMAX])
+    return extruded_distance(dr, ux, uy, pz, rows[i, COL_ZMIN], rows[i, COL_ZMAX])
 
 
 @numba.njit(cache=True)

@@ -95,11 +95,11 @@ class Method(IntEnum):
 
 
 # Plain ints for the kernels (numba freezes module globals at compile time).
-_KHATIB = int(Method.KHATIB)
-_VIRTUAL = int(Method.VIRTUAL)
-_VIRTUAL_PRINTED = int(Method.VIRTUAL_PRINTED)
-_NEW = int(Method.NEW)
-_ROBUST = int(Method.ROBUST)
+KHATIB = int(Method.KHATIB)
+VIRTUAL = int(Method.VIRTUAL)
+VIRTUAL_PRINTED = int(Method.VIRTUAL_PRINTED)
+NEW = int(Method.NEW)
+ROBUST = int(Method.ROBUST)
 
 
 # --------------------------------------------------------------------------------------------
@@ -110,7 +110,7 @@ _ROBUST = int(Method.ROBUST)
 @numba.njit(cache=True)
 def _obstacle_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
     """Sum of the obstacle terms: ``(U_rep, vx, vy, vz)`` (potential m^2/s, velocity m/s)."""
-    if method < _KHATIB or method > _ROBUST:
+    if method < KHATIB or method > ROBUST:
         raise ValueError("method must be a Method value (0..4)")
     r_o = prm[P_RO]
     inv_ro = 1.0 / r_o
@@ -119,7 +119,7 @@ def _obstacle_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-un
     gy = p[1] - goal[1]
     gz = p[2] - goal[2]
     rho_g2 = gx * gx + gy * gy + gz * gz
-    if method == _NEW or method == _ROBUST:
+    if method == NEW or method == ROBUST:
         k_r = prm[P_KR_NEW]
     else:
         k_r = prm[P_KR_KHATIB]
@@ -135,7 +135,7 @@ def _obstacle_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-un
         rho = d if d > d_min else d_min
         inv_rho = 1.0 / rho
         b = inv_rho - inv_ro
-        if method == _NEW or method == _ROBUST:
+        if method == NEW or method == ROBUST:
             u += 0.5 * k_r * b * b * rho_g2
             s = k_r * b * rho_g2 * inv_rho * inv_rho
             w = k_r * b * b
@@ -145,10 +145,10 @@ def _obstacle_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-un
         else:
             u += 0.5 * k_r * b * b
             s = k_r * b * inv_rho * inv_rho
-            if method == _VIRTUAL:
+            if method == VIRTUAL:
                 u += k_v * inv_rho
                 s += k_v * inv_rho * inv_rho
-            elif method == _VIRTUAL_PRINTED:
+            elif method == VIRTUAL_PRINTED:
                 u -= k_v * inv_rho
                 s -= k_v * inv_rho * inv_rho
             vx += s * nx

@@ -218,7 +218,7 @@ def _astar(grid, start, goal, hard_m, soft_m, weight, relax_start, relax_goal,
 
 
 @numba.njit(cache=True)
-def _segment_clear(rows, vertices, p, q, spacing, need):  # type: ignore[no-untyped-def]
+def segment_clear(rows, vertices, p, q, spacing, need):  # type: ignore[no-untyped-def]
     """Whether every sample (at most ``spacing`` apart) of segment pq has an exact clearance
     of at least ``need`` (m)."""
     length = math.sqrt((q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2 + (q[2] - p[2]) ** 2)
@@ -274,7 +274,7 @@ def grid_path(rows, vertices, start, goal, origin, res, shape, hard_m, soft_m,
         least = min(held[i], held[i + 1])
         for j in range(i + 2, k + 2):
             least = min(least, held[j])
-            if not _segment_clear(rows, vertices, dense[i], dense[j], 0.5 * res,
+            if not segment_clear(rows, vertices, dense[i], dense[j], 0.5 * res,
                                   min(soft_m, least)):
                 break
             best = j

@@ -81,20 +81,20 @@ from apf_msgs_py.core.obstacles import (
     COL_ZMIN,
     KIND_PRISM,
     ObstacleSet,
-    _extruded,
+    extruded_distance,
     min_clearance,
     obstacle_distance,
 )
 from apf_planner.core.fields import (
-    _NEW,
     NB_RADIUS,
     NB_VX,
     NB_X,
+    NEW,
     saturate,
     velocity,
     with_neighbours,
 )
-from apf_planner.core.grid import MAX_CELLS, _segment_clear, fit_resolution, grid_path
+from apf_planner.core.grid import MAX_CELLS, fit_resolution, grid_path, segment_clear
 from apf_planner.core.params import (
     P_BRAKE,
     P_GRID,
@@ -273,7 +273,7 @@ def _sub_goal(prm, state, path, p, rows, vertices):  # type: ignore[no-untyped-d
     need = min(prm[P_SAFE], min_clearance(near, vertices, p)) - SIGHT_SLACK_M
     target = _point_at(view, k, min(s + look, total))
     while look > SIGHT_STEP_M:
-        if _segment_clear(near, vertices, p, target, SIGHT_SPACING_M, need):
+        if segment_clear(near, vertices, p, target, SIGHT_SPACING_M, need):
             break
         look -= SIGHT_STEP_M
         target = _point_at(view, k, min(s + look, total))
@@ -434,7 +434,8 @@ def _obstacle_constraints(prm, p, goal, rows, vertices, cons, m):  # type: ignor
         for k in range(count):
             k_next = start + k + 1 if k + 1 < count else start
             dr, ux, uy = _edge_distance(vertices, start + k, k_next, p[0], p[1])
-            dw, wx, wy, wz = _extruded(dr, ux, uy, p[2], rows[i, COL_ZMIN], rows[i, COL_ZMAX])
+            dw, wx, wy, wz = extruded_distance(dr, ux, uy, p[2], rows[i, COL_ZMIN],
+                                               rows[i, COL_ZMAX])
             c = wx * vx + wy * vy + wz * vz - _closing_limit(dw - margin, a, tau)
             if c > -v_max:
                 cons[m, 0] = wx
@@ -619,7 +620,7 @@ def _robust_field(prm, state, path, t_s, p, goal, rows, vertices, escape_rows,
     else:
         target = goal.copy()
         measure = dist_goal
-    v = velocity(_NEW, prm, p, target, rows, vertices)
+    v = velocity(NEW, prm, p, target, rows, vertices)
     raw = _norm(v[0], v[1], v[2])
     if measure < state[R_BEST] - prm[P_STUCK_PROGRESS]:
         state[R_BEST] = measure
@@ -636,7 +637,7 @@ def _robust_field(prm, state, path, t_s, p, goal, rows, vertices, escape_rows,
         if plan_escape(prm, state, path, p, goal, escape_rows, escape_vertices) > 0:
             target, measure = _sub_goal(prm, state, path, p, escape_rows, escape_vertices)
             state[R_BEST] = measure
-            v = velocity(_NEW, prm, p, target, rows, vertices)
+            v = velocity(NEW, prm, p, target, rows, vertices)
     saturate(v, prm[P_VMAX])
     return v
 

@@ -35,7 +35,8 @@ vehicle on (:mod:`quad_sim.core.dynamics`) and the planner keeps its safety radi
 point may lie below it; a ``start`` exactly on it starts landed, rotors idle.
 
 ``tags`` (optional) is a flat mapping of names to strings, numbers or booleans that the planner
-ignores: the random world generator (:mod:`apf_experiments.core.worlds`) records a world's seed,
+ignores: the random world generator (:mod:`apf_experiments.worlds.generator`) records a world's
+seed,
 index, category, density and whether it has moving obstacles there, so results can be grouped by
 them.
 

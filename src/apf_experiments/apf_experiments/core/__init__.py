@@ -1,1 +1,0 @@
-"""The in-process closed loop, random worlds and benchmark figures (numpy + numba, no ROS)."""
