@@ -74,8 +74,8 @@ ground (a CRASHED run with null left the physically possible states instead).
 ``tcp://host:8786``; ``dask worker ADDRESS`` joins a machine to it), in blocks of 64 flights,
 on the shapes or (``--perception lidar``) on the LiDAR; random worlds are generated on the
 workers too. The JSON is the serial run's, byte for byte (``apf_experiments.runs.distributed``).
-``--perception lidar`` flies single-vehicle tests only (``--suite swarm`` and scenario files
-with ``vehicles`` are refused).
+With ``--perception lidar`` each vehicle of a multi-vehicle test flies on its own LiDAR and map,
+which see the other vehicles as bodies; its planner hears them as neighbours too.
 
 Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run or the
 Dask cluster failed (unreachable, or a worker with other code), 2 on
@@ -195,9 +195,6 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         parser.error('--backend ros flies the 6-DOF simulator only: use --model 6dof')
     if args.backend == 'ros' and args.plots is not None:
         parser.error('--plots needs trajectories from --backend inprocess')
-    if args.perception == 'lidar' and args.suite == 'swarm':
-        parser.error('--perception lidar flies single-vehicle tests only (so far): not with '
-                     '--suite swarm')
     if args.perception == 'lidar' and args.plots is not None:
         parser.error('--plots draws the truth flights: not with --perception lidar')
     if args.model == 'both' and args.json is not None:
@@ -225,13 +222,7 @@ def load_rows(args: argparse.Namespace) -> tuple[str, list[Scenario], list[Row]]
         return 'random', [], []
     suite, scenarios = load_suite(args.suite, scenario_files=args.scenario or (),
                                   seed=args.seed, count=args.count)
-    rows = rows_of(scenarios, args.method)
-    if args.perception == 'lidar' and any(r.test.is_swarm for r in rows):
-        raise UsageError('--perception lidar flies single-vehicle tests only (so far); '
-                         'multi-vehicle test(s): ' + ', '.join(
-                             f'{r.scenario.name} test {r.test.id}' for r in rows
-                             if r.test.is_swarm))
-    return suite, scenarios, rows
+    return suite, scenarios, rows_of(scenarios, args.method)
 
 
 def fly_on_engine(args: argparse.Namespace, suite: str, scenarios: list[Scenario],

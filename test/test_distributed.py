@@ -234,12 +234,18 @@ def test_lidar_sensor_and_map_reach_the_workers(cluster: Engine) -> None:
     assert runs != run_inprocess(rows, '6dof').runs
 
 
-def test_multi_vehicle_rows_on_the_lidar_are_refused() -> None:
+def test_multi_vehicle_rows_on_the_lidar_fly_as_in_process() -> None:
     from quad_sim.core.scenario import swarm_suite
 
-    with pytest.raises(ValueError, match='single-vehicle tests only'):
-        row_blocks(rows_of(swarm_suite()[:1], 'robust'), 'point',
-                   perception=Perception('lidar'))
+    scenario = dataclasses.replace(swarm_suite()[0], time_limit_s=2.0)
+    rows = rows_of([scenario], 'robust')[:1]
+    lidar = Perception('lidar')
+    serial = run_inprocess(rows, 'point', perception=lidar)
+    runs, _ = records_of([fly_block_task(b) for b in
+                          row_blocks(rows, 'point', perception=lidar)])
+    assert serial.perception == 'lidar'
+    assert runs == serial.runs
+    assert runs != run_inprocess(rows, 'point').runs  # the planner flew on its sensors
 
 
 def test_the_benchmark_reports_lidar_rows_on_the_engine(cluster: Engine) -> None:

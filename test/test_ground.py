@@ -5,8 +5,9 @@ import math
 
 import numpy as np
 import pytest
+from reference_loop import fly_reference
 
-from apf_experiments.sim.runner import FlightSetup, Model, fly, fly_batch, fly_reference
+from apf_experiments.sim.runner import FlightSetup, Model, fly, fly_batch
 from apf_msgs_py.core.progress import Outcome
 from apf_msgs_py.core.vehicle import BODY_RATES, VELOCITY, QuadrotorParams
 from apf_planner.core.fields import Method, command, validate_goal

@@ -11,14 +11,9 @@ import math
 
 import numpy as np
 import pytest
+from reference_loop import fly_reference
 
-from apf_experiments.sim.runner import (
-    FlightSetup,
-    Model,
-    fly,
-    fly_batch,
-    fly_reference,
-)
+from apf_experiments.sim.runner import FlightSetup, Model, fly, fly_batch
 from apf_msgs_py.core.obstacles import ObstacleSet, box, cylinder, prism, sphere
 from apf_msgs_py.core.progress import Outcome
 from apf_msgs_py.core.rates import LoopRates

@@ -68,14 +68,12 @@ def run_inprocess(rows: Sequence[Row], model: str, chunk: int | None = None,
     Larger chunks balance the threads better when flight lengths differ (``prange`` splits a
     chunk evenly by count). Multi-vehicle rows (tests with ``vehicles``) are flown by
     :func:`run_swarm_inprocess`; the runs keep the rows' order. With ``perception`` ``lidar``
-    the flights fly on the simulated LiDAR and the local map (``fly_batch_lidar``; single
-    vehicles only)."""
+    the flights fly on the simulated LiDAR and the local map (``fly_batch_lidar``, and each
+    vehicle of a multi-vehicle test on its own)."""
     perception = perception or Perception()
     lidar = perception.mode == 'lidar'
     if any(r.test.is_swarm for r in rows):
-        if lidar:
-            raise ValueError('--perception lidar flies single-vehicle tests only (so far)')
-        return _run_mixed(rows, model, chunk)
+        return _run_mixed(rows, model, chunk, perception)
     setup = FlightSetup(model=Model(model), record_every_s=0.0)
     chunk = chunk or FLIGHTS_PER_THREAD * numba.get_num_threads()
     bar = ProgressBar(len(rows), f'in-process {model:5s}{" lidar" if lidar else ""}')
@@ -118,14 +116,17 @@ def fly_rows(rows: Sequence[Row], setup: FlightSetup, perception: Perception | N
     return runs, finals
 
 
-def _run_mixed(rows: Sequence[Row], model: str, chunk: int | None) -> ModelRun:
+def _run_mixed(rows: Sequence[Row], model: str, chunk: int | None,
+               perception: Perception) -> ModelRun:
     """:func:`run_inprocess` of single- and multi-vehicle rows together, in the rows' order."""
     single = [k for k, r in enumerate(rows) if not r.test.is_swarm]
     multi = [k for k, r in enumerate(rows) if r.test.is_swarm]
     parts = []
     if single:
-        parts.append((single, run_inprocess([rows[k] for k in single], model, chunk)))
-    parts.append((multi, run_swarm_inprocess([rows[k] for k in multi], model)))
+        parts.append((single, run_inprocess([rows[k] for k in single], model, chunk,
+                                            perception)))
+    parts.append((multi, run_swarm_inprocess([rows[k] for k in multi], model,
+                                             perception=perception)))
     runs: list[RunRecord | None] = [None] * len(rows)
     finals: list[np.ndarray | None] = [None] * len(rows)
     for index, part in parts:
@@ -133,7 +134,7 @@ def _run_mixed(rows: Sequence[Row], model: str, chunk: int | None) -> ModelRun:
             runs[k] = run
             finals[k] = final
     return ModelRun('inprocess', model, [r for r in runs if r is not None],
-                    sum(part.wall_s for _, part in parts), finals)
+                    sum(part.wall_s for _, part in parts), finals, perception.mode)
 
 
 def swarm_record(row: Row, res: SwarmResult) -> RunRecord:
@@ -153,25 +154,29 @@ def swarm_record(row: Row, res: SwarmResult) -> RunRecord:
                      for v in res.vehicles])
 
 
-def swarm_flight(row: Row, model: str = '6dof', record_every_s: float = 0.0) -> SwarmResult:
-    """The multi-vehicle flight of ``row`` in process (its method, time limit and ground)."""
+def swarm_flight(row: Row, model: str = '6dof', record_every_s: float = 0.0,
+                 perception: Perception | None = None) -> SwarmResult:
+    """The multi-vehicle flight of ``row`` in process (its method, time limit and ground), on
+    ``perception`` (default: the true shapes)."""
     setup = FlightSetup(method=Method.parse(row.method), model=Model(model),
                         time_limit_s=row.scenario.time_limit_s, record_every_s=record_every_s,
                         ground_z_m=row.scenario.ground_z_m)
     tasks = row.test.tasks
     return fly_swarm([t.start for t in tasks], [t.goal for t in tasks], row.scenario.obstacles,
-                     setup)
+                     setup, perception)
 
 
-def run_swarm_inprocess(rows: Sequence[Row], model: str,
-                        threads: int | None = None) -> ModelRun:
+def run_swarm_inprocess(rows: Sequence[Row], model: str, threads: int | None = None,
+                        perception: Perception | None = None) -> ModelRun:
     """Multi-vehicle rows, each in one closed loop (:func:`fly_swarm`), ``threads`` at a time
-    (default: numba's thread count; the kernel releases the GIL)."""
-    bar = ProgressBar(len(rows), f'swarm {model:5s}   ')
+    (default: numba's thread count; the kernel releases the GIL), on ``perception`` (default:
+    the true shapes)."""
+    perception = perception or Perception()
+    bar = ProgressBar(len(rows), f'swarm {model:5s}{" lidar" if perception.lidar else "   "}')
     lock = threading.Lock()
 
     def one(row: Row) -> SwarmResult:
-        res = swarm_flight(row, model)
+        res = swarm_flight(row, model, perception=perception)
         with lock:
             bar.advance(1, f'{row.scenario.name}: {res.outcome.value}')
         return res
@@ -180,7 +185,7 @@ def run_swarm_inprocess(rows: Sequence[Row], model: str,
         results = list(pool.map(one, rows))
     runs = [swarm_record(row, res) for row, res in zip(rows, results, strict=True)]
     return ModelRun('inprocess', model, runs, bar.close(),
-                    [res.vehicles[0].final_position for res in results])
+                    [res.vehicles[0].final_position for res in results], perception.mode)
 
 
 def trajectories(rows: Sequence[Row]) -> list[np.ndarray]:

@@ -13,7 +13,7 @@ An :class:`Engine` is one of three things, with the same code above it:
   scheduler`` prints), whose workers were started with ``dask worker tcp://host:8786``.
 
 A task is a :class:`FlightBlock`: up to :data:`BLOCK_FLIGHTS` flights (the runner's lane count,
-the size at which one ``fly_block`` call is most efficient), either worlds ``lo .. hi - 1`` of a
+the size at which one ``fly_lanes`` call is most efficient), either worlds ``lo .. hi - 1`` of a
 random-generator seed (the worker generates them, through its own world cache) or explicit rows
 (scenario objects travel with the task), with the perception to fly them on (``truth``, or
 ``lidar`` with its sensor spec and map parameters: :class:`apf_experiments.sim.perception.
@@ -173,7 +173,7 @@ def fly_block_task(block: FlightBlock, numba_threads: int | None = None) -> Bloc
     if any(r.test.is_swarm for r in rows):  # multi-vehicle rows: the swarm runner's loop
         if block.apf or block.rule:
             raise ValueError('gain overrides are not applied to multi-vehicle rows')
-        mixed = run_inprocess(rows, block.model, perception=block.perception)  # lidar: refused
+        mixed = run_inprocess(rows, block.model, perception=block.perception)
         runs, finals = list(mixed.runs), list(mixed.final_positions)
     else:
         setup = FlightSetup(model=Model(block.model), record_every_s=0.0,
@@ -206,10 +206,8 @@ def row_blocks(rows: Sequence[Row], model: str, *, apf: Sequence[tuple[str, floa
                first_index: int = 0, perception: Perception | None = None
                ) -> list[FlightBlock]:
     """``rows`` in blocks of ``size`` (the scenarios travel with the tasks), on ``perception``
-    (default ``truth``); ValueError for multi-vehicle rows on the LiDAR (in process too)."""
+    (default ``truth``)."""
     perception = perception or Perception()
-    if perception.mode == 'lidar' and any(r.test.is_swarm for r in rows):
-        raise ValueError('--perception lidar flies single-vehicle tests only (so far)')
     return [FlightBlock(index=first_index + i, model=model, apf=tuple(apf), rule=tuple(rule),
                         rows=tuple(rows[lo:lo + size]), perception=perception)
             for i, lo in enumerate(range(0, len(rows), size))]

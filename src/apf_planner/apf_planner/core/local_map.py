@@ -1254,14 +1254,34 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
     tk[TK_SCAN] = scan
 
 
-@numba.njit(cache=True, error_model='numpy')
+@numba.njit(cache=True)
 def track_state(channels, columns, capacity):  # type: ignore[no-untyped-def]
     """The tracker's state for :func:`map_track`, zeros: ``(tk (TK_SIZE,), tk_image (channels,
     columns), tk_rows (capacity, TR_SIZE), tk_vel (capacity, TV_SIZE), tk_norm (2, channels,
-    columns, TN_SIZE))``."""
-    return (np.zeros(TK_SIZE), np.zeros((channels, columns)),
-            np.zeros((capacity, TR_SIZE), dtype=np.int64), np.zeros((capacity, TV_SIZE)),
-            np.zeros((2, channels, columns, TN_SIZE)))
+    columns, TN_SIZE))`` (one lane of :func:`map_arrays`)."""
+    arrays = map_arrays(1, capacity, channels, columns)
+    return arrays[9][0], arrays[10][0], arrays[11][0], arrays[12][0], arrays[13][0]
+
+
+@numba.njit(cache=True)
+def map_arrays(lanes, capacity, channels, columns):  # type: ignore[no-untyped-def]
+    """Empty maps of ``capacity`` cells for ``lanes`` vehicles of a sensor of ``channels`` x
+    ``columns`` beams, each array with a leading lane axis: ``(keys, pts, score, t_hit, table,
+    meta, hard, hard_label, field_rows, tk, tk_image, tk_rows, tk_vel, tk_norm)``, the
+    arguments of :func:`map_integrate`, :func:`map_track` and :func:`map_field_rows` (the
+    tracker's part as :func:`track_state` makes it). The one allocator of a map's memory."""
+    tk = np.zeros((lanes, TK_SIZE))
+    tk_image = np.zeros((lanes, channels, columns))
+    tk_rows = np.zeros((lanes, capacity, TR_SIZE), dtype=np.int64)
+    tk_vel = np.zeros((lanes, capacity, TV_SIZE))
+    tk_norm = np.zeros((lanes, 2, channels, columns, TN_SIZE))
+    return (np.zeros((lanes, capacity), dtype=np.int64), np.zeros((lanes, capacity, 3)),
+            np.zeros((lanes, capacity)), np.zeros((lanes, capacity)),
+            np.full((lanes, table_size(capacity)), _EMPTY, dtype=np.int64),
+            np.zeros((lanes, MT_SIZE), dtype=np.int64),
+            np.zeros((lanes, capacity, OBSTACLE_COLS)),
+            np.zeros((lanes, capacity), dtype=np.int64),
+            np.zeros((lanes, capacity, OBSTACLE_COLS)), tk, tk_image, tk_rows, tk_vel, tk_norm)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1277,18 +1297,24 @@ class LocalMap:
         self.sensor = sensor or LidarSpec()
         self._mp = self.params.as_array()
         self._spec = self.sensor.as_array()
-        cap = self.params.capacity
-        self.keys = np.zeros(cap, dtype=np.int64)
-        self.pts = np.zeros((cap, 3))
-        self.score = np.zeros(cap)
-        self.t_hit = np.zeros(cap)
-        self.table = np.full(table_size(cap), _EMPTY, dtype=np.int64)
-        self.meta = np.zeros(MT_SIZE, dtype=np.int64)
-        self.hard = np.zeros((cap, OBSTACLE_COLS))
-        self.hard_label = np.zeros(cap, dtype=np.int64)
-        self._field = np.zeros((cap, OBSTACLE_COLS))
-        (self.track, self.track_image, self.track_rows, self.track_vel,
-         self.track_norm) = track_state(self.sensor.channels, self.sensor.columns, cap)
+        (keys, pts, score, t_hit, table, meta, hard, hard_label, field, track, track_image,
+         track_rows, track_vel, track_norm) = map_arrays(1, self.params.capacity,
+                                                         self.sensor.channels,
+                                                         self.sensor.columns)
+        self.keys = keys[0]
+        self.pts = pts[0]
+        self.score = score[0]
+        self.t_hit = t_hit[0]
+        self.table = table[0]
+        self.meta = meta[0]
+        self.hard = hard[0]
+        self.hard_label = hard_label[0]
+        self._field = field[0]
+        self.track = track[0]
+        self.track_image = track_image[0]
+        self.track_rows = track_rows[0]
+        self.track_vel = track_vel[0]
+        self.track_norm = track_norm[0]
         self.stamp_s: float | None = None
         """Time of the last cloud integrated (None: none yet)."""
 

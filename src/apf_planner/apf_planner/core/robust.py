@@ -672,10 +672,21 @@ def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
     field and the filter answer for those); the right-hand rule (:func:`right_hand`) is added
     to the saturated command, saturated again; then the safety filter holds the obstacles'
     limits and the neighbours' shared ones (:func:`swarm_safety_filter`). With no neighbours
-    it is
-    :func:`robust_command`, bit for bit."""
+    it is :func:`robust_command`, bit for bit."""
+    return robust_command_swarm_sets(prm, state, path, t_s, p, goal, rows, vertices, rows,
+                                     vertices, nbrs)
+
+
+@numba.njit(cache=True)
+def robust_command_swarm_sets(prm, state, path, t_s, p, goal, rows, vertices, hard_rows,
+                              hard_vertices, nbrs):  # type: ignore[no-untyped-def]
+    """:func:`robust_command_swarm` with the field set ``rows``/``vertices`` and the hard set
+    ``hard_rows``/``hard_vertices`` of :func:`robust_command_sets` (the same set with shapes;
+    from the local map, one nearest point per cluster and every occupied column). With no
+    neighbours it is :func:`robust_command_sets`, bit for bit."""
     if nbrs.shape[0] == 0:
-        return robust_command(prm, state, path, t_s, p, goal, rows, vertices)
+        return robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, hard_rows,
+                                   hard_vertices)
     near = _neighbours_in_reach(prm, p, nbrs)
     every = with_neighbours(rows, near)
     holding = 0
@@ -689,10 +700,10 @@ def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
             still[k] = nbrs[j]
             k += 1
     v = _robust_field(prm, state, path, t_s, p, goal, every, vertices,
-                      with_neighbours(rows, still), vertices)
+                      with_neighbours(hard_rows, still), hard_vertices)
     right_hand(prm, p, v, near)
     saturate(v, prm[P_VMAX])
-    swarm_safety_filter(prm, p, goal, v, rows, vertices, near)
+    swarm_safety_filter(prm, p, goal, v, hard_rows, hard_vertices, near)
     return v
 
 

@@ -554,6 +554,20 @@ def rk4_lanes(blk, n, prm, dt_s, steps, ground=False):  # type: ignore[no-untype
 
 
 @numba.njit(cache=True)
+def rk4_lanes_exact(blk, n, prm, dt_s, steps, ground=False):  # type: ignore[no-untyped-def]
+    """:func:`rk4_lanes` with :func:`rk4_steps_ground`'s own arithmetic for every lane
+    (``math.sin``/``math.cos`` at every stage, not vectorised): lane by lane exactly the result
+    of :func:`rk4_steps_ground` from the lane's state and its command (rows ``BK_CMD``, already
+    within the rotor limits), the crash (with ``ground``) into row ``BK_IMPACT``."""
+    L = LANES
+    for i in range(STATE_SIZE):
+        for j in range(n):
+            blk[(BK_START + i) * L + j] = blk[i * L + j]
+    for j in range(n):
+        _rk4_lane_again(blk, j, prm, dt_s, steps, ground)
+
+
+@numba.njit(cache=True)
 def _rk4_lane_again(blk, j, prm, dt_s, steps, ground):  # type: ignore[no-untyped-def]
     """Lane ``j`` of a block integrated again from its start state (rows ``BK_START``) with
     :func:`rk4_steps_ground`'s arithmetic (over the lane's ground if ``ground``)."""
