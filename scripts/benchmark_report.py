@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Regenerate ``docs/benchmark.md`` and its figures: every APF method, both models, both suites.
+"""Regenerate ``docs/results/benchmark.md`` and its figures: every APF method, both models and
+suites.
 
 Flies ``khatib``, ``virtual``, ``new`` and ``robust`` on the 6-DOF and the point model over the
 paper suite (all 48 rows of Tables I-VIII, each method on every row, not each table's own method)
@@ -20,9 +21,9 @@ obstacle collisions, median time and path ratio per number of vehicles. Every nu
 and every statement about the numbers in the report is computed here, so the report stays true when
 the code changes: rerun the command.
 
-Example (the command behind ``docs/benchmark.md``)::
+Example (the command behind ``docs/results/benchmark.md``)::
 
-    scripts/ros_env.sh python scripts/benchmark_report.py --seed 1 --count 1000 --out docs
+    scripts/ros_env.sh python scripts/benchmark_report.py --seed 1 --count 1000
 
 ``--workers N`` flies on a local Dask cluster of N worker processes, ``--scheduler ADDRESS`` on an
 existing one (``tcp://host:8786``, as ``dask scheduler`` prints it); the worlds are then generated
@@ -31,9 +32,10 @@ on the workers and the run records are those of a serial run
 the LiDAR rows' too. The diagnosed re-flights of the failures and the multi-vehicle section stay
 in this process.
 
-Writes ``OUT/benchmark.md``, ``OUT/figures/benchmark/*.png`` and the runs as experiments JSON
-(one file per suite and model, every method in it; ``swarm_6dof.json`` for the multi-vehicle
-flights) to ``--json-dir`` (default ``out/benchmark``). Exit code 0 on success, 2 on a usage error.
+Writes ``OUT/benchmark.md`` (default ``docs/results``), ``OUT/figures/benchmark/*.png`` and the
+runs as experiments JSON (one file per suite and model, every method in it; ``swarm_6dof.json``
+for the multi-vehicle flights) to ``--json-dir`` (default ``out/benchmark``). Exit code 0 on
+success, 2 on a usage error.
 """
 
 from __future__ import annotations
@@ -57,13 +59,13 @@ from apf_experiments.reports.benchmark import (
     failure_item,
     fly_all,
     fly_all_on_engine,
-    git_revision,
     plot_density,
     typical_failure,
     write_report,
     write_runs_json,
 )
 from apf_experiments.reports.flight_figures import plot_flight
+from apf_experiments.reports.stamp import git_revision
 from apf_experiments.reports.swarm import swarm_section
 from apf_experiments.runs.backends import recorded_flight, run_swarm_inprocess
 from apf_experiments.runs.distributed import Engine
@@ -89,8 +91,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--swarm-count', type=int, default=200,
                         help='random multi-vehicle worlds of the seed (default 200; 0: only the '
                              'shipped multi-vehicle scenarios)')
-    parser.add_argument('--out', type=Path, default=Path('docs'),
-                        help='folder of benchmark.md; figures go to OUT/figures/benchmark')
+    parser.add_argument('--out', type=Path, default=Path('docs/results'),
+                        help='folder of benchmark.md (default docs/results); figures go to '
+                             'OUT/figures/benchmark')
     parser.add_argument('--json-dir', type=Path, default=Path('out/benchmark'),
                         help='where the runs go as experiments JSON (default out/benchmark)')
     engine = parser.add_mutually_exclusive_group()

@@ -14,13 +14,13 @@ and obstacles crossing the path, each with a collision-free path checked when it
 each with the generated scenario's method (``robust``) unless ``--method`` says otherwise. Its
 report groups the runs by world category and lists every failure; its figures are top views of
 failed flights. ``scripts/benchmark_report.py`` flies every method on both suites for
-``docs/benchmark.md``.
+``docs/results/benchmark.md``.
 
 Examples::
 
     python scripts/experiments.py --suite paper --json out/paper.json
-    python scripts/experiments.py --suite paper --model both --markdown docs/paper-results.md \\
-        --plots docs/figures
+    python scripts/experiments.py --suite paper --model both \\
+        --markdown docs/results/paper-results.md --plots docs/results/figures
     scripts/ros_env.sh python scripts/experiments.py --suite paper --backend ros \\
         --json out/paper-ros.json
     python scripts/experiments.py --scenario my_world.yaml --method new --json out/mine.json
@@ -96,6 +96,7 @@ import time
 from apf_experiments.reports.flight_figures import make_plots
 from apf_experiments.reports.paper import write_markdown
 from apf_experiments.reports.random_worlds import run_summary_line, write_random_markdown
+from apf_experiments.reports.stamp import git_revision
 from apf_experiments.reports.swarm import write_swarm_markdown
 from apf_experiments.runs.backends import (
     BACKENDS,
@@ -119,6 +120,7 @@ from quad_sim.core.scenario import METHODS, Scenario
 
 MODELS = ('6dof', 'point', 'both')
 LAUNCH_SCRIPT = Path(__file__).resolve().parent / 'launch.py'
+ROOT = LAUNCH_SCRIPT.parents[1]
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -331,9 +333,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                               seed=args.seed, count=args.count)
         say(f'wrote {args.markdown}')
     elif args.markdown is not None:
+        own_figures = [] if args.plots is None else [args.plots]  # a rerun replaces them
         write_markdown(args.markdown, suite=suite, rows=rows, model_runs=model_runs,
                        figures=figures, total_wall_s=time.monotonic() - t0,
-                       command=command_line(argv), compare=compare)
+                       command=command_line(argv), compare=compare,
+                       revision=git_revision(ROOT, [args.markdown, *own_figures]))
         say(f'wrote {args.markdown}')
     return code
 

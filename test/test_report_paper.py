@@ -1,11 +1,13 @@
 """apf_experiments.reports.paper: the paper report's content on small hand-made runs."""
 
+import os
 from pathlib import Path
 
 from experiments_fixtures import rows_of_pole
 import numpy as np
 
 from apf_experiments.reports.paper import write_markdown
+from apf_experiments.reports.stamp import stamp_line
 from apf_experiments.runs.backends import ModelRun
 from apf_experiments.runs.record import RunsDocument
 
@@ -29,9 +31,11 @@ def test_paper_report(tmp_path: Path) -> None:
     fig = tmp_path / 'figs' / 'table_ii.png'
     write_markdown(path, suite='custom', rows=rows, model_runs=[six, point], figures=[fig],
                    total_wall_s=12.0, command='python scripts/experiments.py --x',
-                   compare=ros)
+                   compare=ros, revision='`abc1234`')
     text = path.read_text()
     assert 'Command: `python scripts/experiments.py --x`' in text
+    assert text.splitlines()[4] == stamp_line('`abc1234`')
+    assert f'{os.cpu_count()} core' in text.splitlines()[4]
     assert ('cascaded controller (1 kHz RK4, controller 250 Hz, planner 50 Hz)' in text)
     assert ('within 0.1 m of the goal at under 0.1 m/s for 1 s within 20 simulated s' in text)
     assert '| 6-DOF | **1 / 2** | 1 | 2 | 1.5 s |' in text
