@@ -115,16 +115,15 @@ def anchors(path: Path) -> set[str]:
     return out
 
 
-def broken_links(path: Path) -> Iterator[str]:
-    """Each relative link of ``path`` that leaves the repository or names no file (or no
-    heading)."""
+def broken_links(path: Path, root: Path = ROOT) -> Iterator[str]:
+    """Each relative link of ``path`` that leaves ``root`` or names no file (or no heading)."""
     text = CODE_SPAN.sub('', FENCE.sub('', path.read_text(encoding='utf-8')))
     for target in LINK.findall(text):
         if re.match(r'[a-z][a-z0-9+.-]*:', target):  # https:, mailto:
             continue
         file, _, part = target.partition('#')
         dest = (path.parent / file).resolve() if file else path
-        if not dest.is_relative_to(ROOT):
+        if not dest.is_relative_to(root):
             yield f'{target} (outside the repository)'
         elif not dest.exists():
             yield f'{target} (no such file)'
@@ -140,12 +139,10 @@ def test_every_relative_link_resolves() -> None:
 
 
 def test_the_link_check_sees_broken_links(tmp_path: Path) -> None:
-    page = ROOT / 'docs' / 'guide' / 'experiments.md'
     fake = tmp_path / 'page.md'
     fake.write_text('# Title\n[a](nope.md) [b](#title) [c](#none) [d](https://x.org/y) '
                     '`[e](inside-code.md)` [f](../../../outside)\n', encoding='utf-8')
-    assert page.exists()
-    assert sorted(broken_links(fake)) == ['#none (no such heading)',
+    assert sorted(broken_links(fake, tmp_path)) == ['#none (no such heading)',
                                           '../../../outside (outside the repository)',
                                           'nope.md (no such file)']
 

@@ -1,6 +1,6 @@
 """The multi-vehicle report: ``experiments.py --suite swarm --markdown`` and the swarm section of
-``docs/benchmark.md`` (success, agent and obstacle collisions, median time and path ratio per
-number of vehicles and per method; every shipped scenario's flight)."""
+``docs/results/benchmark.md`` (success, agent and obstacle collisions, median time and path ratio
+per number of vehicles and per method; every shipped scenario's flight)."""
 
 from __future__ import annotations
 
