@@ -42,10 +42,9 @@ def pages(root: Path = ROOT) -> dict[Path, str]:
     return reference_pages(root, NODES, GRAPH_TOPICS, type_name, qos)
 
 
-def stale(root: Path = ROOT) -> list[Path]:
-    """The generated pages whose file differs from what the code generates."""
-    return [p for p, text in pages(root).items()
-            if (root / p).read_text(encoding='utf-8') != text]
+def stale(wanted: dict[Path, str], root: Path = ROOT) -> list[Path]:
+    """The pages of ``wanted`` (from :func:`pages`) whose file under ``root`` differs."""
+    return [p for p, text in wanted.items() if (root / p).read_text(encoding='utf-8') != text]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -58,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f'gen_reference.py: error: {exc}', file=sys.stderr)
         return 2
-    old = [p for p, text in wanted.items() if (ROOT / p).read_text(encoding='utf-8') != text]
+    old = stale(wanted)
     if args.check:
         for p in old:
             print(f'{p} is stale: run scripts/gen_reference.py', file=sys.stderr)

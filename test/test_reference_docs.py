@@ -41,11 +41,10 @@ def _script() -> ModuleType:
 
 
 def test_the_generated_reference_is_fresh() -> None:
-    pages = _script().pages(ROOT)
+    script = _script()
+    pages = script.pages(ROOT)
     assert set(pages) == {reference.PARAMETERS_PAGE, reference.TOPICS_PAGE}
-    stale = [str(p) for p, text in pages.items()
-             if (ROOT / p).read_text(encoding='utf-8') != text]
-    assert stale == [], 'run scripts/ros_env.sh python scripts/gen_reference.py'
+    assert script.stale(pages) == [], 'run scripts/ros_env.sh python scripts/gen_reference.py'
 
 
 def test_a_changed_declaration_makes_the_page_stale(tmp_path: Path) -> None:
@@ -58,7 +57,9 @@ def test_a_changed_declaration_makes_the_page_stale(tmp_path: Path) -> None:
     (tmp_path / reference.TOPICS_PAGE).write_text(
         (ROOT / reference.TOPICS_PAGE).read_text(encoding='utf-8'), 'utf-8')
     script = _script()
-    assert script.pages(tmp_path)[reference.PARAMETERS_PAGE] == text
+    wanted = script.pages(tmp_path)
+    assert script.stale(wanted, tmp_path) == [reference.PARAMETERS_PAGE]
+    assert wanted[reference.PARAMETERS_PAGE] == text
 
 
 def _param_classes(path: Path) -> Iterator[str]:
