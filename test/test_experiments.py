@@ -228,6 +228,8 @@ def test_model_both_and_compare_json(tmp_path: Path, scenario_file: Path) -> Non
     assert main(['--scenario', str(scenario_file), '--model', 'both', '--markdown', str(report),
                  '--compare-json', str(other_path)]) == 0
     text = report.read_text()
+    assert text.splitlines()[4].startswith('Code `')  # the stamp: commit and machine
+    assert 'core' in text.splitlines()[4] and 'measured on' in text.splitlines()[4]
     assert 'backend `inprocess`, 2 rows x 2 model(s) (6-DOF, point)' in text
     assert '| 6-DOF | **1 / 1** |' in text
     # The point model slides along the symmetry line onto the pole's saddle and stays.

@@ -22,7 +22,7 @@ import pytest
 import yaml
 
 from apf_experiments.reports import reference
-from apf_experiments.reports.stamp import cpu_model, machine_text, stamp_line
+from apf_experiments.reports.stamp import cpu_model, git_revision, machine_text, stamp_line
 from quad_sim.core.scenario import parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -164,3 +164,10 @@ def test_the_stamp_names_the_commit_and_the_machine(tmp_path: Path) -> None:
     line = stamp_line('`abc1234`', cpuinfo)
     assert line.startswith('Code `abc1234`, measured on Test CPU 9000, ')
     assert ' core' in machine_text(cpuinfo)
+
+
+def test_the_revision_is_the_checkout_s_whatever_the_outputs(tmp_path: Path) -> None:
+    """A report written outside the repository (a test's folder) still names the commit."""
+    for outputs in ([], [tmp_path / 'report.md'], [ROOT / 'docs' / 'results' / 'benchmark.md']):
+        assert git_revision(ROOT, outputs).startswith('`'), outputs
+    assert git_revision(tmp_path, []) == 'unknown (not a git checkout)'

@@ -17,8 +17,10 @@ CPUINFO = Path('/proc/cpuinfo')
 
 def git_revision(root: Path, outputs: Sequence[Path]) -> str:
     """The commit checked out at ``root``, and whether tracked files other than ``outputs``
-    (this report's own files, which a rerun replaces) differ from it."""
-    excludes = [f':(exclude){os.path.relpath(p.resolve(), root)}' for p in outputs]
+    (this report's own files, which a rerun replaces; those outside ``root`` are not tracked
+    anyway) differ from it."""
+    inside = [p.resolve() for p in outputs if p.resolve().is_relative_to(root.resolve())]
+    excludes = [f':(exclude){os.path.relpath(p, root.resolve())}' for p in inside]
     try:
         rev = subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=root, check=True,
                              capture_output=True, text=True).stdout.strip()
