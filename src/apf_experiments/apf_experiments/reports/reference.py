@@ -78,7 +78,7 @@ def value_text(value: Any) -> str:
     if isinstance(value, float):
         return _number(value)
     if isinstance(value, int):
-        return f'{value:,}'.replace(',', '_') if abs(value) >= 100_000 else str(value)
+        return str(value)
     if isinstance(value, str):
         return f'`{value}`' if value else '`""`'
     return '`[' + ', '.join(_number(v) for v in value) + ']`'
