@@ -479,6 +479,7 @@ def write_report(path: Path, *, run: BenchmarkRun, paper: Sequence[Scenario],
         f'`{run.command}` (seed {run.seed}, {run.count} random worlds).',
         '',
         stamp_line(run.revision),
+        '',
         f'It took **{timings["total"]:.0f} s** wall (load average '
         f'{run.load:.1f} at the start): world generation {timings["worlds"]:.0f} s, flights '
         f'{timings["6dof"]:.0f} s (6-DOF) and {timings["point"]:.0f} s (point)'
