@@ -113,7 +113,7 @@ def parameter_table(node: NodeParameters) -> list[str]:
 
 def parameter_sources(node: NodeParameters) -> list[str]:
     """Where each group of ``node``'s parameters is declared (module and dataclass)."""
-    return [f'- `{prefix + ".*" if prefix else "(no prefix)"}`: '
+    return [f'- {f"`{prefix}.*`" if prefix else "no prefix"}: declared by '
             f'`{cls.__module__}.{cls.__qualname__}`' for prefix, cls in node.table]
 
 
