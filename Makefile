@@ -32,8 +32,10 @@ lint: $(VENV)/.installed
 	$(RUN) ruff check src scripts test
 	$(RUN) mypy
 
+# One worker process per core; a test file stays on one worker (its module fixtures, a graph
+# flight shared by several checks, are set up once). Graph tests lease their own ROS domains.
 test: install/.built lint
-	$(RUN) python -m pytest test
+	$(RUN) python -m pytest test -n auto --dist loadfile
 
 bench: install/.built
 	$(RUN) python scripts/bench.py --graph --json out/bench.json

@@ -1,6 +1,6 @@
-"""The closed loop written once (apf_experiments.sim.loop): each stage against its plain form,
-the whole loop against the reference loop (test/reference_loop.py), and the inputs it takes
-instead of copies of itself (the LiDAR, several vehicles, both together)."""
+"""The closed loop written once (apf_experiments.sim.loop): each stage (sim.stages) against its
+plain form, the whole loop against the reference loop (test/reference_loop.py), and the inputs
+it takes instead of copies of itself (the LiDAR, several vehicles, both together)."""
 
 import math
 
@@ -8,23 +8,7 @@ import numpy as np
 import pytest
 from reference_loop import fly_kernel, fly_reference
 
-from apf_experiments.sim.loop import (
-    BK_LOOP_ROWS,
-    BK_VSP,
-    BK_YAW_REF,
-    Loop,
-    Sensing,
-    World,
-    control_lanes,
-    crash_check,
-    integrate_lanes,
-    lane_clearance,
-    min_separation,
-    new_maps,
-    others_as_neighbours,
-    scan_lane,
-    world_now,
-)
+from apf_experiments.sim.bundles import BK_LOOP_ROWS, BK_VSP, BK_YAW_REF, Loop, Sensing, World
 from apf_experiments.sim.perception import Perception, fly_batch_lidar, fly_lidar, sensing_of
 from apf_experiments.sim.results import flight_result
 from apf_experiments.sim.runner import (
@@ -37,6 +21,17 @@ from apf_experiments.sim.runner import (
     start_state,
     validated_goal,
     world_of,
+)
+from apf_experiments.sim.stages import (
+    control_lanes,
+    crash_check,
+    integrate_lanes,
+    lane_clearance,
+    min_separation,
+    new_maps,
+    others_as_neighbours,
+    scan_lane,
+    world_now,
 )
 from apf_experiments.sim.swarm_runner import fly_swarm
 from apf_msgs_py.core.obstacles import (

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from apf_experiments.sim.loop import Sensing
+from apf_experiments.sim.bundles import Sensing
 from apf_experiments.sim.results import FlightResult, flight_result
 from apf_experiments.sim.runner import (
     FlightSetup,

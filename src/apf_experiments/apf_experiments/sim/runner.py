@@ -39,7 +39,8 @@ import math
 import numba
 import numpy as np
 
-from apf_experiments.sim.loop import Lanes, Loop, Output, Sensing, World, fly_blocks, fly_lanes
+from apf_experiments.sim.bundles import Lanes, Loop, Output, Sensing, World
+from apf_experiments.sim.loop import fly_blocks, fly_lanes
 from apf_experiments.sim.results import (
     RES_SIZE,
     SW_SIZE,
