@@ -44,11 +44,13 @@ class GraphHarness:
     """A running graph and a probe (:class:`FlightMonitor`) on its domain."""
 
     def __init__(self, log_dir: Path, sim: dict | None = None, planner: dict | None = None,
-                 controller: dict | None = None, record_dir: Path | None = None) -> None:
+                 controller: dict | None = None, record_dir: Path | None = None,
+                 view: dict | None = None) -> None:
         self.lease = lease_domain()
         self.domain_id = self.lease.domain_id
         self.graph = Graph(self.domain_id, {'lockstep': True, **(sim or {})}, planner or {},
-                           controller or {}, log_dir=log_dir, record_dir=record_dir)
+                           controller or {}, log_dir=log_dir, record_dir=record_dir,
+                           view_params=view)
         self.context = Context()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.probe = FlightMonitor('test_probe', context=self.context)

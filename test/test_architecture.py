@@ -6,9 +6,10 @@ From the floor up (docs/architecture.md):
    loop rates (numpy + numba). Imports nothing of the project but itself.
 1. ``apf_msgs_py``: the interface contract (names, QoS, frames, conversions, node plumbing).
    Imports only itself.
-2. ``apf_planner``, ``quad_controller``, ``quad_sim``: the algorithms and their thin nodes. Each
-   imports the contract and itself, never one of the other two. Their ``core`` subpackages import
-   only ``apf_msgs_py.core`` and their own core.
+2. ``apf_planner``, ``quad_controller``, ``quad_sim``: the algorithms and their thin nodes, and
+   beside them ``apf_view``, the live view for Foxglove. Each imports the contract and itself,
+   never one of the others. Their ``core`` subpackages import only ``apf_msgs_py.core`` and
+   their own core.
 3. ``apf_experiments``: what composes them (in-process loop, random worlds, reports, the
    launcher's flight monitor). Its ``core`` imports only cores.
 4. ``scripts/``: programs over all of the above.
@@ -29,8 +30,9 @@ import xml.etree.ElementTree as ET
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PROJECT = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim', 'apf_experiments')
-ALGORITHMS = ('apf_planner', 'quad_controller', 'quad_sim')
+PROJECT = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim', 'apf_experiments',
+           'apf_view')
+ALGORITHMS = ('apf_planner', 'quad_controller', 'quad_sim', 'apf_view')
 ROS_ROOTS = frozenset({'rclpy', 'rcl_interfaces', 'rosidl_runtime_py', 'builtin_interfaces',
                        'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs',
                        'visualization_msgs', 'diagnostic_msgs', 'rosgraph_msgs'})
@@ -127,6 +129,8 @@ def test_every_import_points_down() -> None:
     ('apf_experiments.core.runner', 'apf_planner.node'),        # top core -> a node
     ('quad_sim.core.scenario', 'rclpy'),                        # a core importing ROS
     ('apf_planner.core.robust', 'visualization_msgs.msg'),
+    ('apf_view.node', 'apf_planner.viz'),                       # the view reads topics only
+    ('apf_view.core.scene', 'apf_msgs_py.names'),               # its core: cores only
 ])
 def test_the_checker_refuses_an_upward_or_sideways_edge(importer: str, imported: str) -> None:
     assert not allowed(importer, imported)
@@ -140,6 +144,8 @@ def test_the_checker_refuses_an_upward_or_sideways_edge(importer: str, imported:
     ('apf_experiments.flight_monitor', 'apf_planner.obstacle_registry'),
     ('scripts.launch', 'quad_sim.node'),
     ('apf_msgs_py.core.progress', 'numba'),
+    ('apf_view.node', 'apf_msgs_py.hot_path'),
+    ('apf_view.core.scene', 'apf_msgs_py.core.obstacles'),
 ])
 def test_the_checker_accepts_a_downward_edge(importer: str, imported: str) -> None:
     assert allowed(importer, imported)

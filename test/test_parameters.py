@@ -44,6 +44,8 @@ from apf_msgs_py.runtime import dataclass_update
 from apf_planner import node as planner_node
 from apf_planner.core.local_map import MapParams
 from apf_planner.perception import ObstacleSourceParams
+from apf_view import node as view_node
+from apf_view.core.params import ViewParams
 from quad_controller import node as controller_node
 from quad_sim import node as sim_node
 from quad_sim.core.params import SimParams
@@ -53,6 +55,7 @@ NODES = {
     names.PLANNER_NODE: (planner_node.PARAMETERS, 'apf_planner'),
     names.CONTROLLER_NODE: (controller_node.PARAMETERS, 'quad_controller'),
     names.SIM_NODE: (sim_node.PARAMETERS, 'quad_sim'),
+    names.VIEW_NODE: (view_node.PARAMETERS, 'apf_view'),
 }
 WAIT_S = 30.0
 RCLPY_OWN = {'use_sim_time', 'start_type_description_service'}  # every rclpy node declares these
@@ -111,6 +114,7 @@ def test_start_up_only_parameters():
     assert startup == {'plan_rate_hz', 'setpoint_timeout_s', 'lockstep_setpoint_period_s',
                        'odom_timeout_s', 'neighbours', 'neighbour_radius_m'} | {
         f.name for f in dataclasses.fields(SimParams)} | {
+        f.name for f in dataclasses.fields(ViewParams)} | {
         f'{prefix}.{f.name}' for prefix, cls in (('lidar', LidarSpec), ('map', MapParams),
                                                  ('obstacles', ObstacleSourceParams))
         for f in dataclasses.fields(cls)}
@@ -120,6 +124,7 @@ def test_start_up_only_parameters():
     ('apf_planner', names.PLANNER_NODE),
     ('quad_controller', names.CONTROLLER_NODE),
     ('quad_sim', names.SIM_NODE),
+    ('apf_view', names.VIEW_NODE),
 ])
 def test_config_yaml_lists_exactly_the_declared_parameters_at_their_defaults(package, node_name):
     """Each key of ``src/<package>/config/<package>.yaml`` is a declared parameter of the node,

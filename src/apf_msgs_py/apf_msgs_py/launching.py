@@ -5,7 +5,9 @@ ROS 2 launch is not available on every machine this project runs on, so the laun
 installed executables through the ament index (as ``ros2 run`` does), passes each node its
 installed params file plus overrides, sets discovery for this machine and can stop, kill and
 restart any node. With ``record_dir`` the graph gets one more process, the recorder
-(:mod:`apf_msgs_py.recorder`), which writes every topic to a rosbag2 folder.
+(:mod:`apf_msgs_py.recorder`), which writes every topic to a rosbag2 folder; with ``view_params``
+one more, the live view for Foxglove (``apf_view``), an observer that gates nothing: the
+simulator's lockstep does not count it among the listeners it waits for.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ NODE_EXECUTABLES = {
     names.PLANNER_NODE: ('apf_planner', 'apf_planner_node'),
     names.CONTROLLER_NODE: ('quad_controller', 'quad_controller_node'),
     names.RECORDER_NODE: ('apf_msgs_py', 'graph_recorder'),
+    names.VIEW_NODE: ('apf_view', 'foxglove_view'),
 }
 
 
@@ -188,6 +191,8 @@ class Graph:
     record_dir: Path | None = None
     """rosbag2 folder to record to (it must not exist); None: no recorder."""
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
+    view_params: dict[str, object] | None = None
+    """Parameters of the live view (``apf_view``); None: no view."""
 
     def __post_init__(self) -> None:
         self.env = ros_environment(self.domain_id)
@@ -213,6 +218,7 @@ class Graph:
             names.SIM_NODE: {**sim, **self.sim_params},
             names.PLANNER_NODE: {'use_sim_time': True, **self.planner_params},
             names.CONTROLLER_NODE: {**controller, **self.controller_params},
+            **({} if self.view_params is None else {names.VIEW_NODE: dict(self.view_params)}),
         }
         for name, params in per_node.items():
             log = None if self.log_dir is None else self.log_dir / f'{name}.log'
@@ -302,6 +308,8 @@ class SwarmGraph:
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
     record_dir: Path | None = None
     """Recording is not offered for a multi-vehicle graph yet (always None)."""
+    view_params: dict[str, object] | None = None
+    """Parameters of the live view (``apf_view``, serving every vehicle); None: no view."""
 
     def __post_init__(self) -> None:
         if self.vehicles < 2:
@@ -339,6 +347,10 @@ class SwarmGraph:
                 for k in group:
                     for node in (names.PLANNER_NODE, names.CONTROLLER_NODE):
                         self.placement.setdefault((k, node), name)
+        if self.view_params is not None:
+            self.nodes[names.VIEW_NODE] = NodeProcess(
+                names.VIEW_NODE, {'vehicles': self.vehicles, **self.view_params},
+                log_path=self._log(names.VIEW_NODE))
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
 

@@ -36,6 +36,7 @@ SIM_NODE = 'quad_sim'
 PLANNER_NODE = 'apf_planner'
 CONTROLLER_NODE = 'quad_controller'
 RECORDER_NODE = 'graph_recorder'
+VIEW_NODE = 'foxglove_view'  # the live view (apf_view): serves the graph to Foxglove
 
 
 def vehicle_namespace(index: int) -> str:

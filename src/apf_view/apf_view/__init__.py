@@ -1,0 +1,1 @@
+"""apf_view package: the graph served live to Foxglove (:mod:`apf_view.node`)."""
