@@ -194,7 +194,7 @@ def cloud(data: bytes, max_points: int) -> Cloud:
     return Cloud(stamp_to_ns(msg.header.stamp), msg.header.frame_id, fields, step, buf)
 
 
-# --- the local map, read from its bytes ---------------------------------------------------------
+# --- the local map, read from its bytes ----------------------------------------------------------
 
 _CDR = {b'\x00\x01': '<', b'\x00\x00': '>'}
 

@@ -1,9 +1,12 @@
 """``foxglove_view``: the graph served live to Foxglove over its WebSocket protocol.
 
 A node like any observer of the graph (RViz, ``ros2 bag record``): it subscribes to the graph's
-topics, publishes nothing on them and gates nothing (the simulator's lockstep does not wait for
-it), and serves, with foxglove-sdk, on ``ws://host:port`` (:class:`~apf_view.core.params.
-ViewParams`; the channels and frames are :mod:`apf_view.topics`'):
+topics, publishes nothing on them and gates nothing. In lockstep the simulator starts simulated
+time once ``lockstep_min_subscribers`` listen to odometry (the planner, the controller, the
+launcher's monitor); so that the view never stands in for one of them, it subscribes to odometry
+only once ``/clock`` has passed 0, when that count no longer matters. It serves, with
+foxglove-sdk, on ``ws://host:port`` (:class:`~apf_view.core.params.ViewParams`; the channels
+and frames are :mod:`apf_view.topics`'):
 
 - ``/world`` (SceneUpdate): every obstacle with its true shape, as the ``obstacles`` markers say
   (moving ones each time the simulator moves them), and the ground plane at the scenario's
@@ -47,6 +50,7 @@ from foxglove.websocket import Capability
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, PointCloud2
 from visualization_msgs.msg import MarkerArray
 
@@ -138,6 +142,8 @@ class _Vehicle:
     odom: bytes | None = None
     """The last odometry, as it came (read in full only at the instants it is served)."""
     state: np.ndarray | None = None
+    state_t_ns: int = -1
+    """The simulated time of ``state``."""
     status: dict[str, str] = field(default_factory=dict)
     rotors: bytes | None = None
     path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
@@ -191,6 +197,7 @@ class FoxgloveView(ParameterNode):
         self._world_dirty = True
         self._next_world_ns = 0
         self.scans_served = 0
+        self._odometry_subscribed = False
         self.hot_path = HotPath(self, period_s=HOUSEKEEPING_S, on_period=self._housekeeping)
         self._subscribe()
         where = f'ws://{p.host}:{self._server.port}'
@@ -198,10 +205,11 @@ class FoxgloveView(ParameterNode):
             f'serving {where} ({len(self.vehicles)} vehicle(s); backlog {p.backlog_messages} '
             f'messages per client)' + (f'; writing {p.mcap_path}' if p.mcap_path else ''))
 
-    # --- subscriptions -------------------------------------------------------------------------
+    # --- subscriptions ---------------------------------------------------------------------------
 
     def _subscribe(self) -> None:
         hp = self.hot_path
+        hp.subscribe(ClockMsg, names.CLOCK, self._on_clock, STREAM, raw=True)
         qos.subscribe_user_input(hp.subscribe, MarkerArray, names.OBSTACLES, self._on_obstacles)
         first = self.vehicles[0]
         qos.subscribe_user_input(hp.subscribe, DiagnosticArray,
@@ -209,7 +217,6 @@ class FoxgloveView(ParameterNode):
                                  self._on_sim_status)
         for v in self.vehicles:
             for msg_type, topic, handler, profile, raw in (
-                    (Odometry, names.ODOM, self._on_odom, STREAM, True),
                     (JointState, names.CMD_ROTOR_SPEEDS, self._on_rotors, STREAM, True),
                     (DiagnosticArray, names.PLANNER_STATUS, self._on_status, STREAM, False),
                     (MarkerArray, names.PLANNER_MARKERS, self._on_markers, STREAM, False),
@@ -219,10 +226,22 @@ class FoxgloveView(ParameterNode):
                 hp.subscribe(msg_type, topics.ros_topic(v.label, topic), _bound(handler, v),
                              profile, raw=raw)
 
+    def _on_clock(self, data: bytes) -> None:
+        """Subscribe to odometry once simulated time runs (see the module docstring)."""
+        if self._odometry_subscribed:
+            return
+        t_ns = serialized.stamp_ns(data)
+        if t_ns is None or t_ns <= 0:
+            return
+        self._odometry_subscribed = True
+        for v in self.vehicles:
+            self.hot_path.subscribe(Odometry, topics.ros_topic(v.label, names.ODOM),
+                                    _bound(self._on_odom, v), STREAM, raw=True)
+
     def _refuse(self, source: str, text: str) -> None:
         self._log.refuse(source, reason_key(text), f'{source}: {text}; not shown')
 
-    # --- inputs --------------------------------------------------------------------------------
+    # --- inputs ----------------------------------------------------------------------------------
 
     def _on_obstacles(self, msg: MarkerArray) -> None:
         before = self._obstacles.obstacles
@@ -297,33 +316,35 @@ class FoxgloveView(ParameterNode):
             v.next_tf_ns = v.next_scene_ns = 0
             self._next_world_ns = 0
         v.t_ns, v.odom = t_ns, data
-        if t_ns >= v.next_tf_ns:
+        tick, scene = t_ns >= v.next_tf_ns, t_ns >= v.next_scene_ns
+        if (tick or scene) and not self._read_state(v):
+            return
+        if tick:
             v.next_tf_ns = next_tick(t_ns, self._tf_ns)
-            if not self._read_state(v):
-                return
             self._log_tick(v)
-        if t_ns >= v.next_scene_ns:
+        if scene:
             v.next_scene_ns = next_tick(t_ns, self._scene_ns)
-            if v.state is not None:
-                self._log_vehicle(v)
+            self._log_vehicle(v)
         if v is self.vehicles[0] and (t_ns >= self._next_world_ns or self._world_dirty):
             self._log_world(t_ns)
 
     def _read_state(self, v: _Vehicle) -> bool:
+        """Read the last odometry in full: ``v.state`` and ``v.state_t_ns`` (its time)."""
         assert v.odom is not None
         try:
-            _, v.state = serialized.state_from_serialized_odometry(v.odom)
+            v.state_t_ns, v.state = serialized.state_from_serialized_odometry(v.odom)
         except ValueError as exc:
             self._refuse(names.ODOM, str(exc))
             return False
         return True
 
-    # --- what is served ------------------------------------------------------------------------
+    # --- what is served --------------------------------------------------------------------------
 
     def _log_tick(self, v: _Vehicle) -> None:
-        """The body frame, the time series and (first vehicle) the server's time at ``v.t_ns``."""
+        """The body frame, the time series and (first vehicle) the server's time, at the time of
+        ``v.state``."""
         assert v.state is not None
-        t = v.t_ns
+        t = v.state_t_ns
         if v is self.vehicles[0]:
             self._server.broadcast_time(t)
         self._tf.log(fm.frame_transforms(t, names.WORLD_FRAME,
@@ -338,11 +359,11 @@ class FoxgloveView(ParameterNode):
             v.telemetry.log(telemetry(t, v.state, v.status, rotors), log_time=t)
 
     def _log_vehicle(self, v: _Vehicle) -> None:
-        """The vehicle's scene at ``v.t_ns``: body, path, plan."""
+        """The vehicle's scene at the time of ``v.state``: body, path, plan."""
         if not v.scene.has_sinks():
             return
         assert v.state is not None
-        t = v.t_ns
+        t = v.state_t_ns
         p = self.params
         path = sc.path_shape(v.path)
         entities = [
@@ -386,7 +407,7 @@ class FoxgloveView(ParameterNode):
         if self._world_dirty:
             self._log_world(max(self.vehicles[0].t_ns, 0))
 
-    # --- shutdown ------------------------------------------------------------------------------
+    # --- shutdown --------------------------------------------------------------------------------
 
     def destroy_node(self) -> None:
         """Stop the server and close the MCAP file (its summary written) before going."""
