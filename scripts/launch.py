@@ -12,6 +12,7 @@ Examples::
     scripts/ros_env.sh python scripts/launch.py          # then send goals with ros2 topic pub
     scripts/ros_env.sh python scripts/launch.py --fast --goal 2 -2 2 --record out/bag
     scripts/ros_env.sh python scripts/launch.py --fast --goal 2 -2 2 --perception lidar
+    scripts/ros_env.sh python scripts/launch.py --goal 2 -2 2 --foxglove   # ws://localhost:8765
 
 Exit code: 0 when the goal was reached (or, with no goal, on Ctrl-C / --timeout), 1 when it was
 not, 2 when the graph could not start or a node died, 130 on Ctrl-C during a flight.
@@ -25,7 +26,13 @@ import os
 from pathlib import Path
 import sys
 
-from apf_experiments.launcher import Launcher, LaunchError, LaunchOptions
+from apf_experiments.launcher import (
+    VIEW_DEFAULT_HOST,
+    VIEW_DEFAULT_PORT,
+    Launcher,
+    LaunchError,
+    LaunchOptions,
+)
 from apf_experiments.suites import UsageError
 
 
@@ -61,6 +68,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help='truth: the planner avoids the obstacles markers (default); lidar: '
                              'the simulator publishes its LiDAR on points and the planner flies '
                              'on points alone')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=VIEW_DEFAULT_PORT,
+                        default=None, metavar='PORT',
+                        help='serve the flight live to Foxglove on ws://HOST:PORT (default port '
+                             f'{VIEW_DEFAULT_PORT}; 0: a free one); see docs/guide/live-view.md')
+    parser.add_argument('--foxglove-host', default=VIEW_DEFAULT_HOST, metavar='HOST',
+                        help=f'address the live view binds to (default {VIEW_DEFAULT_HOST}: this '
+                             'machine only)')
+    parser.add_argument('--foxglove-mcap', type=Path, default=None, metavar='FILE',
+                        help='write the live view\'s channels to this MCAP file too (starts the '
+                             'view), replacing an earlier one')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='extra parameter, e.g. apf_planner:apf.max_speed_m_s=1.5')
     args = parser.parse_args(argv)
@@ -68,6 +85,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         parser.error(f'--goal must be finite, got {args.goal}')
     if not (math.isfinite(args.rtf) and 0.01 <= args.rtf <= 100.0):
         parser.error(f'--rtf must lie in [0.01, 100], got {args.rtf}')
+    if args.foxglove is not None and not 0 <= args.foxglove <= 65535:
+        parser.error(f'--foxglove PORT must lie in [0, 65535], got {args.foxglove}')
     return args
 
 
@@ -79,7 +98,8 @@ def options(args: argparse.Namespace) -> LaunchOptions:
         fast=args.fast, real_time_factor=args.rtf, timeout_s=args.timeout,
         time_limit_s=args.time_limit, exit_on_reached=args.exit_on_reached,
         domain_id=args.domain_id, out=args.out, record=args.record, params=tuple(args.param),
-        perception=args.perception)
+        perception=args.perception, foxglove_port=args.foxglove,
+        foxglove_host=args.foxglove_host, foxglove_mcap=args.foxglove_mcap)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,6 +12,7 @@
   <exec_depend>apf_planner</exec_depend>
   <exec_depend>quad_controller</exec_depend>
   <exec_depend>quad_sim</exec_depend>
+  <exec_depend>apf_view</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>

@@ -157,6 +157,7 @@ def run_swarm(launcher: Launcher) -> int:
               file=sys.stderr, flush=True)
         return EXIT_GRAPH_FAILED
     launcher.graph.start()
+    launcher.say_view()
     launcher.monitors = monitors
     launcher.wall0 = time.monotonic()
     code = EXIT_GRAPH_FAILED

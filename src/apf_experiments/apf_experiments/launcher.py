@@ -14,7 +14,8 @@ Faults the launcher handles (README, "Faults and failsafes"):
   start a second graph there, naming the domain and how to choose another;
 - a node that dies is named and the launcher exits 2 (:data:`EXIT_GRAPH_FAILED`), except the
   recorder: the flight goes on without it, the launcher says the recording is incomplete, and at
-  the end makes what it wrote readable (:func:`apf_experiments.bag_salvage.salvage_bag`).
+  the end makes what it wrote readable (:func:`apf_experiments.bag_salvage.salvage_bag`); and
+  the live view (``--foxglove``): the launcher says it died and flies on.
 """
 
 from __future__ import annotations
@@ -44,6 +45,8 @@ from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_msgs_py.launching import Graph, SwarmGraph
 from apf_msgs_py.recorder import prepare_bag_path
 from apf_planner.core.params import ApfParams
+from apf_view.core.params import DEFAULT_HOST as VIEW_DEFAULT_HOST
+from apf_view.core.params import DEFAULT_PORT as VIEW_DEFAULT_PORT
 from quad_sim.core.scenario import Scenario
 from quad_sim.node import resolve_scenario
 
@@ -109,6 +112,14 @@ class LaunchOptions:
     """``truth``: the planner avoids the ``obstacles`` markers; ``lidar``: the simulator runs its
     LiDAR (``lidar_enabled``) and the planner flies on ``points`` alone
     (``obstacles.source`` points); the markers are still published, for display."""
+    foxglove_port: int | None = None
+    """Serve the graph live to Foxglove on this port (``apf_view``; 0: a free one); None: no
+    live view (unless ``foxglove_mcap``)."""
+    foxglove_host: str = VIEW_DEFAULT_HOST
+    """Address the live view binds to."""
+    foxglove_mcap: Path | None = None
+    """MCAP file the live view writes its channels to (starts the view, on ``foxglove_port``
+    or Foxglove's default port)."""
 
 
 def extra_params(items: tuple[str, ...] | list[str]) -> dict[str, dict[str, object]]:
@@ -265,14 +276,16 @@ class Launcher:
         log_dir = opt.out / 'logs' if opt.out else None
         if opt.record is not None:
             self._prepare_recording(opt.record)
+        view = view_params(opt)
         self.graph: Graph | SwarmGraph
         if self.swarm:
             self.graph = SwarmGraph(opt.domain_id, len(self.goals), sim, planner,
-                                    params.get(names.CONTROLLER_NODE, {}), log_dir=log_dir)
+                                    params.get(names.CONTROLLER_NODE, {}), log_dir=log_dir,
+                                    view_params=view)
         else:
             self.graph = Graph(opt.domain_id, sim, planner,
                                params.get(names.CONTROLLER_NODE, {}), log_dir=log_dir,
-                               record_dir=opt.record)
+                               record_dir=opt.record, view_params=view)
         self.monitors: list[FlightMonitor] = []
         self.monitor: FlightMonitor | None = None
         self.wall0 = time.monotonic()
@@ -281,6 +294,8 @@ class Launcher:
         self.flight_wall_end: float | None = None
         self.recorder_died: int | None = None
         """The recorder's exit code if it died during the flight (the flight goes on)."""
+        self.view_died: int | None = None
+        """The live view's exit code if it died (the flight goes on)."""
 
     @staticmethod
     def _prepare_recording(bag: Path) -> None:
@@ -318,6 +333,7 @@ class Launcher:
                   'namespace', file=sys.stderr, flush=True)
             return EXIT_GRAPH_FAILED
         self.graph.start()
+        self.say_view()
         self.monitor = monitor
         self.wall0 = time.monotonic()
         code = EXIT_GRAPH_FAILED
@@ -349,6 +365,17 @@ class Launcher:
             rclpy.try_shutdown()
         return code
 
+    def say_view(self) -> None:
+        """Where the live view serves, if there is one."""
+        opt = self.options
+        if names.VIEW_NODE not in self.graph.nodes:
+            return
+        port = opt.foxglove_port if opt.foxglove_port is not None else VIEW_DEFAULT_PORT
+        where = f'ws://{opt.foxglove_host}:{port}' if port else \
+            f'ws://{opt.foxglove_host} on a free port (said in the {names.VIEW_NODE} log)'
+        mcap = f', writing {opt.foxglove_mcap}' if opt.foxglove_mcap else ''
+        print(f'live view for Foxglove: {where}{mcap}', flush=True)
+
     @staticmethod
     def _graph_already_running(m: FlightMonitor) -> list[str]:
         """The graph's nodes that already run on this domain and namespace (looked for during
@@ -364,6 +391,16 @@ class Launcher:
 
     def _dead(self, recorder_fatal: bool = True) -> bool:
         dead = self.graph.dead()
+        if names.VIEW_NODE in dead:  # an observer: the flight goes on without it
+            rc = dead.pop(names.VIEW_NODE)
+            if self.view_died is None:
+                self.view_died = rc
+                log = self.graph.nodes[names.VIEW_NODE].log_path
+                lost = f'; {self.options.foxglove_mcap} is incomplete' \
+                    if self.options.foxglove_mcap else ''
+                print(f'\nnode {names.VIEW_NODE} died with exit code {rc}'
+                      f'{f" (log: {log})" if log else ""}: the live view is gone{lost}; the '
+                      'flight goes on', file=sys.stderr, flush=True)
         if not recorder_fatal and names.RECORDER_NODE in dead:
             rc = dead.pop(names.RECORDER_NODE)
             if self.recorder_died is None:
@@ -511,6 +548,29 @@ class Launcher:
                         out / 'trajectory.png', f"{s['scenario']} / {s['method']}: "
                         f"{s['outcome']}")
         print(f'wrote {out}/summary.json and trajectory.png', flush=True)
+
+
+def view_params(opt: LaunchOptions) -> dict[str, object] | None:
+    """The live view's parameters for ``--foxglove`` / ``--foxglove-mcap`` (None: no view).
+
+    Raises:
+        LaunchError: an MCAP path that is a folder or whose folder cannot be made.
+    """
+    if opt.foxglove_port is None and opt.foxglove_mcap is None:
+        return None
+    view: dict[str, object] = {'host': opt.foxglove_host}
+    if opt.foxglove_port is not None:
+        view['port'] = opt.foxglove_port
+    if opt.foxglove_mcap is not None:
+        path = opt.foxglove_mcap
+        if path.is_dir():
+            raise LaunchError(f'--foxglove-mcap {path}: is a folder', EXIT_GRAPH_FAILED)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise LaunchError(f'--foxglove-mcap {path}: {exc}', EXIT_GRAPH_FAILED) from None
+        view['mcap_path'] = str(path.resolve())
+    return view
 
 
 def _reached_code(state: FlightState) -> int:
