@@ -68,7 +68,7 @@ class FoxgloveClient:
         is advertised, or ``timeout_s``)."""
         # No keepalive pings: a test that pauses between reads must not be disconnected for it.
         ws = connect(f'ws://{host}:{port}', subprotocols=[SUBPROTOCOL], open_timeout=timeout_s,
-                     max_size=None, ping_interval=None)
+                     max_size=None, ping_interval=None, legacy=True)
         assert ws.subprotocol == SUBPROTOCOL, ws.subprotocol
         first = json.loads(ws.recv(timeout=timeout_s))
         assert first['op'] == 'serverInfo', first
