@@ -24,7 +24,10 @@ per-benchmark measurements, ``environment`` the machine and library versions. Gr
 ``graph_rtf_fast``, ``graph_latency_p99_ms`` (planner RViz topics on, the default),
 ``graph_latency_p99_ms_viz_off`` (off), ``graph_latency_p99_ms_recording`` (with --record),
 ``graph_hostile_on_time_pct`` (setpoints on time under a hostile flood of every input topic) and
-``graph_rtf_swarm4`` (the 4-vehicle swap through the graph in lockstep, reported).
+``graph_rtf_swarm4`` (the 4-vehicle swap through the graph in lockstep, reported), and the live
+view's (``apf_experiments.bench_view``): ``graph_latency_p99_ms_foxglove`` (``--foxglove`` with a
+client subscribed to everything) and ``foxglove_view_cpu_pct`` (the view's CPU, % of one core,
+on a real-time LiDAR flight with that client).
 Sweep keys (``apf_experiments.bench_sweep``): ``sweep_flights_per_s`` (robust flights per wall s
 on 1000 seed-1 worlds, 6-DOF, world generation included, serial), ``sweep_flights_per_s_workers2``
 (the same on a local Dask cluster of two workers) and ``sweep_workers2_ratio`` (their ratio).

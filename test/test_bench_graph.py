@@ -49,7 +49,8 @@ def test_the_registry_runs_the_given_launch_script() -> None:
     benches = graph_benchmarks(script)
     assert list(benches) == list(GRAPH_BENCHMARK_NAMES) == [
         'graph_rtf_fast', 'graph_latency_p99_ms', 'graph_latency_p99_ms_viz_off',
-        'graph_latency_p99_ms_recording', 'graph_hostile_on_time_pct', 'graph_rtf_swarm4']
+        'graph_latency_p99_ms_recording', 'graph_hostile_on_time_pct', 'graph_rtf_swarm4',
+        'graph_latency_p99_ms_foxglove', 'foxglove_view_cpu_pct']
     assert all(b.args == (script,) for b in benches.values())  # type: ignore[attr-defined]
 
 
