@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import socket
 import subprocess
@@ -63,6 +64,8 @@ PATH_TOL_M = 0.005
 CLEARANCE_TOL_M = 0.001
 FINAL_TOL_M = 0.1
 CHANNELS = ('/world', '/vehicle', '/scan', '/tf', '/telemetry', '/local_map')
+PROGRESS = re.compile(r't=\s*([\d.]+) s')
+"""The launcher's progress line (its simulated time)."""
 SUBSCRIBED = ('/world', '/vehicle', '/scan', '/tf', '/telemetry')
 
 
@@ -303,6 +306,11 @@ def test_world_holds_the_scenario_s_obstacles_with_their_shapes(shared):
             assert sorted(set(pts[:, 2])) == [row[geo.COL_ZMIN], row[geo.COL_ZMAX]]
 
 
+def flown(trajectory: np.ndarray, t_ns: int) -> bool:
+    """Whether the probe's trajectory covers ``t_ns`` (the view goes on after it was taken)."""
+    return trajectory[0, 0] <= t_ns * 1e-9 <= trajectory[-1, 0]
+
+
 def nearest(trajectory: np.ndarray, t_ns: int) -> np.ndarray:
     k = int(np.argmin(np.abs(trajectory[:, 0] - t_ns * 1e-9)))
     assert abs(trajectory[k, 0] - t_ns * 1e-9) <= CONTROL_PERIOD_S, 'no odometry that near'
@@ -311,7 +319,7 @@ def nearest(trajectory: np.ndarray, t_ns: int) -> np.ndarray:
 
 def test_vehicle_pose_in_the_scene_is_the_odometry_of_its_time(shared):
     bodies = [e for m in shared.good.of('/vehicle') for e in m.data.entities
-              if e.id == 'vehicle/body']
+              if e.id == 'vehicle/body' and flown(shared.probe_trajectory, time_ns(e.timestamp))]
     assert len(bodies) > 10
     for e in bodies:
         p = e.cubes[0].pose.position
@@ -333,6 +341,8 @@ def test_transforms_place_base_link_at_the_odometry(shared):
     assert len(tfs) > 50
     assert {(t.parent_frame_id, t.child_frame_id) for t in tfs} == {('odom', 'base_link')}
     for t in tfs:
+        if not flown(shared.probe_trajectory, time_ns(t.timestamp)):
+            continue
         row = nearest(shared.probe_trajectory, time_ns(t.timestamp))
         speed = float(np.linalg.norm(row[4:7]))
         d = [t.translation.x - row[1], t.translation.y - row[2], t.translation.z - row[3]]
@@ -419,7 +429,8 @@ def test_the_view_killed_mid_flight_is_said_and_the_flight_goes_on(tmp_path):
         lines = []
         for line in proc.stdout:
             lines.append(line)
-            if not killed and line.startswith('t=') and float(line.split()[0][2:]) >= 2.0:
+            progress = PROGRESS.match(line)
+            if not killed and progress and float(progress.group(1)) >= 2.0:
                 pids = view_pids(lease.domain_id)
                 assert len(pids) == 1, pids
                 os.kill(pids[0], signal.SIGKILL)
