@@ -290,3 +290,31 @@ def test_scene_entity_carries_every_shape():
     assert update.encode()  # it serializes
     for e in sc.obstacle_entities(WORLD, 0, 0, 10, 'odom'):
         assert scene_messages.scene_entity(e).encode()
+
+
+# --- the ready layout ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize(('label', 'name'), [('', 'layout.json'), ('uav1', 'layout_uav1.json')])
+def test_the_committed_layout_is_the_generated_one(label, name):
+    from pathlib import Path
+
+    from apf_view.layout import layout, layout_json
+    from apf_view.node import TELEMETRY_SCHEMA
+    path = Path(__file__).resolve().parents[1] / 'docs' / 'foxglove' / name
+    assert path.read_text() == layout_json(label), 'regenerate: python -m apf_view.layout'
+    doc = layout(label)
+    served = {topics.WORLD_TOPIC, topics.TF_TOPIC} | {
+        topics.vehicle_topic(label, c) for c in topics.VEHICLE_CHANNELS}
+    scene = doc['configById']['3D!apf_scene']
+    assert set(scene['topics']) <= served and scene['followTf'] == topics.body_frame(label)
+    keys = set(TELEMETRY_SCHEMA['properties'])
+    for panel in doc['configById'].values():
+        for series in panel.get('paths', []):
+            topic, _, path = series['value'].partition('.')
+            assert topic == topics.vehicle_topic(label, topics.TELEMETRY)
+            assert path.split('[')[0] in keys
+    # Every panel of the tree is configured, and every configured panel is in the tree.
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node['first']) + \
+            leaves(node['second'])
+    assert sorted(leaves(doc['layout'])) == sorted(doc['configById'])
