@@ -52,6 +52,7 @@ obstacles:
   - {type: box, center: [3.0, -2.6, 1.0], size: [1.0, 1.5, 2.0], yaw: 0.5}
   - {type: prism, vertices: [[7, 2.2], [8.5, 2.2], [8.5, 3.2], [7.8, 2.7], [7, 3.2]],
      z_min: 0.0, z_max: 3.0}
+  - {type: sphere, center: [2.0, -9.0, 2.0], radius: 0.4, velocity: [0.3, 0.0, 0.0]}
 tests:
   - {id: 1, start: [0, 0], goal: [10, 0]}
 """
@@ -285,8 +286,11 @@ def test_world_holds_the_scenario_s_obstacles_with_their_shapes(shared):
             assert c.size.z == pytest.approx(ceiling)  # unbounded: ground to ceiling
         elif kind == geo.KIND_SPHERE:
             (s,) = e.spheres
+            # A moving one where its velocity has taken it by the entity's time.
+            centre = row[geo.COL_CX:geo.COL_CZ + 1] + \
+                row[geo.COL_VX:geo.COL_VZ + 1] * time_ns(e.timestamp) * 1e-9
             assert [s.pose.position.x, s.pose.position.y, s.pose.position.z] == \
-                row[geo.COL_CX:geo.COL_CZ + 1].tolist()
+                pytest.approx(centre.tolist(), abs=1e-9)
             assert s.size.x == s.size.y == s.size.z == 2 * row[geo.COL_RADIUS]
         elif kind == geo.KIND_BOX:
             (b,) = e.cubes
@@ -309,6 +313,18 @@ def test_world_holds_the_scenario_s_obstacles_with_their_shapes(shared):
 def flown(trajectory: np.ndarray, t_ns: int) -> bool:
     """Whether the probe's trajectory covers ``t_ns`` (the view goes on after it was taken)."""
     return trajectory[0, 0] <= t_ns * 1e-9 <= trajectory[-1, 0]
+
+
+def test_moving_obstacles_move_in_the_world(shared):
+    moving = [i for i, row in enumerate(shared.scenario.obstacles.rows)
+              if np.any(row[geo.COL_VX:geo.COL_VZ + 1] != 0.0)]
+    assert moving
+    xs = {}
+    for m in shared.good.of('/world'):
+        for e in m.data.entities:
+            if e.id == f'obstacle/{moving[0]}':
+                xs[time_ns(e.timestamp)] = e.spheres[0].pose.position.x
+    assert len(xs) > 5 and len(set(xs.values())) > 5  # it was drawn at many places
 
 
 def nearest(trajectory: np.ndarray, t_ns: int) -> np.ndarray:
@@ -479,3 +495,22 @@ def test_the_view_of_a_multi_vehicle_graph_serves_every_vehicle(tmp_path):
             frames |= {(t.parent_frame_id, t.child_frame_id)
                        for t in decode(message.data).transforms}
     assert frames == {('odom', 'uav1/base_link'), ('odom', 'uav2/base_link')}
+
+
+# --- the launcher's flags ------------------------------------------------------------------------
+
+def test_view_params_of_the_launcher_flags(tmp_path, monkeypatch):
+    from launch_script import refused_launch
+
+    from apf_experiments.launcher import LaunchError, LaunchOptions, view_params
+
+    assert view_params(LaunchOptions()) is None
+    assert view_params(LaunchOptions(foxglove_port=0)) == {'host': '127.0.0.1', 'port': 0}
+    mcap = tmp_path / 'sub' / 'flight.mcap'
+    got = view_params(LaunchOptions(foxglove_host='0.0.0.0', foxglove_mcap=mcap))
+    assert got == {'host': '0.0.0.0', 'mcap_path': str(mcap.resolve())}
+    assert mcap.parent.is_dir()  # made before flying
+    with pytest.raises(LaunchError, match='is a folder'):
+        view_params(LaunchOptions(foxglove_mcap=tmp_path))
+    code, stderr = refused_launch(monkeypatch, '--foxglove', '70000')
+    assert code == 2 and '--foxglove PORT must lie in [0, 65535]' in stderr

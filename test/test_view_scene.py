@@ -227,14 +227,52 @@ def test_plan_shapes_from_planner_markers():
     text = Marker(type=Marker.TEXT_VIEW_FACING, action=Marker.ADD, text='TRACKING (new)')
     text.header.frame_id = 'odom'
     text.scale.z = 0.3
+    ring = Marker(type=Marker.LINE_STRIP, action=Marker.ADD, ns='influence', id=3,
+                  points=[Point(x=float(k), y=0.5, z=2.0) for k in range(5)])
+    ring.header.frame_id = 'odom'
+    ring.header.stamp = Time(sec=4, nanosec=7)
+    ring.scale.x = 0.03
+    ring.color.r, ring.color.a = 0.25, 0.5
     clear = Marker(action=Marker.DELETEALL)
-    shapes = inputs.plan_shapes(MarkerArray(markers=[clear, goal, arrow, text]))
-    assert [type(s) for s in shapes] == [sc.Ball, sc.Arrow, sc.Label]
+    array = MarkerArray(markers=[clear, goal, arrow, text, ring])
+    # Read from the bytes, field by field, as rclpy reads them.
+    raw = inputs.read_markers(serialize_message(array), 100, 100)
+    for r, m in zip(raw, array.markers, strict=True):
+        assert (r.ns, r.id, r.type, r.action, r.frame_id, r.text) == (
+            m.ns, m.id, m.type, m.action, m.header.frame_id, m.text)
+        assert r.points.tolist() == [[p.x, p.y, p.z] for p in m.points]
+        assert r.scale.tolist() == [m.scale.x, m.scale.y, m.scale.z]
+        assert r.color == pytest.approx((m.color.r, m.color.g, m.color.b, m.color.a))
+    t_ns, shapes = inputs.plan_shapes(serialize_message(array))
+    assert t_ns == 4_000_000_007
+    assert [type(s) for s in shapes] == [sc.Ball, sc.Arrow, sc.Label, sc.Polyline]
+    assert shapes[3].points.tolist() == [[float(k), 0.5, 2.0] for k in range(5)]
     assert shapes[0].pose.position == (2.0, 0.0, 0.0) and shapes[0].size == (0.4, 0.4, 0.4)
     assert math.isclose(shapes[1].shaft_length + shapes[1].head_length, 2.0)
     assert shapes[2].text == 'TRACKING (new)'
     with pytest.raises(ValueError, match='at most'):
-        inputs.plan_shapes(MarkerArray(markers=[Marker()] * (inputs.MAX_PLAN_MARKERS + 1)))
+        inputs.plan_shapes(serialize_message(
+            MarkerArray(markers=[Marker()] * (inputs.MAX_PLAN_MARKERS + 1))))
+    with pytest.raises(ValueError, match='not a MarkerArray'):
+        inputs.plan_shapes(serialize_message(array)[:-30])
+
+
+def test_path_positions_from_bytes():
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+    path = Path()
+    path.header.frame_id = 'odom'
+    for k in range(7):
+        q = PoseStamped()
+        q.header.frame_id = 'odom'
+        q.pose.position.x, q.pose.position.y, q.pose.position.z = 0.5 * k, -1.0, 2.0 + k
+        path.poses.append(q)
+    pts = inputs.path_positions(serialize_message(path))
+    assert pts.tolist() == [[0.5 * k, -1.0, 2.0 + k] for k in range(7)]
+    assert len(inputs.path_positions(serialize_message(Path(header=path.header)))) == 0
+    path.header.frame_id = 'map'
+    with pytest.raises(ValueError, match='frame'):
+        inputs.path_positions(serialize_message(path))
 
 
 def test_status_values():

@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import struct
 
 from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Path
 import numpy as np
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import PointCloud2
@@ -48,6 +47,9 @@ class ObstacleTable:
         self._specs: dict[Key, geo.ObstacleSpec] = {}
         self.obstacles = geo.ObstacleSet.empty()
         """The current set, the markers' obstacles in ``(ns, id)`` order."""
+        self.stamp_ns = 0
+        """The newest marker stamp applied, ns (the simulator stamps moving obstacles with the
+        simulated time of their positions)."""
 
     def apply(self, array: MarkerArray) -> list[Rejection]:
         """Apply one array; return the markers refused (the rest applies)."""
@@ -57,6 +59,7 @@ class ObstacleTable:
             return [Rejection('', -1, str(exc), whole_array=True)]
         refused = []
         for m in array.markers:
+            self.stamp_ns = max(self.stamp_ns, stamp_to_ns(m.header.stamp))
             key = (m.ns, int(m.id))
             if m.action == Marker.DELETEALL:
                 self._specs.clear()
@@ -78,68 +81,37 @@ def status_values(msg: DiagnosticArray) -> dict[str, str]:
     return {kv.key: kv.value for kv in msg.status[0].values}
 
 
-def _rgba(m: Marker) -> sc.Color:
-    return float(m.color.r), float(m.color.g), float(m.color.b), float(m.color.a)
-
-
-def _xyz(points: list, what: str) -> np.ndarray:
-    if len(points) > MAX_LINE_POINTS:
-        raise ValueError(f'{what} has {len(points)} points; at most {MAX_LINE_POINTS} are read')
-    return np.array([(p.x, p.y, p.z) for p in points], dtype=np.float64).reshape(-1, 3)
-
-
-def plan_shapes(array: MarkerArray) -> tuple[sc.Shape, ...]:
-    """The planner's markers (:mod:`apf_planner.viz`: goal sphere, influence rings, velocity
-    arrows, escape path, state text) as shapes in ``odom``; markers of any other type or frame
-    are left out.
+def plan_shapes(data: bytes) -> tuple[int, tuple[sc.Shape, ...]]:
+    """``(newest stamp ns, shapes)`` of a serialized ``planner_markers`` (:mod:`apf_planner.viz`:
+    goal sphere, influence rings, velocity arrows, escape path, state text) in ``odom``; markers
+    of any other type, action or frame are left out.
 
     Raises:
-        ValueError: more than :data:`MAX_PLAN_MARKERS` markers, a line of more than
-            :data:`MAX_LINE_POINTS` points.
+        ValueError: not a MarkerArray, more than :data:`MAX_PLAN_MARKERS` markers, a line of
+            more than :data:`MAX_LINE_POINTS` points.
     """
-    if len(array.markers) > MAX_PLAN_MARKERS:
-        raise ValueError(f'planner_markers has {len(array.markers)} markers; at most '
-                         f'{MAX_PLAN_MARKERS} are read')
+    try:
+        markers = read_markers(data, MAX_PLAN_MARKERS, MAX_LINE_POINTS)
+    except ValueError as exc:
+        raise ValueError(f'planner_markers: {exc}') from None
     shapes: list[sc.Shape] = []
-    for m in array.markers:
-        if m.action != Marker.ADD or m.header.frame_id != names.WORLD_FRAME:
+    for m in markers:
+        if m.action != Marker.ADD or m.frame_id != names.WORLD_FRAME:
             continue
-        p = m.pose.position
+        position = (float(m.pose[0]), float(m.pose[1]), float(m.pose[2]))
         if m.type == Marker.SPHERE:
-            shapes.append(sc.Ball(sc.Pose((p.x, p.y, p.z)), (m.scale.x, m.scale.y, m.scale.z),
-                                  _rgba(m)))
+            shapes.append(sc.Ball(sc.Pose(position), (float(m.scale[0]), float(m.scale[1]),
+                                                      float(m.scale[2])), m.color))
         elif m.type == Marker.ARROW and len(m.points) == 2:
-            a, b = _xyz(m.points, 'ARROW')
-            arrow = sc.arrow(a, b - a, _rgba(m), float(m.scale.x), float(m.scale.y))
+            a, b = m.points
+            arrow = sc.arrow(a, b - a, m.color, float(m.scale[0]), float(m.scale[1]))
             if arrow is not None:
                 shapes.append(arrow)
         elif m.type == Marker.LINE_STRIP and len(m.points) >= 2:
-            shapes.append(sc.Polyline(_xyz(m.points, f'LINE_STRIP {m.ns}'), float(m.scale.x),
-                                      _rgba(m)))
+            shapes.append(sc.Polyline(m.points, float(m.scale[0]), m.color))
         elif m.type == Marker.TEXT_VIEW_FACING:
-            shapes.append(sc.Label(sc.Pose((p.x, p.y, p.z)), m.text, float(m.scale.z),
-                                   _rgba(m)))
-    return tuple(shapes)
-
-
-def path_positions(data: bytes) -> np.ndarray:
-    """The positions (K, 3) m of a serialized nav_msgs/Path in ``odom``.
-
-    Raises:
-        ValueError: another frame, more than :data:`MAX_PATH_POSES` poses, bytes that are not a
-            Path.
-    """
-    try:
-        msg = deserialize_message(data, Path)
-    except Exception as exc:  # noqa: BLE001 (rclpy raises several types for bad bytes)
-        raise ValueError(f'path: {len(data)} bytes are not a serialized Path ({exc})') from None
-    if msg.header.frame_id != names.WORLD_FRAME:
-        raise ValueError(f'path frame {msg.header.frame_id!r} is not {names.WORLD_FRAME!r}')
-    if len(msg.poses) > MAX_PATH_POSES:
-        raise ValueError(f'path has {len(msg.poses)} poses; at most {MAX_PATH_POSES} are read')
-    pts = np.array([(q.pose.position.x, q.pose.position.y, q.pose.position.z)
-                    for q in msg.poses], dtype=np.float64).reshape(-1, 3)
-    return pts[np.all(np.isfinite(pts), axis=1)]
+            shapes.append(sc.Label(sc.Pose(position), m.text, float(m.scale[2]), m.color))
+    return max((m.t_ns for m in markers), default=0), tuple(shapes)
 
 
 @dataclass(frozen=True)
@@ -194,58 +166,176 @@ def cloud(data: bytes, max_points: int) -> Cloud:
     return Cloud(stamp_to_ns(msg.header.stamp), msg.header.frame_id, fields, step, buf)
 
 
-# --- the local map, read from its bytes ----------------------------------------------------------
+# --- markers and paths, read from their bytes -------------------------------------------------
 
 _CDR = {b'\x00\x01': '<', b'\x00\x00': '>'}
 
 
-def _align(offset: int, size: int) -> int:
-    return (offset + size - 1) & ~(size - 1)
+class _Reader:
+    """Classic CDR read field by field (alignment from the body's start, after the 4-byte
+    encapsulation); ``struct.error`` past the end."""
+
+    def __init__(self, data: bytes) -> None:
+        order = _CDR.get(bytes(data[0:2]))
+        if order is None:
+            raise ValueError('not classic CDR')
+        self.o = order
+        self.body = memoryview(data)[4:]
+        self.at = 0
+
+    def align(self, size: int) -> None:
+        self.at = (self.at + size - 1) & ~(size - 1)
+
+    def unpack(self, fmt: str, size: int, align: int) -> tuple:
+        self.align(align)
+        out = struct.unpack_from(self.o + fmt, self.body, self.at)
+        self.at += size
+        return out
+
+    def u32(self) -> int:
+        return int(self.unpack('I', 4, 4)[0])
+
+    def string(self) -> str:
+        n = self.u32()
+        if self.at + n > len(self.body):
+            raise struct.error(f'a string of {n} bytes')
+        text = bytes(self.body[self.at:self.at + max(n - 1, 0)]).decode()
+        self.at += n
+        return text
+
+    def skip_sequence(self, item_size: int, align: int) -> None:
+        n = self.u32()
+        if n:
+            self.align(align)
+        self.at += n * item_size
+        if self.at > len(self.body):
+            raise struct.error(f'a sequence of {n} items')
+
+    def doubles(self, count: int) -> np.ndarray:
+        if count == 0:  # an empty sequence has no element to align
+            return np.zeros(0)
+        self.align(8)
+        end = self.at + 8 * count
+        if end > len(self.body):
+            raise struct.error(f'{count} doubles')
+        out = np.frombuffer(self.body, dtype=np.dtype(self.o + 'f8'), count=count,
+                            offset=self.at)
+        self.at = end
+        return out.astype(np.float64)
+
+    def stamp_ns(self) -> int:
+        sec, nsec = self.unpack('iI', 8, 4)
+        return int(sec) * 1_000_000_000 + int(nsec)
+
+
+@dataclass(frozen=True)
+class RawMarker:
+    """The fields of a visualization_msgs/Marker the view draws, read from its bytes."""
+
+    t_ns: int
+    frame_id: str
+    ns: str
+    id: int
+    type: int
+    action: int
+    pose: np.ndarray
+    """(7,): position x y z, orientation x y z w."""
+    scale: np.ndarray
+    color: sc.Color
+    points: np.ndarray
+    """(K, 3) m."""
+    text: str
+
+
+def _marker(r: _Reader, max_points: int) -> RawMarker:
+    t_ns = r.stamp_ns()
+    frame_id, ns = r.string(), r.string()
+    marker_id, kind, action = r.unpack('iii', 12, 4)
+    pose, scale = r.doubles(7), r.doubles(3)
+    red, green, blue, alpha = r.unpack('4f', 16, 4)
+    r.unpack('iIB', 9, 4)  # lifetime, frame_locked
+    count = r.u32()
+    if count > max_points:
+        raise ValueError(f'marker {ns!r} {marker_id} has {count} points; at most {max_points} '
+                         'are read')
+    points = r.doubles(3 * count).reshape(-1, 3)
+    r.skip_sequence(16, 4)  # colors
+    r.string()  # texture_resource
+    r.stamp_ns()  # texture: its header, format and data
+    r.string()
+    r.string()
+    r.skip_sequence(1, 1)
+    r.skip_sequence(8, 4)  # uv_coordinates
+    text = r.string()
+    r.string()  # mesh_resource
+    r.string()  # mesh_file: filename and data
+    r.skip_sequence(1, 1)
+    r.unpack('B', 1, 1)  # mesh_use_embedded_materials
+    return RawMarker(t_ns, frame_id, ns, int(marker_id), int(kind), int(action), pose, scale,
+                     (float(red), float(green), float(blue), float(alpha)), points, text)
+
+
+def read_markers(data: bytes, max_markers: int, max_points: int) -> list[RawMarker]:
+    """The markers of a serialized visualization_msgs/MarkerArray, read from the bytes (as
+    message objects, a marker of a thousand points costs a millisecond).
+
+    Raises:
+        ValueError: not classic CDR or no MarkerArray, more than ``max_markers`` markers or a
+            marker of more than ``max_points`` points.
+    """
+    try:
+        r = _Reader(data)
+        count = r.u32()
+        if count > max_markers:
+            raise ValueError(f'{count} markers; at most {max_markers} are read')
+        return [_marker(r, max_points) for _ in range(count)]
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ValueError(f'{len(data)} bytes are not a MarkerArray ({exc})') from None
+
+
+def path_positions(data: bytes) -> np.ndarray:
+    """The positions (K, 3) m of a serialized nav_msgs/Path in ``odom``, read from the bytes.
+
+    Raises:
+        ValueError: another frame, more than :data:`MAX_PATH_POSES` poses, bytes that are not a
+            Path.
+    """
+    try:
+        r = _Reader(data)
+        r.stamp_ns()
+        frame = r.string()
+        count = r.u32()
+        if count > MAX_PATH_POSES:
+            raise ValueError(f'path has {count} poses; at most {MAX_PATH_POSES} are read')
+        pts = np.empty((count, 3))
+        for k in range(count):
+            r.stamp_ns()
+            r.string()
+            pts[k] = r.doubles(7)[:3]
+    except (struct.error, UnicodeDecodeError) as exc:
+        raise ValueError(f'path: {len(data)} bytes are not a serialized Path ({exc})') from None
+    if frame != names.WORLD_FRAME:
+        raise ValueError(f'path frame {frame!r} is not {names.WORLD_FRAME!r}')
+    return pts[np.all(np.isfinite(pts), axis=1)]
 
 
 def map_cells(data: bytes) -> tuple[int, np.ndarray]:
     """``(stamp ns, cell centres (K, 3) m)`` of a serialized ``planner_map`` (a MarkerArray
-    whose first marker is a CUBE_LIST in ``odom``; an empty array: no cells), read from the
-    bytes: deserializing tens of thousands of points as message objects costs tens of ms.
+    whose first marker is a CUBE_LIST in ``odom``; an empty array: no cells).
 
     Raises:
-        ValueError: not classic CDR, not such an array, another frame, or more than
-            :data:`MAX_MAP_POINTS` cells.
+        ValueError: not such an array, another frame, or more than :data:`MAX_MAP_POINTS`
+            cells.
     """
-    order = _CDR.get(bytes(data[0:2]))
-    body = memoryview(data)[4:]
     try:
-        if order is None:
-            raise ValueError('not classic CDR')
-        u32 = struct.Struct(order + 'I')
-        (markers,) = u32.unpack_from(body, 0)
-        if markers == 0:
-            return 0, np.zeros((0, 3))
-        sec, nsec = struct.unpack_from(order + 'iI', body, 4)
-        off = 12
-        strings = []
-        for _ in range(2):  # header.frame_id, ns
-            off = _align(off, 4)
-            (length,) = u32.unpack_from(body, off)
-            strings.append(bytes(body[off + 4:off + 4 + max(length - 1, 0)]).decode())
-            off += 4 + length
-        off = _align(off, 4)
-        (_, kind, _) = struct.unpack_from(order + 'iii', body, off)  # id, type, action
-        off = _align(off + 12, 8) + 10 * 8 + 4 * 4 + 8 + 1  # pose, scale, color, lifetime, lock
-        off = _align(off, 4)
-        (count,) = u32.unpack_from(body, off)
-        start = _align(off + 4, 8)
-    except (struct.error, UnicodeDecodeError) as exc:
-        raise ValueError(f'planner_map: {len(data)} bytes are not a MarkerArray ({exc})') \
-            from None
-    if strings[0] != names.WORLD_FRAME:
-        raise ValueError(f'planner_map frame {strings[0]!r} is not {names.WORLD_FRAME!r}')
-    if kind != Marker.CUBE_LIST:
-        raise ValueError(f'planner_map marker type {kind} is not a CUBE_LIST')
-    if count > MAX_MAP_POINTS:
-        raise ValueError(f'planner_map has {count} cells; at most {MAX_MAP_POINTS} are served')
-    if start + 24 * count > len(body):
-        raise ValueError(f'planner_map: {len(data)} bytes are short of {count} cells')
-    pts = np.frombuffer(body, dtype=np.dtype(order + 'f8'), count=3 * count,
-                        offset=start).reshape(-1, 3)
-    return sec * 1_000_000_000 + nsec, pts.astype(np.float64)
+        markers = read_markers(data, MAX_PLAN_MARKERS, MAX_MAP_POINTS)
+    except ValueError as exc:
+        raise ValueError(f'planner_map: {exc}') from None
+    if not markers:
+        return 0, np.zeros((0, 3))
+    m = markers[0]
+    if m.frame_id != names.WORLD_FRAME:
+        raise ValueError(f'planner_map frame {m.frame_id!r} is not {names.WORLD_FRAME!r}')
+    if m.type != Marker.CUBE_LIST:
+        raise ValueError(f'planner_map marker type {m.type} is not a CUBE_LIST')
+    return m.t_ns, m.points

@@ -19,9 +19,9 @@ and frames are :mod:`apf_view.topics`'):
   (JSON, :func:`apf_view.core.series.telemetry`, ``transform_rate_hz``);
 - ``/tf`` (FrameTransforms, ``transform_rate_hz``): ``odom`` -> each body frame, so that a
   follow camera works and each scan sits where it was taken;
-- the server's time is the simulated time of the first vehicle's odometry (``broadcast_time``),
-  so Foxglove's timeline follows simulated time, in fast mode too. Every message is logged at the
-  simulated time it describes.
+- the server's time is the simulated time of the first vehicle's odometry (``broadcast_time``,
+  at ``scene_rate_hz``), so Foxglove's timeline follows simulated time, in fast mode too.
+  Every message is logged at the simulated time it describes.
 
 With ``mcap_path`` the same channels are written to that MCAP file (closed at the stop; a view
 killed mid-flight leaves it without its summary).
@@ -219,7 +219,7 @@ class FoxgloveView(ParameterNode):
             for msg_type, topic, handler, profile, raw in (
                     (JointState, names.CMD_ROTOR_SPEEDS, self._on_rotors, STREAM, True),
                     (DiagnosticArray, names.PLANNER_STATUS, self._on_status, STREAM, False),
-                    (MarkerArray, names.PLANNER_MARKERS, self._on_markers, STREAM, False),
+                    (MarkerArray, names.PLANNER_MARKERS, self._on_markers, STREAM, True),
                     (Path, names.PATH, self._on_path, STREAM, True),
                     (PointCloud2, names.POINTS, self._on_points, qos.CLOUD_IN, True),
                     (MarkerArray, names.PLANNER_MAP, self._on_map, STREAM, True)):
@@ -268,14 +268,13 @@ class FoxgloveView(ParameterNode):
     def _on_rotors(self, v: _Vehicle, data: bytes) -> None:
         v.rotors = data
 
-    def _on_markers(self, v: _Vehicle, msg: MarkerArray) -> None:
+    def _on_markers(self, v: _Vehicle, data: bytes) -> None:
         try:
-            v.plan = inputs.plan_shapes(msg)
+            t_ns, v.plan = inputs.plan_shapes(data)
         except ValueError as exc:
             self._refuse(names.PLANNER_MARKERS, str(exc))
             return
-        v.plan_t_ns = max((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                           for m in msg.markers), default=v.plan_t_ns)
+        v.plan_t_ns = t_ns or v.plan_t_ns
 
     def _on_path(self, v: _Vehicle, data: bytes) -> None:
         try:
@@ -324,6 +323,8 @@ class FoxgloveView(ParameterNode):
             self._log_tick(v)
         if scene:
             v.next_scene_ns = next_tick(t_ns, self._scene_ns)
+            if v is self.vehicles[0]:  # the server's time, at the scene rate (it costs)
+                self._server.broadcast_time(v.state_t_ns)
             self._log_vehicle(v)
         if v is self.vehicles[0] and (t_ns >= self._next_world_ns or self._world_dirty):
             self._log_world(t_ns)
@@ -341,12 +342,9 @@ class FoxgloveView(ParameterNode):
     # --- what is served --------------------------------------------------------------------------
 
     def _log_tick(self, v: _Vehicle) -> None:
-        """The body frame, the time series and (first vehicle) the server's time, at the time of
-        ``v.state``."""
+        """The body frame and the time series at the time of ``v.state``."""
         assert v.state is not None
         t = v.state_t_ns
-        if v is self.vehicles[0]:
-            self._server.broadcast_time(t)
         self._tf.log(fm.frame_transforms(t, names.WORLD_FRAME,
                                          [(v.frame, sc.vehicle_pose(v.state))]), log_time=t)
         if v.telemetry.has_sinks():
@@ -391,7 +389,9 @@ class FoxgloveView(ParameterNode):
         known = [v.state[:3] for v in self.vehicles if v.state is not None]
         low, high = sc.footprint(obstacles, np.array(known).reshape(-1, 3))
         entities = [sc.ground_entity(low, high, self._ground_z, t_ns, names.WORLD_FRAME)]
-        entities += sc.obstacle_entities(obstacles, t_ns, z_low, z_high, names.WORLD_FRAME)
+        # The obstacles at the time their positions hold (the markers' stamp).
+        entities += sc.obstacle_entities(obstacles, self._obstacles.stamp_ns or t_ns, z_low,
+                                         z_high, names.WORLD_FRAME)
         self._world.log(fm.scene_update(entities, t_ns, replace=True), log_time=t_ns)
 
     def _housekeeping(self) -> None:
