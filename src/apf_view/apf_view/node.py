@@ -111,12 +111,10 @@ class _Listener:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._subscribed: set[int] = set()
-        self.clients: set[int] = set()
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
         with self._lock:
             self._subscribed.add(int(channel.id))
-            self.clients.add(int(client.id))
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         return None
@@ -179,8 +177,13 @@ class FoxgloveView(ParameterNode):
             raise ParameterValueError(f'port: cannot serve on {p.host}:{p.port} ({exc})') \
                 from None
         if p.mcap_path:
-            self._mcap = foxglove.open_mcap(p.mcap_path, allow_overwrite=True,
-                                            context=self._fox)
+            try:
+                self._mcap = foxglove.open_mcap(p.mcap_path, allow_overwrite=True,
+                                                context=self._fox)
+            except Exception as exc:  # noqa: BLE001 (the SDK raises its own types)
+                self._server.stop()
+                raise ParameterValueError(f'mcap_path: cannot write {p.mcap_path} ({exc})') \
+                    from None
         ctx = self._fox
         self._world = SceneUpdateChannel(topics.WORLD_TOPIC, context=ctx)
         self._tf = FrameTransformsChannel(topics.TF_TOPIC, context=ctx)
@@ -196,7 +199,6 @@ class FoxgloveView(ParameterNode):
         self._ground_z = 0.0
         self._world_dirty = True
         self._next_world_ns = 0
-        self.scans_served = 0
         self._odometry_subscribed = False
         self.hot_path = HotPath(self, period_s=HOUSEKEEPING_S, on_period=self._housekeeping)
         self._subscribe()
@@ -293,7 +295,6 @@ class FoxgloveView(ParameterNode):
         frame = v.frame if cloud.frame_id == names.BODY_FRAME else cloud.frame_id
         v.scan.log(fm.point_cloud(cloud.t_ns, frame, cloud.fields, cloud.point_step, cloud.data),
                    log_time=cloud.t_ns)
-        self.scans_served += 1
 
     def _on_map(self, v: _Vehicle, data: bytes) -> None:
         try:
