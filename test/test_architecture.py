@@ -32,8 +32,9 @@ import xml.etree.ElementTree as ET
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PROJECT = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim', 'apf_experiments')
-ALGORITHMS = ('apf_planner', 'quad_controller', 'quad_sim')
+PROJECT = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim', 'apf_experiments',
+           'apf_view')
+ALGORITHMS = ('apf_planner', 'quad_controller', 'quad_sim', 'apf_view')
 ROOMS = ('sim', 'worlds', 'runs', 'reports', 'graph', 'perf')
 """The rooms of ``apf_experiments``, lowest first."""
 CORE_ROOMS = ('sim', 'worlds')
@@ -216,6 +217,8 @@ def test_every_import_points_down() -> None:
     ('apf_experiments.reports.paper', 'apf_experiments.graph.launcher'),
     ('apf_experiments.runs.backends', 'rclpy'),                 # ROS outside the graph room
     ('apf_experiments.worlds.rules', 'apf_msgs_py.launching'),  # a core room -> a node layer
+    ('apf_view.node', 'apf_planner.viz'),                       # the view reads topics only
+    ('apf_view.core.scene', 'apf_msgs_py.names'),               # its core: cores only
 ])
 def test_the_checker_refuses_an_upward_or_sideways_edge(importer: str, imported: str) -> None:
     assert not allowed(importer, imported)
@@ -233,6 +236,8 @@ def test_the_checker_refuses_an_upward_or_sideways_edge(importer: str, imported:
     ('apf_experiments.runs.sweep', 'apf_experiments.plotting'),
     ('apf_experiments.runs.backends', 'apf_msgs_py.launching'),
     ('apf_experiments.graph.hostile', 'rclpy'),
+    ('apf_view.node', 'apf_msgs_py.hot_path'),
+    ('apf_view.core.scene', 'apf_msgs_py.core.obstacles'),
 ])
 def test_the_checker_accepts_a_downward_edge(importer: str, imported: str) -> None:
     assert allowed(importer, imported)
