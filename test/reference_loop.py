@@ -48,7 +48,7 @@ from quad_sim.core.dynamics import FAULT_NONE, rk4_steps_ground, state_fault
 
 
 @numba.njit(cache=True)
-def moves(rows):  # type: ignore[no-untyped-def]
+def moves(rows):
     """Whether any obstacle row has a velocity."""
     for i in range(rows.shape[0]):
         for k in range(COL_VX, COL_VZ + 1):
@@ -60,7 +60,7 @@ def moves(rows):  # type: ignore[no-untyped-def]
 @numba.njit(cache=True)
 def fly_kernel(state0, goal, method, point_model, apf_prm, ctrl_prm, veh_prm, rows, vertices,
                rule, dt_s, physics_per_control, control_per_plan, time_limit_s, radius_m,
-               record_every, traj, ground_z):  # type: ignore[no-untyped-def]
+               record_every, traj, ground_z):
     """One closed-loop flight over the ground at ``ground_z``; returns the result vector
     (RES_SIZE,), fills ``traj``.
 

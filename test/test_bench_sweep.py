@@ -18,7 +18,7 @@ def test_three_keys_from_one_small_measurement(monkeypatch: pytest.MonkeyPatch) 
     seen = []
     real = bench_sweep._serial
 
-    def serial(count: int):  # type: ignore[no-untyped-def]
+    def serial(count: int):
         seen.append(cache_enabled())
         return real(count)
 

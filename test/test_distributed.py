@@ -39,7 +39,7 @@ from quad_sim.core.scenario import paper_suite
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _experiments():  # type: ignore[no-untyped-def]
+def _experiments():
     spec = importlib.util.spec_from_file_location('experiments_script',
                                                   ROOT / 'scripts' / 'experiments.py')
     assert spec is not None and spec.loader is not None
@@ -142,7 +142,7 @@ def test_a_worker_that_dies_has_its_blocks_flown_again(cluster: Engine) -> None:
 
 
 def test_a_worker_with_other_code_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:
-    def foreign(block):  # type: ignore[no-untyped-def]
+    def foreign(block):
         return dataclasses.replace(fly_block_task(block), fingerprint='0' * 16)
 
     monkeypatch.setattr(engine_mod, 'fly_block_task', foreign)

@@ -33,7 +33,7 @@ def own_world_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv('APF_WORLD_CACHE_DIR', str(tmp_path / 'world_cache'))
 
 
-def _script():  # type: ignore[no-untyped-def]
+def _script():
     spec = importlib.util.spec_from_file_location('sweep_script', ROOT / 'scripts' / 'sweep.py')
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)

@@ -201,7 +201,7 @@ def bench_batch_coarse(cfg: BenchConfig) -> BenchResult:
 
 
 @numba.njit(cache=True)
-def _time_rk4(state, veh, dt_s, per_control, n):  # type: ignore[no-untyped-def]
+def _time_rk4(state, veh, dt_s, per_control, n):
     rotor = state[IW1:IW4 + 1].copy()
     for _ in range(n):
         state = rk4_steps(state, rotor, veh, dt_s, per_control)
@@ -209,7 +209,7 @@ def _time_rk4(state, veh, dt_s, per_control, n):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _time_control(ctrl, veh, state, dt_s, n):  # type: ignore[no-untyped-def]
+def _time_control(ctrl, veh, state, dt_s, n):
     v_sp = np.array([1.0, 0.0, 0.0])
     yaw_ref = 0.0
     acc = 0.0
@@ -220,7 +220,7 @@ def _time_control(ctrl, veh, state, dt_s, n):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _time_clearance(rows, vertices, p, n):  # type: ignore[no-untyped-def]
+def _time_clearance(rows, vertices, p, n):
     acc = 0.0
     for _ in range(n):
         acc += min_clearance(rows, vertices, p)
@@ -228,7 +228,7 @@ def _time_clearance(rows, vertices, p, n):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _time_command(method, prm, p, goal, rows, vertices, n):  # type: ignore[no-untyped-def]
+def _time_command(method, prm, p, goal, rows, vertices, n):
     acc = 0.0
     for _ in range(n):
         acc += command(method, prm, p, goal, rows, vertices)[0]

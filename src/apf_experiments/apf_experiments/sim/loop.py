@@ -99,7 +99,7 @@ from quad_sim.core.dynamics import (
 
 
 @numba.njit(cache=True, nogil=True)
-def fly_lanes(loop, lanes, world, sensing, out):  # type: ignore[no-untyped-def]
+def fly_lanes(loop, lanes, world, sensing, out):
     """Fly lanes ``0 .. B-1`` (``B <= LANES``) in lockstep (the module docstring); write each
     lane's result vector into ``out.res``, trajectories into ``out.traj`` and, for a group,
     ``out.swarm``.
@@ -292,7 +292,7 @@ def fly_lanes(loop, lanes, world, sensing, out):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, parallel=True)
-def fly_blocks(loop, lanes, world, sensing, res, block):  # type: ignore[no-untyped-def]
+def fly_blocks(loop, lanes, world, sensing, res, block):
     """:func:`fly_lanes` over blocks of ``block`` independent lanes (no trajectories), the
     blocks spread over the cores; each lane's result vector into ``res`` (B, RES_SIZE)."""
     n = lanes.states0.shape[0]

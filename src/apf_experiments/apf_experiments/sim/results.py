@@ -74,7 +74,7 @@ SW_SIZE = 3
 
 @numba.njit(cache=True)
 def block_result(out, state, goal, flight, collided, mstate, path, min_clear, records, t_end,
-                 rstate, robust, impact, fault):  # type: ignore[no-untyped-def]
+                 rstate, robust, impact, fault):
     """Fill ``out`` (RES_SIZE,) with the result vector of a finished flight: its final state
     (16,), goal (3,), ``FlightState``, collision flag, progress monitor (``M_*``), path (m),
     smallest clearance (m), trajectory samples, end time (s), robust state (``R_*``, read when

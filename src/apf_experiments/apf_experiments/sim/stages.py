@@ -100,7 +100,7 @@ from quad_sim.core.lidar import ranges_to_points, scan_ranges
 
 
 @numba.njit(cache=True)
-def world_now(world, nb):  # type: ignore[no-untyped-def]
+def world_now(world, nb):
     """The block's own copy of the obstacles of lanes ``0 .. nb-1`` (a view would count
     references on its parent, shared with blocks on other cores), each lane's slice of it,
     whether they move and the fastest speed."""
@@ -131,7 +131,7 @@ def world_now(world, nb):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def obstacles_at(now, b, t):  # type: ignore[no-untyped-def]
+def obstacles_at(now, b, t):
     """Lane ``b``'s obstacles and vertices at time ``t`` (views; moving ones moved)."""
     r0 = now.r0[b]
     r1 = now.r1[b]
@@ -145,7 +145,7 @@ def obstacles_at(now, b, t):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def lane_clearance(now, b, t, p):  # type: ignore[no-untyped-def]
+def lane_clearance(now, b, t, p):
     """``min_clearance`` at ``p`` of lane ``b``'s obstacles at time ``t``: the same loop, but
     it neither slices the arrays nor passes them to a kernel for the spheres, cylinders and
     boxes (``solid_distance``), since in the hot loop either costs reference counting."""
@@ -185,7 +185,7 @@ def lane_clearance(now, b, t, p):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def new_maps(sensing, nb):  # type: ignore[no-untyped-def]
+def new_maps(sensing, nb):
     """Each of ``nb`` lanes' map (``Sensing.capacity`` cells; one cell and a 1 x 1 sensor when
     the LiDAR is off, so that the types are the same) and the scan's scratch."""
     lidar = sensing.lidar
@@ -200,7 +200,7 @@ def new_maps(sensing, nb):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def lane_attitude(blk, j, point_model):  # type: ignore[no-untyped-def]
+def lane_attitude(blk, j, point_model):
     """The body -> world rotation of lane ``j`` (identity for the point model)."""
     if point_model:
         return np.eye(3)
@@ -209,7 +209,7 @@ def lane_attitude(blk, j, point_model):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def others_as_neighbours(blk, n, j, radius_m, state, out):  # type: ignore[no-untyped-def]
+def others_as_neighbours(blk, n, j, radius_m, state, out):
     """Every lane of ``0 .. n-1`` but ``j`` as a neighbour row (NB_COLS) of ``out``: its
     position and velocity from ``state`` (rows ``0 .. 5`` per lane: the block itself, or
     what was heard of it) and the vehicle radius."""
@@ -227,7 +227,7 @@ def others_as_neighbours(blk, n, j, radius_m, state, out):  # type: ignore[no-un
 
 
 @numba.njit(cache=True)
-def scan_lane(loop, sensing, maps, now, blk, n, j, b, t, ground):  # type: ignore[no-untyped-def]
+def scan_lane(loop, sensing, maps, now, blk, n, j, b, t, ground):
     """Lane ``j`` (flight ``b``) scans its world at time ``t`` (its obstacles where they are,
     the other vehicles of a group as spheres of the vehicle radius, the ground) from its pose,
     and integrates and tracks the cloud in its map (the planner node's kernels)."""
@@ -262,7 +262,7 @@ def scan_lane(loop, sensing, maps, now, blk, n, j, b, t, ground):  # type: ignor
 
 @numba.njit(cache=True)
 def plan_lanes(loop, lanes, sensing, maps, now, planners, blk, n, ids, crashed,
-               t):  # type: ignore[no-untyped-def]
+               t):
     """A planner tick of lanes ``0 .. n-1`` (flights ``ids``; a group's crashed vehicles
     skipped): each method's command from the true shapes or the lane's map (and the fan's
     slope), with a group's neighbours, through the ground filter, into rows ``BK_VSP``; for
@@ -318,7 +318,7 @@ def plan_lanes(loop, lanes, sensing, maps, now, planners, blk, n, ids, crashed,
 
 @numba.njit(cache=True, error_model='numpy')
 def control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt,
-                  cos_tilt):  # type: ignore[no-untyped-def]
+                  cos_tilt):
     """The controller for lanes ``0 .. n-1`` of a block: rotor commands, clipped to the rotor
     limits as ``rk4_steps`` clips them, into rows ``BK_CMD``; new yaw references. Vectorised
     over the lanes (``control_law`` is plain arithmetic); reads the attitude's sines and
@@ -342,7 +342,7 @@ def control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt,
 
 
 @numba.njit(cache=True)
-def integrate_lanes(loop, blk, n, ids, crashed):  # type: ignore[no-untyped-def]
+def integrate_lanes(loop, blk, n, ids, crashed):
     """The physics of lanes ``0 .. n-1`` over one controller period, each over its ground (a
     group's crashed vehicles with idle rotors)."""
     L = LANES
@@ -359,7 +359,7 @@ def integrate_lanes(loop, blk, n, ids, crashed):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def crash_check(loop, blk, n, ids, crashed, impact, fault, t_crash, prev, t_next,
-                st):  # type: ignore[no-untyped-def]
+                st):
     """After the physics: a lane that hit the ground too fast (impact speed) or left the
     physically possible states (``state_fault``) has crashed at ``t_next``; in a group a
     faulted vehicle is put at rest on the ground under its last position (a wreck the others
@@ -388,7 +388,7 @@ def crash_check(loop, blk, n, ids, crashed, impact, fault, t_crash, prev, t_next
 
 
 @numba.njit(cache=True)
-def min_separation(blk, n, best):  # type: ignore[no-untyped-def]
+def min_separation(blk, n, best):
     """The smaller of ``best`` and the closest centre-to-centre distance of lanes
     ``0 .. n-1``, m."""
     L = LANES

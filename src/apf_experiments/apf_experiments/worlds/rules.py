@@ -146,7 +146,7 @@ def path_exists(obstacles: ObstacleSet, start: np.ndarray, goal: np.ndarray,
 
 
 @numba.njit(cache=True)
-def _cell(p, origin, res, shape):  # type: ignore[no-untyped-def]
+def _cell(p, origin, res, shape):
     """The grid cell (3,) int64 of ``p``, clipped into the grid (``grid._cell_of``)."""
     out = np.empty(3, dtype=np.int64)
     for k in range(3):
@@ -156,7 +156,7 @@ def _cell(p, origin, res, shape):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _reachable(grid, start, goal, hard_m, relax_cells):  # type: ignore[no-untyped-def]
+def _reachable(grid, start, goal, hard_m, relax_cells):
     """Whether cell ``goal`` is reachable from cell ``start`` by the steps the A* of
     ``apf_planner.core.grid`` allows (26-connected; a cell below ``hard_m`` only as the goal,
     within ``relax_cells`` of the start when it keeps at least the start's relaxed limit and

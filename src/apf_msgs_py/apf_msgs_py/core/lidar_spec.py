@@ -167,7 +167,7 @@ TWO_PI = 2.0 * math.pi
 
 
 @numba.njit(cache=True, error_model='numpy')
-def wrap_two_pi(x):  # type: ignore[no-untyped-def]
+def wrap_two_pi(x):
     """``x % (2 pi)`` bit for bit, without the floating modulo (a library call, the larger part
     of binning a point into its column) for |x| < 4 pi, the azimuths of the sensor and the
     map's binning: one subtraction or addition there, exact as fmod's is (Sterbenz's lemma),
@@ -183,14 +183,14 @@ def wrap_two_pi(x):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def wrap_pi(x):  # type: ignore[no-untyped-def]
+def wrap_pi(x):
     """``x`` wrapped into [-pi, pi): ``(x + pi) % (2 pi) - pi``, bit for bit (see
     :func:`wrap_two_pi`)."""
     return wrap_two_pi(x + math.pi) - math.pi
 
 
 @numba.njit(cache=True)
-def beam_trig(spec):  # type: ignore[no-untyped-def]
+def beam_trig(spec):
     """``(cos, sin of the channels' elevations (channels,), cos, sin of the columns' azimuths
     (columns,), column step rad)``: what the sensor's ray casting and the map's beam geometry
     both take."""

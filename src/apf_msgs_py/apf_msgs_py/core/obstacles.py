@@ -425,7 +425,7 @@ class ObstacleSet:
 
 
 @numba.njit(cache=True)
-def extruded_distance(dr, ux, uy, pz, z_min, z_max):  # type: ignore[no-untyped-def]
+def extruded_distance(dr, ux, uy, pz, z_min, z_max):
     """Signed distance and outward normal of a vertical extrusion over [z_min, z_max], given the
     signed horizontal distance ``dr`` to its footprint and the unit horizontal normal (ux, uy)."""
     above = pz - z_max
@@ -447,7 +447,7 @@ def extruded_distance(dr, ux, uy, pz, z_min, z_max):  # type: ignore[no-untyped-
 
 
 @numba.njit(cache=True)
-def _polygon_signed_distance(vertices, start, count, x, y):  # type: ignore[no-untyped-def]
+def _polygon_signed_distance(vertices, start, count, x, y):
     """Signed distance from (x, y) to a CCW simple polygon's boundary (negative inside) and the
     outward unit normal. Inside test by crossing number."""
     best = math.inf
@@ -493,7 +493,7 @@ def _polygon_signed_distance(vertices, start, count, x, y):  # type: ignore[no-u
 
 @numba.njit(cache=True, inline='always')
 def solid_distance(kind, cx, cy, cz, radius, hx, hy, hz, yaw, z_min, z_max, px, py,
-                   pz):  # type: ignore[no-untyped-def]
+                   pz):
     """:func:`obstacle_distance` of a sphere, cylinder or box given its row's values (``COL_*``)
     rather than the arrays: ``(d, nx, ny, nz)``. For hot loops: a kernel called with arrays
     counts references to them on every call."""
@@ -552,7 +552,7 @@ def solid_distance(kind, cx, cy, cz, radius, hx, hy, hz, yaw, z_min, z_max, px, 
 
 
 @numba.njit(cache=True)
-def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped-def]
+def obstacle_distance(rows, vertices, i, px, py, pz):
     """Signed surface distance (m) from (px, py, pz) to obstacle ``i`` and the outward unit
     normal (nx, ny, nz): ``(d, nx, ny, nz)``. Negative inside (minus the depth); degenerate
     directions (on an axis, at a centre) resolve to +x."""
@@ -570,7 +570,7 @@ def obstacle_distance(rows, vertices, i, px, py, pz):  # type: ignore[no-untyped
 
 
 @numba.njit(cache=True)
-def moved_into(rows, vertices, dt_s, rows_out, vertices_out):  # type: ignore[no-untyped-def]
+def moved_into(rows, vertices, dt_s, rows_out, vertices_out):
     """Write the set ``dt_s`` seconds later into ``rows_out``/``vertices_out`` (same shapes):
     centres, prism vertices and finite z bounds advanced by each velocity times ``dt_s``
     (the kernel form of :meth:`ObstacleSet.moved`). Returns whether anything moves."""
@@ -598,7 +598,7 @@ def moved_into(rows, vertices, dt_s, rows_out, vertices_out):  # type: ignore[no
 
 
 @numba.njit(cache=True)
-def surface_distances(rows, vertices, p):  # type: ignore[no-untyped-def]
+def surface_distances(rows, vertices, p):
     """Distances (m) from ``p`` (3,) to each obstacle surface, float64 (N,), and the unit
     normals from the closest surface point toward ``p``, float64 (N, 3).
 
@@ -618,7 +618,7 @@ def surface_distances(rows, vertices, p):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def min_clearance(rows, vertices, p):  # type: ignore[no-untyped-def]
+def min_clearance(rows, vertices, p):
     """The smallest signed surface distance (m) from ``p`` to any obstacle; +inf if none."""
     best = math.inf
     for i in range(rows.shape[0]):

@@ -108,7 +108,7 @@ ROBUST = int(Method.ROBUST)
 
 
 @numba.njit(cache=True)
-def _obstacle_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+def _obstacle_terms(method, prm, p, goal, rows, vertices):
     """Sum of the obstacle terms: ``(U_rep, vx, vy, vz)`` (potential m^2/s, velocity m/s)."""
     if method < KHATIB or method > ROBUST:
         raise ValueError("method must be a Method value (0..4)")
@@ -158,7 +158,7 @@ def _obstacle_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-un
 
 
 @numba.njit(cache=True)
-def potential(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+def potential(method, prm, p, goal, rows, vertices):
     """Total potential U (m^2/s) of ``method`` at ``p`` (3,) for ``goal`` (3,)."""
     gx = p[0] - goal[0]
     gy = p[1] - goal[1]
@@ -168,7 +168,7 @@ def potential(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-
 
 
 @numba.njit(cache=True)
-def velocity_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+def velocity_terms(method, prm, p, goal, rows, vertices):
     """``(attractive (3,), repulsive (3,))`` velocity terms (m/s); their sum is
     :func:`velocity`. The repulsive term holds every obstacle term (New APF's goal pull too)."""
     _, vx, vy, vz = _obstacle_terms(method, prm, p, goal, rows, vertices)
@@ -184,7 +184,7 @@ def velocity_terms(method, prm, p, goal, rows, vertices):  # type: ignore[no-unt
 
 
 @numba.njit(cache=True)
-def velocity(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+def velocity(method, prm, p, goal, rows, vertices):
     """Unsaturated velocity -grad U (m/s), float64 (3,)."""
     _, vx, vy, vz = _obstacle_terms(method, prm, p, goal, rows, vertices)
     k_a = prm[P_KA]
@@ -196,7 +196,7 @@ def velocity(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-d
 
 
 @numba.njit(cache=True)
-def saturate(v, limit):  # type: ignore[no-untyped-def]
+def saturate(v, limit):
     """Scale ``v`` (3,) in place to at most ``limit`` in norm, its direction kept."""
     speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if speed > limit:
@@ -207,7 +207,7 @@ def saturate(v, limit):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def command(method, prm, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+def command(method, prm, p, goal, rows, vertices):
     """:func:`velocity` saturated to ``max_speed_m_s`` with its direction kept, float64 (3,)."""
     out = velocity(method, prm, p, goal, rows, vertices)
     saturate(out, prm[P_VMAX])
@@ -222,7 +222,7 @@ NB_COLS = 7
 
 
 @numba.njit(cache=True)
-def with_neighbours(rows, nbrs):  # type: ignore[no-untyped-def]
+def with_neighbours(rows, nbrs):
     """The obstacle rows (N, OBSTACLE_COLS) followed by one sphere row per neighbour of
     ``nbrs`` (K, NB_COLS): centre at its position, its radius, moving at its velocity. Spheres
     use no vertices, so the prisms' vertex slices stay valid."""
@@ -244,7 +244,7 @@ def with_neighbours(rows, nbrs):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def command_with_neighbours(method, prm, p, goal, rows, vertices, nbrs):  # type: ignore[no-untyped-def]
+def command_with_neighbours(method, prm, p, goal, rows, vertices, nbrs):
     """:func:`command` with the neighbours ``nbrs`` (K, NB_COLS) as moving point obstacles of
     their radius (a paper method's view of other vehicles)."""
     return command(method, prm, p, goal, with_neighbours(rows, nbrs), vertices)

@@ -60,7 +60,7 @@ MAX_CELLS = 1_500_000
 
 
 @numba.njit(cache=True)
-def obstacle_aabb(rows, vertices, i):  # type: ignore[no-untyped-def]
+def obstacle_aabb(rows, vertices, i):
     """Axis-aligned bounds of obstacle ``i``: ``(xlo, ylo, zlo, xhi, yhi, zhi)`` (m; z may be
     infinite for unbounded cylinders and prisms)."""
     kind = int(rows[i, COL_KIND])
@@ -95,7 +95,7 @@ def obstacle_aabb(rows, vertices, i):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _index_range(lo_world, hi_world, origin, res, n):  # type: ignore[no-untyped-def]
+def _index_range(lo_world, hi_world, origin, res, n):
     """Cells whose centres lie in [lo_world, hi_world], clipped to [0, n)."""
     if hi_world < origin or lo_world > origin + n * res:
         return 0, 0
@@ -105,7 +105,7 @@ def _index_range(lo_world, hi_world, origin, res, n):  # type: ignore[no-untyped
 
 
 @numba.njit(cache=True)
-def clearance_grid(rows, vertices, origin, res, shape, cap):  # type: ignore[no-untyped-def]
+def clearance_grid(rows, vertices, origin, res, shape, cap):
     """Clearance (m) of each cell centre ``origin + (i + 1/2) res``, capped at ``cap``:
     float64 array of ``shape`` (nx, ny, nz)."""
     nx, ny, nz = shape[0], shape[1], shape[2]
@@ -128,7 +128,7 @@ def clearance_grid(rows, vertices, origin, res, shape, cap):  # type: ignore[no-
 
 
 @numba.njit(cache=True)
-def _cell_of(p, origin, res, shape):  # type: ignore[no-untyped-def]
+def _cell_of(p, origin, res, shape):
     out = np.empty(3, dtype=np.int64)
     for k in range(3):
         c = int(math.floor((p[k] - origin[k]) / res))
@@ -138,7 +138,7 @@ def _cell_of(p, origin, res, shape):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def _astar(grid, start, goal, hard_m, soft_m, weight, relax_start, relax_goal,
-           relax_cells):  # type: ignore[no-untyped-def]
+           relax_cells):
     """Cell path (K, 3) int64 from ``start`` to ``goal`` cells; (0, 3) if none. A cell below
     ``hard_m`` is passable within ``relax_cells`` of the start if its clearance is at least
     ``relax_start`` and no less than the cell the step comes from, and within ``relax_cells`` of
@@ -218,7 +218,7 @@ def _astar(grid, start, goal, hard_m, soft_m, weight, relax_start, relax_goal,
 
 
 @numba.njit(cache=True)
-def segment_clear(rows, vertices, p, q, spacing, need):  # type: ignore[no-untyped-def]
+def segment_clear(rows, vertices, p, q, spacing, need):
     """Whether every sample (at most ``spacing`` apart) of segment pq has an exact clearance
     of at least ``need`` (m)."""
     length = math.sqrt((q[0] - p[0]) ** 2 + (q[1] - p[1]) ** 2 + (q[2] - p[2]) ** 2)
@@ -235,7 +235,7 @@ def segment_clear(rows, vertices, p, q, spacing, need):  # type: ignore[no-untyp
 
 @numba.njit(cache=True)
 def grid_path(rows, vertices, start, goal, origin, res, shape, hard_m, soft_m,
-              weight):  # type: ignore[no-untyped-def]
+              weight):
     """A path from ``start`` (3,) to ``goal`` (3,) (m) that keeps clearance >= ``hard_m`` where
     it can (see the module docstring): float64 (K, 3) way points, ``start`` first and ``goal``
     last, or (0, 3) if the grid holds no such path."""
@@ -288,7 +288,7 @@ def grid_path(rows, vertices, start, goal, origin, res, shape, hard_m, soft_m,
 
 
 @numba.njit(cache=True)
-def fit_resolution(lo, hi, res, max_cells):  # type: ignore[no-untyped-def]
+def fit_resolution(lo, hi, res, max_cells):
     """The cell size (>= ``res``, m) that keeps the box [lo, hi] (m) under ``max_cells`` cells,
     and the grid shape (3,) int64."""
     shape = np.empty(3, dtype=np.int64)

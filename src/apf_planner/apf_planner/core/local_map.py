@@ -256,7 +256,7 @@ class MapParams:
 
 
 @numba.njit(cache=True, error_model='numpy')
-def table_size(capacity):  # type: ignore[no-untyped-def]
+def table_size(capacity):
     """Slots of the hash table for ``capacity`` cells: a power of two, at least twice it."""
     size = 1
     while size < 2 * capacity:
@@ -270,7 +270,7 @@ def table_size(capacity):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def fov_filter(mp, spec, v):  # type: ignore[no-untyped-def]
+def fov_filter(mp, spec, v):
     """Limit ``v`` (3,) in place so the vehicle climbs or descends no steeper than the
     sensor's fan reaches (``vertical_min_deg`` / ``vertical_max_deg``), plus
     ``blind_speed_m_s``; returns 1 if it bound.
@@ -297,7 +297,7 @@ def fov_filter(mp, spec, v):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def cell_key(x, y, z, voxel):  # type: ignore[no-untyped-def]
+def cell_key(x, y, z, voxel):
     """The int64 key of the cell holding (x, y, z)."""
     ix = int(math.floor(x / voxel)) + _OFF
     iy = int(math.floor(y / voxel)) + _OFF
@@ -306,7 +306,7 @@ def cell_key(x, y, z, voxel):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _slot(key, mask):  # type: ignore[no-untyped-def]
+def _slot(key, mask):
     """Home slot of ``key``: a murmur3-style finaliser, so that every bit of the packed
     (ix, iy, iz) reaches the low bits the mask keeps."""
     h = key ^ (key >> 33)
@@ -318,7 +318,7 @@ def _slot(key, mask):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _find(table, keys, key):  # type: ignore[no-untyped-def]
+def _find(table, keys, key):
     mask = table.shape[0] - 1
     s = _slot(key, mask)
     while True:
@@ -331,7 +331,7 @@ def _find(table, keys, key):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _insert_slot(table, keys, key, idx):  # type: ignore[no-untyped-def]
+def _insert_slot(table, keys, key, idx):
     mask = table.shape[0] - 1
     s = _slot(key, mask)
     while table[s] != _EMPTY:
@@ -340,7 +340,7 @@ def _insert_slot(table, keys, key, idx):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _root(parent, i):  # type: ignore[no-untyped-def]
+def _root(parent, i):
     while parent[i] != i:
         parent[i] = parent[parent[i]]
         i = parent[i]
@@ -348,7 +348,7 @@ def _root(parent, i):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
+def _channel_of(spec, vz, r):
     """``(channel, elevation offset rad, elevation)`` of the channel nearest the sensor-frame
     direction whose z component is ``vz`` over its length ``r``; channel -1 when outside the
     layout."""
@@ -364,7 +364,7 @@ def _channel_of(spec, vz, r):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
+def _column_of(spec, vx, vy):
     """``(column, azimuth offset rad)`` of the column nearest the sensor-frame direction
     (vx, vy, .); column -1 when outside the layout."""
     ncol = int(spec[L_COLUMNS])
@@ -388,7 +388,7 @@ def _column_of(spec, vx, vy):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
+def _beam_of(spec, vx, vy, vz, r):
     """``(channel, column, elevation offset rad, azimuth offset rad, elevation)`` of the beam
     nearest the sensor-frame direction (vx, vy, vz)/r; channel -1 when outside the layout."""
     k, d_el, el = _channel_of(spec, vz, r)
@@ -401,7 +401,7 @@ def _beam_of(spec, vx, vy, vz, r):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def cloud_image(mp, spec, points, origin, rot):  # type: ignore[no-untyped-def]
+def cloud_image(mp, spec, points, origin, rot):
     """Step 1 of an integration: the nearest return (m) per beam of the sensor layout, for a
     cloud (N, 3) in ``odom`` taken from ``origin`` with the body->odom ``rot``; ``max_range_m``
     for a beam without a return when ``clear_no_return``, else -1 (unknown)."""
@@ -430,7 +430,7 @@ def cloud_image(mp, spec, points, origin, rot):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def image_of_ranges(mp, spec, ranges):  # type: ignore[no-untyped-def]
+def image_of_ranges(mp, spec, ranges):
     """:func:`cloud_image` of a sensor's own range image (channels, columns; ``inf`` = no
     return): the same image without binning the points (an organized cloud)."""
     image = ranges.copy()
@@ -443,7 +443,7 @@ def image_of_ranges(mp, spec, ranges):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _key_order(keys, sorted_upto, count):  # type: ignore[no-untyped-def]
+def _key_order(keys, sorted_upto, count):
     """The indices of ``keys[:count]`` in key order, when ``keys[:sorted_upto]`` is already in
     key order (checked; a full sort otherwise): the new cells are sorted and merged in."""
     for i in range(1, sorted_upto):
@@ -465,7 +465,7 @@ def _key_order(keys, sorted_upto, count):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _permute(keys, pts, score, t_hit, order):  # type: ignore[no-untyped-def]
+def _permute(keys, pts, score, t_hit, order):
     """Reorder the first ``len(order)`` cells so that cell ``m`` is the old ``order[m]``."""
     n = order.shape[0]
     k2 = keys[:n][order]
@@ -480,7 +480,7 @@ def _permute(keys, pts, score, t_hit, order):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True, error_model='numpy')
 def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_label, image,
-                  points, origin, rot, t, ground_z):  # type: ignore[no-untyped-def]
+                  points, origin, rot, t, ground_z):
     """Integrate one cloud ``points`` (N, 3) in ``odom``, taken at time ``t`` (s) from
     ``origin`` (3,) with the sensor's body->odom rotation ``rot`` (3, 3), over the ground
     ``ground_z``, given its beam image (:func:`cloud_image`; see the module docstring).
@@ -672,7 +672,7 @@ def map_integrate(mp, spec, keys, pts, score, t_hit, table, meta, hard, hard_lab
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _segment_point(hard, i, p):  # type: ignore[no-untyped-def]
+def _segment_point(hard, i, p):
     """The point of hard segment ``i`` nearest ``p`` and its distance."""
     x = hard[i, COL_CX]
     y = hard[i, COL_CY]
@@ -682,7 +682,7 @@ def _segment_point(hard, i, p):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def map_field_rows(hard, hard_label, meta, p, reach, voxel, out):  # type: ignore[no-untyped-def]
+def map_field_rows(hard, hard_label, meta, p, reach, voxel, out):
     """The field set at ``p`` (3,): one radius-0 sphere per cluster, at the cluster's surface
     point nearest ``p``, for the clusters within ``reach`` (m), into ``out`` (>= clusters,
     OBSTACLE_COLS); returns how many.
@@ -812,14 +812,14 @@ seeds alone range from 1 to 4: not a difference these worlds can show)."""
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _column_key(x, y, voxel):  # type: ignore[no-untyped-def]
+def _column_key(x, y, voxel):
     """The column key (ix, iy) of the cells holding (x, y): ``cell_key >> _BITS``."""
     return (((int(math.floor(x / voxel)) + _OFF) << _BITS)
             | (int(math.floor(y / voxel)) + _OFF))
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _column_table(cols, m):  # type: ignore[no-untyped-def]
+def _column_table(cols, m):
     """A hash of the first row of each column of ``cols[:m]`` (rows of a column consecutive,
     as the hard set has them)."""
     ctab = np.full(table_size(max(m, 1)), _EMPTY, dtype=np.int64)
@@ -834,7 +834,7 @@ def _column_table(cols, m):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _column_first(ctab, cols, key):  # type: ignore[no-untyped-def]
+def _column_first(ctab, cols, key):
     """The first row of column ``key`` (-1: none)."""
     mask = ctab.shape[0] - 1
     s = _slot(key, mask)
@@ -846,14 +846,14 @@ def _column_first(ctab, cols, key):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _segment_of(hard, cols, ctab, m, x, y, z, voxel):  # type: ignore[no-untyped-def]
+def _segment_of(hard, cols, ctab, m, x, y, z, voxel):
     """The hard row whose segment holds (x, y, z) within half a voxel (-1: none)."""
     key = _column_key(x, y, voxel)
     return _segment_in(hard, cols, m, _column_first(ctab, cols, key), key, z, voxel)
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _segment_in(hard, cols, m, h, key, z, voxel):  # type: ignore[no-untyped-def]
+def _segment_in(hard, cols, m, h, key, z, voxel):
     """The row of column ``key`` (its first row ``h``, -1: none) whose segment holds height
     ``z`` within half a voxel (-1: none)."""
     if h < 0:
@@ -871,7 +871,7 @@ def _segment_in(hard, cols, m, h, key, z, voxel):  # type: ignore[no-untyped-def
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untyped-def]
+def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):
     """The return at range ``r`` of beam (k, j) from ``o`` with ``rot``, in ``odom``."""
     bx = ce[k] * ca[j]
     by = ce[k] * sa[j]
@@ -882,7 +882,7 @@ def _beam_point(r, o, rot, ce, se, ca, sa, k, j, out):  # type: ignore[no-untype
 
 @numba.njit(cache=True, error_model='numpy', inline='always')
 def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max, qx, qy,
-             qz):  # type: ignore[no-untyped-def]
+             qz):
     """``(tx, ty, tz, got)``: the sum of the differences to ``q`` of the returns of beams
     (k -+ dk, j -+ dj), signed by side, that lie within ``lim`` of it (the columns wrap round
     when ``full``), and how many did."""
@@ -923,7 +923,7 @@ def _tangent(img, o, rot, ce, se, ca, sa, k, j, dk, dj, full, lim, r_min, r_max,
 
 @numba.njit(cache=True, error_model='numpy', inline='always')
 def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_min, r_max,
-                      noise, full, n):  # type: ignore[no-untyped-def]
+                      noise, full, n):
     """The unit normal, toward the sensor, of the surface that beam (k, j) of image ``img``
     (taken from ``o`` with ``rot``) returned ``q`` from, into ``n``; False when its
     neighbours do not give one or the beam grazes it (``TRACK_MIN_INCIDENCE``). Tangents:
@@ -967,7 +967,7 @@ def _reference_normal(img, o, rot, ce, se, ca, sa, step, dv, k, j, q, voxel, r_m
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _ridge_solve(acc, c, dt, out):  # type: ignore[no-untyped-def]
+def _ridge_solve(acc, c, dt, out):
     """Solve (A + ridge I) v dt = b for cluster ``c`` of ``acc`` (A's six entries xx yy zz xy
     xz yz, then b (3)) into ``out``."""
     lam = TRACK_RIDGE * (acc[c, 0] + acc[c, 1] + acc[c, 2]) + 1e-12
@@ -994,7 +994,7 @@ def _ridge_solve(acc, c, dt, out):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _predecessors(hard_label, cols, m, clusters, tk, tk_rows):  # type: ignore[no-untyped-def]
+def _predecessors(hard_label, cols, m, clusters, tk, tk_rows):
     """Each cluster's cluster in the previous integration (-1: new): the one most of its rows'
     columns belonged to (ties to the lowest label)."""
     pred = np.full(clusters, -1, dtype=np.int64)
@@ -1027,7 +1027,7 @@ def _predecessors(hard_label, cols, m, clusters, tk, tk_rows):  # type: ignore[n
 
 @numba.njit(cache=True, error_model='numpy')
 def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z, tk,
-              tk_image, tk_rows, tk_vel, tk_norm):  # type: ignore[no-untyped-def]
+              tk_image, tk_rows, tk_vel, tk_norm):
     """Estimate each cluster's velocity from this scan against the previous one and write it
     into the hard set's velocity columns (``COL_VX..COL_VZ`` of rows ``0 ..
     meta[MT_HARD]-1``): called right after :func:`map_integrate` with the same ``image``,
@@ -1255,7 +1255,7 @@ def map_track(mp, spec, meta, hard, hard_label, image, origin, rot, t, ground_z,
 
 
 @numba.njit(cache=True)
-def track_state(channels, columns, capacity):  # type: ignore[no-untyped-def]
+def track_state(channels, columns, capacity):
     """The tracker's state for :func:`map_track`, zeros: ``(tk (TK_SIZE,), tk_image (channels,
     columns), tk_rows (capacity, TR_SIZE), tk_vel (capacity, TV_SIZE), tk_norm (2, channels,
     columns, TN_SIZE))`` (one lane of :func:`map_arrays`)."""
@@ -1264,7 +1264,7 @@ def track_state(channels, columns, capacity):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def map_arrays(lanes, capacity, channels, columns):  # type: ignore[no-untyped-def]
+def map_arrays(lanes, capacity, channels, columns):
     """Empty maps of ``capacity`` cells for ``lanes`` vehicles of a sensor of ``channels`` x
     ``columns`` beams, each array with a leading lane axis: ``(keys, pts, score, t_hit, table,
     meta, hard, hard_label, field_rows, tk, tk_image, tk_rows, tk_vel, tk_norm)``, the

@@ -158,7 +158,7 @@ REACH_SLACK_M = 1e-6
 
 
 @numba.njit(cache=True)
-def robust_reset(state, t_s, goal, p):  # type: ignore[no-untyped-def]
+def robust_reset(state, t_s, goal, p):
     """Start a new goal (3,) at time ``t_s`` with the vehicle at ``p`` (3,)."""
     state[R_MODE] = MODE_FIELD
     state[R_BEST] = np.inf
@@ -176,12 +176,12 @@ def robust_reset(state, t_s, goal, p):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _norm(x, y, z):  # type: ignore[no-untyped-def]
+def _norm(x, y, z):
     return math.sqrt(x * x + y * y + z * z)
 
 
 @numba.njit(cache=True)
-def _segment_projection(path, k, p):  # type: ignore[no-untyped-def]
+def _segment_projection(path, k, p):
     """Projection of ``p`` on segment k of ``path``: ``(t in [0, 1], distance m)``."""
     ax = path[k, PATH_X]
     ay = path[k, PATH_X + 1]
@@ -198,7 +198,7 @@ def _segment_projection(path, k, p):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _point_at(path, k, s_target):  # type: ignore[no-untyped-def]
+def _point_at(path, k, s_target):
     """The point of ``path`` at arc length ``s_target`` (m), searching from segment k on."""
     n = path.shape[0]
     target = np.empty(3)
@@ -213,7 +213,7 @@ def _point_at(path, k, s_target):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def rows_within(rows, vertices, p, reach):  # type: ignore[no-untyped-def]
+def rows_within(rows, vertices, p, reach):
     """The rows of ``rows`` (in their order) whose surface lies within ``reach`` (m) of ``p``
     (3,), and every prism (a prism row indexes ``vertices``, which the copy shares). A signed
     surface distance changes by at most the distance moved, so within ``reach - r`` of ``p`` no
@@ -229,7 +229,7 @@ def rows_within(rows, vertices, p, reach):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _kept(rows, keep):  # type: ignore[no-untyped-def]
+def _kept(rows, keep):
     """The rows of ``rows`` (K, C) where ``keep`` (K,) is true, in their order (a copy)."""
     out = np.empty((np.count_nonzero(keep), rows.shape[1]))
     k = 0
@@ -241,7 +241,7 @@ def _kept(rows, keep):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _sub_goal(prm, state, path, p, rows, vertices):  # type: ignore[no-untyped-def]
+def _sub_goal(prm, state, path, p, rows, vertices):
     """The sub-goal (3,) up to ``robust_lookahead_m`` ahead of the vehicle's projection on the
     escape path, and the path length still ahead of the vehicle (m, its offset from the path
     included). Moves the current segment forward (never back).
@@ -281,7 +281,7 @@ def _sub_goal(prm, state, path, p, rows, vertices):  # type: ignore[no-untyped-d
 
 
 @numba.njit(cache=True)
-def search_box(prm, p, goal, start, grow):  # type: ignore[no-untyped-def]
+def search_box(prm, p, goal, start, grow):
     """The escape grid's box ``(lo (3,), hi (3,))`` (m): the bounds of the vehicle ``p``, the
     ``goal`` and where the flight began (``start``), grown by ``grow`` horizontally and half of
     it vertically, never below ``robust_min_altitude_m`` unless a point is."""
@@ -296,7 +296,7 @@ def search_box(prm, p, goal, start, grow):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def plan_escape(prm, state, path, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+def plan_escape(prm, state, path, p, goal, rows, vertices):
     """Search an escape path from ``p`` to ``goal`` into ``path``; return its way point count
     (0 when the grid holds no path; the state is then left in field mode).
 
@@ -339,7 +339,7 @@ def plan_escape(prm, state, path, p, goal, rows, vertices):  # type: ignore[no-u
 
 
 @numba.njit(cache=True)
-def _closing_limit(h, a, tau):  # type: ignore[no-untyped-def]
+def _closing_limit(h, a, tau):
     """Closing speed (m/s) from which the vehicle stops within ``h`` (m) with deceleration
     ``a`` and lag ``tau``; negative (move away) when ``h < 0``."""
     if h >= 0.0:
@@ -348,7 +348,7 @@ def _closing_limit(h, a, tau):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def ground_filter(prm, ground_z, p, v):  # type: ignore[no-untyped-def]
+def ground_filter(prm, ground_z, p, v):
     """Limit ``v`` (3,) in place so the vehicle at ``p`` (3,) can brake before the ground plane
     ``z = ground_z`` plus ``robust_safety_radius_m``: the ground is a half-space obstacle under
     the same braking model as the robust safety filter (``robust_brake_accel_m_s2``,
@@ -378,7 +378,7 @@ def ground_filter(prm, ground_z, p, v):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _edge_distance(vertices, k, k_next, px, py):  # type: ignore[no-untyped-def]
+def _edge_distance(vertices, k, k_next, px, py):
     """Distance (m, >= 0) from (px, py) to polygon edge k -> k_next and the unit direction from
     the edge's closest point to the point (the edge's outward normal when on it)."""
     ax = vertices[k, 0]
@@ -397,7 +397,7 @@ def _edge_distance(vertices, k, k_next, px, py):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _obstacle_constraints(prm, p, goal, rows, vertices, cons, m):  # type: ignore[no-untyped-def]
+def _obstacle_constraints(prm, p, goal, rows, vertices, cons, m):
     """Write the obstacles' braking limits into ``cons`` from row ``m`` on (``n . v >= c`` as
     ``[nx, ny, nz, c]``); return the new row count."""
     safe = prm[P_SAFE]
@@ -447,7 +447,7 @@ def _obstacle_constraints(prm, p, goal, rows, vertices, cons, m):  # type: ignor
 
 
 @numba.njit(cache=True)
-def _constraint_rows(rows):  # type: ignore[no-untyped-def]
+def _constraint_rows(rows):
     """Most limits the obstacles ``rows`` give: one each, and one more per prism wall."""
     walls = 0
     for i in range(rows.shape[0]):
@@ -457,7 +457,7 @@ def _constraint_rows(rows):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _project(cons, m, v, v_max):  # type: ignore[no-untyped-def]
+def _project(cons, m, v, v_max):
     """Project ``v`` in place cyclically onto the half-spaces ``cons[:m]`` (at most 64 sweeps),
     then cap its norm at ``v_max`` or the largest required speed."""
     cap = v_max
@@ -479,7 +479,7 @@ def _project(cons, m, v, v_max):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-def]
+def safety_filter(prm, p, goal, v, rows, vertices):
     """Limit ``v`` (3,) in place so the vehicle can brake before every obstacle's surface plus
     the safety radius (see the module docstring); returns the number of active limits.
 
@@ -499,7 +499,7 @@ def safety_filter(prm, p, goal, v, rows, vertices):  # type: ignore[no-untyped-d
 
 
 @numba.njit(cache=True)
-def neighbour_limit(prm, h, s):  # type: ignore[no-untyped-def]
+def neighbour_limit(prm, h, s):
     """The least speed (m/s) at which this vehicle must move away from a neighbour (along the
     unit vector from the neighbour to it) when the room left to the neighbour's body plus the
     safety radius is ``h`` (m) and the neighbour comes toward it at ``s`` (m/s).
@@ -515,7 +515,7 @@ def neighbour_limit(prm, h, s):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _neighbour_constraints(prm, p, nbrs, cons, m):  # type: ignore[no-untyped-def]
+def _neighbour_constraints(prm, p, nbrs, cons, m):
     """Write the neighbours' shared limits (:func:`neighbour_limit`) into ``cons`` from row
     ``m`` on; return the new row count."""
     safe = prm[P_SAFE]
@@ -545,7 +545,7 @@ def _neighbour_constraints(prm, p, nbrs, cons, m):  # type: ignore[no-untyped-de
 
 
 @numba.njit(cache=True)
-def swarm_safety_filter(prm, p, goal, v, rows, vertices, nbrs):  # type: ignore[no-untyped-def]
+def swarm_safety_filter(prm, p, goal, v, rows, vertices, nbrs):
     """:func:`safety_filter` with the neighbours' shared limits as well (one projection onto
     all of them); returns the number of active limits."""
     cons = np.empty((_constraint_rows(rows) + nbrs.shape[0], 4))
@@ -558,7 +558,7 @@ def swarm_safety_filter(prm, p, goal, v, rows, vertices, nbrs):  # type: ignore[
 
 
 @numba.njit(cache=True)
-def right_hand(prm, p, v, nbrs):  # type: ignore[no-untyped-def]
+def right_hand(prm, p, v, nbrs):
     """Add the right-hand rule to the command ``v`` (3,) in place: for every neighbour ahead
     (its horizontal bearing within 90 degrees of the command's horizontal direction) whose
     body is within ``robust_right_hand_range_m`` of this vehicle's safety radius, a sideways
@@ -604,7 +604,7 @@ def right_hand(prm, p, v, nbrs):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True)
 def _robust_field(prm, state, path, t_s, p, goal, rows, vertices, escape_rows,
-                  escape_vertices):  # type: ignore[no-untyped-def]
+                  escape_vertices):
     """The robust method before its filter: stuck detection, escape, New APF toward the goal
     or the sub-goal, saturated; updates ``state`` and ``path``. The field sees
     ``rows``/``vertices``, the escape search and the sub-goal's line of sight
@@ -643,7 +643,7 @@ def _robust_field(prm, state, path, t_s, p, goal, rows, vertices, escape_rows,
 
 
 @numba.njit(cache=True)
-def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ignore[no-untyped-def]
+def robust_command(prm, state, path, t_s, p, goal, rows, vertices):
     """The robust velocity setpoint (3,) m/s at time ``t_s`` for position ``p`` (3,) and
     ``goal`` (3,); updates ``state`` and ``path``. A new goal resets the state."""
     return robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, rows, vertices)
@@ -651,7 +651,7 @@ def robust_command(prm, state, path, t_s, p, goal, rows, vertices):  # type: ign
 
 @numba.njit(cache=True)
 def robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, hard_rows,
-                        hard_vertices):  # type: ignore[no-untyped-def]
+                        hard_vertices):
     """:func:`robust_command` with the New APF field computed from ``rows``/``vertices`` and
     everything that needs the whole geometry (the escape grid, its line-of-sight checks, the
     safety filter) from ``hard_rows``/``hard_vertices``. With shapes the two are the same set;
@@ -664,7 +664,7 @@ def robust_command_sets(prm, state, path, t_s, p, goal, rows, vertices, hard_row
 
 @numba.njit(cache=True)
 def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
-                         nbrs):  # type: ignore[no-untyped-def]
+                         nbrs):
     """:func:`robust_command` among neighbours ``nbrs`` (K, NB_COLS): they are moving sphere
     obstacles of their radius for the field and the stuck detection; those that hold still
     (slower than ``HOLDING_SPEED_M_S``: arrived, hovering, or without a planner) are spheres of
@@ -679,7 +679,7 @@ def robust_command_swarm(prm, state, path, t_s, p, goal, rows, vertices,
 
 @numba.njit(cache=True)
 def robust_command_swarm_sets(prm, state, path, t_s, p, goal, rows, vertices, hard_rows,
-                              hard_vertices, nbrs):  # type: ignore[no-untyped-def]
+                              hard_vertices, nbrs):
     """:func:`robust_command_swarm` with the field set ``rows``/``vertices`` and the hard set
     ``hard_rows``/``hard_vertices`` of :func:`robust_command_sets` (the same set with shapes;
     from the local map, one nearest point per cluster and every occupied column). With no
@@ -708,7 +708,7 @@ def robust_command_swarm_sets(prm, state, path, t_s, p, goal, rows, vertices, ha
 
 
 @numba.njit(cache=True)
-def _neighbours_in_reach(prm, p, nbrs):  # type: ignore[no-untyped-def]
+def _neighbours_in_reach(prm, p, nbrs):
     """The rows of ``nbrs`` that can change the command at ``p``: within the influence radius
     of the field, the right-hand rule's range, or giving an active limit of the filter
     (:func:`neighbour_limit` above ``-max_speed_m_s``). The others contribute exactly nothing,

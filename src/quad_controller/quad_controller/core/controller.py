@@ -158,7 +158,7 @@ def _hypot(x: float, y: float) -> float:
 @numba.njit(cache=True, inline='always')
 def control_law(cp, vp, vx, vy, vz, phi, theta, psi, p, q, r, vx_sp, vy_sp, vz_sp, yaw_rate_sp,
                 yaw_ref, dt_s, sph, cph, cth, sps, cps, tan_tilt,
-                cos_tilt):  # type: ignore[no-untyped-def]
+                cos_tilt):
     """The control law (module docstring) on scalars: ``(w1, w2, w3, w4, new yaw_ref)``.
 
     Takes the state's velocity, attitude and body rates, the sines and cosines of roll, pitch

@@ -91,7 +91,7 @@ def allocation_matrix_inverse(vp: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True, inline='always')
-def speeds_for_wrench(vp, thrust, tau_x, tau_y, tau_z):  # type: ignore[no-untyped-def]
+def speeds_for_wrench(vp, thrust, tau_x, tau_y, tau_z):
     """The rotor speeds ``(w1, w2, w3, w4)`` rad/s for the wrench, with the saturation
     priorities of the module docstring. Scalar kernel for other kernels (plain arithmetic: it
     vectorises in a loop over vehicles)."""

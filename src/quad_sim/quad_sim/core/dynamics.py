@@ -232,7 +232,7 @@ def _rk4_into(s, c1, c2, c3, c4, prm, dt, work, out):
 
 
 @numba.njit(cache=True)
-def _ground_contact(s0, out, ground_z):  # type: ignore[no-untyped-def]
+def _ground_contact(s0, out, ground_z):
     """Cut the step ``s0 -> out`` (``out[IZ] < ground_z``) at the ground, in place in ``out``;
     returns the vertical impact speed, m/s (>= 0), interpolated at the crossing."""
     dz = s0[IZ] - out[IZ]
@@ -252,7 +252,7 @@ def _ground_contact(s0, out, ground_z):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True)
-def _rk4_ground_steps(a, c1, c2, c3, c4, prm, dt_s, n, ground_z, work, bb):  # type: ignore[no-untyped-def]
+def _rk4_ground_steps(a, c1, c2, c3, c4, prm, dt_s, n, ground_z, work, bb):
     """``n`` RK4 steps from ``a`` (overwritten with the result) over a ground at ``ground_z``;
     returns the impact speed of a crash (the steps stop there), NaN when there was none."""
     for _ in range(n):
@@ -290,7 +290,7 @@ def rk4_steps(state: np.ndarray, rotor_cmd: np.ndarray, prm: np.ndarray, dt_s: f
 
 
 @numba.njit(cache=True)
-def rk4_steps_ground(state, rotor_cmd, prm, dt_s, n, ground_z_m):  # type: ignore[no-untyped-def]
+def rk4_steps_ground(state, rotor_cmd, prm, dt_s, n, ground_z_m):
     """:func:`rk4_steps` over the ground at ``ground_z_m`` that also says whether it crashed:
     ``(state (16,), impact)``, ``impact`` the vertical speed (m/s) of an impact faster than
     ``CRASH_SPEED_M_S`` (the steps stop there, the vehicle on the ground), NaN when none."""
@@ -308,7 +308,7 @@ def rk4_steps_ground(state, rotor_cmd, prm, dt_s, n, ground_z_m):  # type: ignor
 
 
 @numba.njit(cache=True)
-def state_fault(state):  # type: ignore[no-untyped-def]
+def state_fault(state):
     """The ``FAULT_*`` code of a state (16,): ``FAULT_NONE`` for one a quadrotor can be in."""
     for i in range(STATE_SIZE):
         if not math.isfinite(state[i]):
@@ -372,7 +372,7 @@ _C10 = -1.0 / 3628800.0
 
 
 @numba.njit(cache=True, inline='always')
-def _sincos_shifted(s0, c0, d):  # type: ignore[no-untyped-def]
+def _sincos_shifted(s0, c0, d):
     """``(sin(a0 + d), cos(a0 + d))`` from ``s0 = sin a0``, ``c0 = cos a0`` and a small ``d``.
 
     Angle addition with the Taylor series of sin d (to d^9) and cos d (to d^10). For
@@ -389,7 +389,7 @@ def _sincos_shifted(s0, c0, d):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True, inline='always')
 def _lane_derivative(vx, vy, vz, p, q, r, w1, w2, w3, w4, c1, c2, c3, c4, sph, cph, sth, cth,
-                     sps, cps, m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin):  # type: ignore[no-untyped-def]
+                     sps, cps, m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin):
     """:func:`_derivative_into` for one lane, the sines and cosines given, as a 16-tuple.
 
     The same expressions in the same order as :func:`_derivative_into` (so the same rounding),
@@ -428,7 +428,7 @@ def _lane_derivative(vx, vy, vz, p, q, r, w1, w2, w3, w4, c1, c2, c3, c4, sph, c
 
 
 @numba.njit(cache=True, inline='always')
-def _lane_axpy(s, h, k):  # type: ignore[no-untyped-def]
+def _lane_axpy(s, h, k):
     """The stage state ``s + h k`` of one lane (16-tuples), as :func:`_rk4_into` forms it."""
     return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3],
             s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7],
@@ -438,7 +438,7 @@ def _lane_axpy(s, h, k):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True, inline='always')
 def _lane_stage(x, sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0, ps0, c1, c2, c3, c4,
-                m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin):  # type: ignore[no-untyped-def]
+                m, Jxx, Jyy, Jzz, d, b, k, tau_m, g, c_lin):
     """One RK4 stage of one lane: the derivative at the stage state ``x`` (16-tuple), the sines
     and cosines of its angles shifted from those at the start of the call (``*0``)."""
     sph, cph = _sincos_shifted(sph0, cph0, x[6] - ph0)
@@ -450,7 +450,7 @@ def _lane_stage(x, sph0, cph0, ph0, sth0, cth0, th0, sps0, cps0, ps0, c1, c2, c3
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _rk4_lanes_step(blk, n, prm, dt):  # type: ignore[no-untyped-def]
+def _rk4_lanes_step(blk, n, prm, dt):
     """One RK4 step of every lane ``j < n`` of the block, in place (see :func:`rk4_lanes`)."""
     m = prm[V_MASS]
     Jxx = prm[V_JXX]
@@ -522,7 +522,7 @@ def _rk4_lanes_step(blk, n, prm, dt):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def rk4_lanes(blk, n, prm, dt_s, steps, ground=False):  # type: ignore[no-untyped-def]
+def rk4_lanes(blk, n, prm, dt_s, steps, ground=False):
     """Advance lanes ``0 .. n-1`` of a block (``BLOCK_SIZE``, layout ``BK_*``) by ``steps`` RK4
     steps of ``dt_s``, each lane with its own constant rotor command (rows ``BK_CMD``); with
     ``ground`` each over its ground at row ``BK_GROUND``, crashes into row ``BK_IMPACT``.
@@ -554,7 +554,7 @@ def rk4_lanes(blk, n, prm, dt_s, steps, ground=False):  # type: ignore[no-untype
 
 
 @numba.njit(cache=True)
-def rk4_lanes_exact(blk, n, prm, dt_s, steps, ground=False):  # type: ignore[no-untyped-def]
+def rk4_lanes_exact(blk, n, prm, dt_s, steps, ground=False):
     """:func:`rk4_lanes` with :func:`rk4_steps_ground`'s own arithmetic for every lane
     (``math.sin``/``math.cos`` at every stage, not vectorised): lane by lane exactly the result
     of :func:`rk4_steps_ground` from the lane's state and its command (rows ``BK_CMD``, already
@@ -568,7 +568,7 @@ def rk4_lanes_exact(blk, n, prm, dt_s, steps, ground=False):  # type: ignore[no-
 
 
 @numba.njit(cache=True)
-def _rk4_lane_again(blk, j, prm, dt_s, steps, ground):  # type: ignore[no-untyped-def]
+def _rk4_lane_again(blk, j, prm, dt_s, steps, ground):
     """Lane ``j`` of a block integrated again from its start state (rows ``BK_START``) with
     :func:`rk4_steps_ground`'s arithmetic (over the lane's ground if ``ground``)."""
     L = LANES

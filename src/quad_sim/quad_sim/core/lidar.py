@@ -81,7 +81,7 @@ _EPS = 1e-12
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _splitmix(x):  # type: ignore[no-untyped-def]
+def _splitmix(x):
     x = x + np.uint64(0x9E3779B97F4A7C15)
     x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
     x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
@@ -89,7 +89,7 @@ def _splitmix(x):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def gaussian(seed, scan, ray):  # type: ignore[no-untyped-def]
+def gaussian(seed, scan, ray):
     """A number of mean 0 and variance 1 that depends only on (seed, scan, ray): the sum of the
     four 16-bit uniforms of one splitmix64 hash, standardised (Irwin-Hall of order 4: within
     1 % of the normal's quantiles up to 2.5 sigma, bounded at 3.46 sigma; a fifth of the cost
@@ -104,7 +104,7 @@ def gaussian(seed, scan, ray):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _slab(o, d, lo, hi):  # type: ignore[no-untyped-def]
+def _slab(o, d, lo, hi):
     """Parameter interval of the line ``o + t d`` within ``lo <= x <= hi`` (infinite bounds
     allowed); ``(1, -1)`` if empty."""
     if abs(d) < _EPS:
@@ -121,7 +121,7 @@ def _slab(o, d, lo, hi):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _enter(t0, t1):  # type: ignore[no-untyped-def]
+def _enter(t0, t1):
     """The entry parameter of the interval [t0, t1] seen from outside (t0 >= 0), else inf (no
     hit ahead, or the origin inside the solid)."""
     if t0 <= t1 and t0 >= 0.0:
@@ -130,7 +130,7 @@ def _enter(t0, t1):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _circle_interval(cx, cy, r, ox, oy, dx, dy):  # type: ignore[no-untyped-def]
+def _circle_interval(cx, cy, r, ox, oy, dx, dy):
     """Parameter interval of the line within the vertical cylinder of axis (cx, cy), radius r."""
     a = dx * dx + dy * dy
     qx = ox - cx
@@ -149,7 +149,7 @@ def _circle_interval(cx, cy, r, ox, oy, dx, dy):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _inside_polygon(vertices, start, count, x, y):  # type: ignore[no-untyped-def]
+def _inside_polygon(vertices, start, count, x, y):
     inside = False
     for k in range(count):
         ax = vertices[start + k, 0]
@@ -164,7 +164,7 @@ def _inside_polygon(vertices, start, count, x, y):  # type: ignore[no-untyped-de
 
 
 @numba.njit(cache=True, error_model='numpy', inline='always')
-def ray_hit(rows, vertices, i, ox, oy, oz, dx, dy, dz, point_r):  # type: ignore[no-untyped-def]
+def ray_hit(rows, vertices, i, ox, oy, oz, dx, dy, dz, point_r):
     """Distance (m) along the unit ray ``o + t d`` to where it enters obstacle ``i``; ``inf``
     if it misses it, or if ``o`` lies inside it. Radius-0 spheres and cylinders are cast with
     ``point_r``."""
@@ -248,7 +248,7 @@ def ray_hit(rows, vertices, i, ox, oy, oz, dx, dy, dz, point_r):  # type: ignore
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _footprint(rows, vertices, i, point_r):  # type: ignore[no-untyped-def]
+def _footprint(rows, vertices, i, point_r):
     """Horizontal bounding circle (cx, cy, r) and z bounds (z_lo, z_hi) of obstacle ``i``."""
     kind = int(rows[i, COL_KIND])
     cx = rows[i, COL_CX]
@@ -274,7 +274,7 @@ def _footprint(rows, vertices, i, point_r):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def _polygon_wedge(xs, ys, count, ox, oy):  # type: ignore[no-untyped-def]
+def _polygon_wedge(xs, ys, count, ox, oy):
     """``(centre, half width)`` (rad) of the azimuths the closed polygon ``xs, ys`` (``count``
     vertices) spans seen from (ox, oy); half width pi when it winds around the origin. Along a
     straight edge the azimuth is monotone, so the vertices' unwrapped azimuths bound it."""
@@ -295,7 +295,7 @@ def _polygon_wedge(xs, ys, count, ox, oy):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, error_model='numpy')
-def beam_directions(spec, rot):  # type: ignore[no-untyped-def]
+def beam_directions(spec, rot):
     """Unit beam directions in ``odom`` (channels, columns, 3) for the body->world rotation
     ``rot`` (3, 3)."""
     nch = int(spec[L_CHANNELS])
@@ -324,7 +324,7 @@ def beam_directions(spec, rot):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True, error_model='numpy')
 def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
-                ranges):  # type: ignore[no-untyped-def]
+                ranges):
     """One scan from ``origin`` (3,) with the body->world rotation ``rot`` (3, 3) into
     ``ranges`` (channels, columns): the measured range of each beam (m, noise included) or
     ``inf`` for no return."""
@@ -481,7 +481,7 @@ def scan_ranges(spec, rows, vertices, ground_z, origin, rot, scan_index,
 
 
 @numba.njit(cache=True, error_model='numpy')
-def ranges_to_points(spec, ranges, out):  # type: ignore[no-untyped-def]
+def ranges_to_points(spec, ranges, out):
     """The returns of a range image as points in ``base_link`` (m) into ``out`` (>= rays, 3), in
     channel-major beam order; returns how many."""
     ident = np.eye(3)
