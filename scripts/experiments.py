@@ -316,7 +316,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         say(f'wrote {len(figures)} figures to {args.plots}')
     if args.markdown is not None and suite == 'swarm':
         write_swarm_markdown(args.markdown, rows=rows, model_runs=model_runs,
-                             total_wall_s=time.monotonic() - t0, command=command_line(argv))
+                             total_wall_s=time.monotonic() - t0, command=command_line(argv),
+                             revision=git_revision(ROOT, [args.markdown]))
         say(f'wrote {args.markdown}')
     elif args.markdown is not None and suite == 'random':
         write_random_markdown(args.markdown, rows=rows, model_runs=model_runs, figures=figures,

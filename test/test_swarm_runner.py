@@ -137,3 +137,23 @@ def test_swarm_suite_is_the_shipped_scenarios_then_the_random_worlds():
     assert name == 'swarm'
     assert [s.name for s in scenarios] == [*SWARM_SCENARIOS, 'swarm_1_0000', 'swarm_1_0001']
     assert [s.name for s in load_suite('swarm')[1]] == list(SWARM_SCENARIOS)
+
+
+def test_the_swarm_report_says_what_the_vehicles_flew_on_and_is_stamped(tmp_path):
+    import dataclasses
+
+    from apf_experiments.reports.swarm import write_swarm_markdown
+
+    rows = [_row('swap_2')]
+    run = run_inprocess(rows, 'point')
+    for perception, title in (('truth', '# Several vehicles\n'), ('lidar', '# Several vehicles on '
+                                                                  'the LiDAR\n')):
+        path = tmp_path / f'{perception}.md'
+        write_swarm_markdown(path, rows=rows,
+                             model_runs=[dataclasses.replace(run, perception=perception)],
+                             total_wall_s=1.0, command='experiments.py', revision='`abc1234`')
+        text = path.read_text()
+        assert text.startswith(title)
+        assert 'Code `abc1234`, measured on ' in text
+        assert ('own simulated LiDAR' in text) is (perception == 'lidar')
+        assert '| swap_2 | robust | 2 | REACHED | 2/2 |' in text
