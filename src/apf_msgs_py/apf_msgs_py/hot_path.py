@@ -4,8 +4,8 @@ Why: rclpy's ``SingleThreadedExecutor`` rebuilds its wait set in Python at every
 every entity of the node (each subscription and publisher brings QoS event handlers, each node
 its parameter services), and hands each message to a coroutine task. In lockstep at 250 Hz that
 machinery was half of every node's CPU time, on a two-core machine where four processes wake for
-every odometry message; one wake-up of a node's executor costs about 0.5 ms of CPU here. A wait
-set over a few subscriptions, built once and waited on in a plain loop, costs a fraction of it.
+every odometry message. A wait set over a few subscriptions, built once and waited on in a
+plain loop, costs a fraction of an executor's wake-up (docs/design.md §10).
 
 How: the subscriptions are created in a callback group that never lets the executor run them
 (:class:`_Detached`), so the executor does not even wait on them. :func:`spin_hot_path` spins the

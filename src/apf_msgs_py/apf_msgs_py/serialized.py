@@ -1,12 +1,11 @@
 """The control loop's messages read and written as serialized bytes (classic CDR).
 
-Why: in rclpy a message object crosses into C field by field. Measured here (Jazzy wheels, one
-process publishing ``nav_msgs/Odometry``): ``publish(msg)`` costs about 90 us with no
-subscriber and 200 us with three, ``publish(bytes)`` of the same message 35 and 90 us; taking and
-deserializing one costs about 80 us, reading the dozen numbers the graph needs from the bytes
-about 20 us. At 250 Hz in lockstep these are most of a control period, so the simulator, the
-controller and the flight monitor use this module for odometry and rotor commands; everything
-else keeps message objects.
+Why: in rclpy a message object crosses into C field by field, so publishing, taking and
+deserializing a message costs several times what publishing its bytes and reading the dozen
+numbers the graph needs from them does (docs/design.md §10 has the figures). At 250 Hz in
+lockstep that difference is most of a control period, so the simulator, the controller and the
+flight monitor use this module for odometry and rotor commands; everything else keeps message
+objects.
 
 Writing: :class:`OdometryWriter` and :class:`JointStateWriter` keep one message serialized by
 rclpy itself (so padding, string lengths and encapsulation are rclpy's), find where the numbers

@@ -87,8 +87,8 @@ class VizParams:
     rate_hz: float = param(10.0, 0.1, 100.0, 'rate of planner_markers on odometry time, Hz')
     """Rate of ``planner_markers`` on odometry (simulated) time, Hz; at most the planning rate."""
     path_rate_hz: float = param(2.0, 0.1, 100.0, 'rate of path on odometry time, Hz')
-    """Rate of ``path``, Hz of odometry time. A path message costs about 10 us per pose to
-    publish from Python, so it goes out less often than the markers."""
+    """Rate of ``path``, Hz of odometry time. A path message's cost grows with its poses, so it
+    goes out less often than the markers."""
     path_min_step_m: float = param(
         0.1, 0.0, 10.0, 'distance the vehicle moves before the path gets a new pose, m')
     """A pose joins the path when the vehicle has moved this far from the last one kept, m."""

@@ -63,12 +63,9 @@ from quad_sim.core.dynamics import LANES
 from quad_sim.core.scenario import Scenario
 
 BLOCK_FLIGHTS = LANES
-"""Flights per task: one full block of the runner's lanes (64), which numba flies on one thread.
-A task of 64 robust 6-DOF flights costs about a CPU second (about 15 ms a flight, plus about
-15 ms a world to generate it when it is not cached), against about 6 ms of scheduling and
-transfer per task measured on a local cluster: under 1 %. On the LiDAR a flight costs about
-25-45 ms of CPU per simulated second, so a task of 64 lasts a minute or more: still few tasks
-per worker on a small run, many on a large one."""
+"""Flights per task: one full block of the loop's lanes, which numba flies on one thread. A task
+lasts long against its scheduling and transfer (docs/design.md §10 has the figures), and a run
+of many worlds still makes many tasks per worker."""
 PROJECT_PACKAGES = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim',
                     'apf_experiments')
 T = TypeVar('T')

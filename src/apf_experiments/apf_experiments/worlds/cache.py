@@ -1,6 +1,6 @@
 """A disk cache of generated random worlds, keyed by the generator's own source (as the Numba
 cache is keyed by a kernel's source): world ``k`` of seed ``S`` is generated once per machine and
-then read back in well under a millisecond instead of about 20 ms.
+then read back, far faster than it is generated.
 
 :func:`cached_world` returns exactly what :func:`apf_experiments.worlds.generator.random_world`
 returns, the same object down to the last bit and the read-only flags of its arrays: the cache
