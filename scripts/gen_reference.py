@@ -27,13 +27,15 @@ from apf_experiments.reports.reference import NodeParameters, reference_pages
 from apf_msgs_py import names, qos
 from apf_msgs_py.recorder import GRAPH_TOPICS, type_name
 from apf_planner import node as planner_node
+from apf_view import node as view_node
 from quad_controller import node as controller_node
 from quad_sim import node as sim_node
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = (NodeParameters(names.SIM_NODE, sim_node.PARAMETERS),
          NodeParameters(names.PLANNER_NODE, planner_node.PARAMETERS),
-         NodeParameters(names.CONTROLLER_NODE, controller_node.PARAMETERS))
+         NodeParameters(names.CONTROLLER_NODE, controller_node.PARAMETERS),
+         NodeParameters(names.VIEW_NODE, view_node.PARAMETERS))
 """The nodes whose parameters the reference lists, in the order of the pages."""
 
 
