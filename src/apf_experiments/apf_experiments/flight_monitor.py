@@ -8,7 +8,7 @@ over DDS and a flight in process are judged alike.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 import time
 
@@ -38,12 +38,22 @@ MAX_SAMPLES = 60_000
 
 @dataclass
 class PlannerStatus:
-    """The last ``planner_status`` message, parsed."""
+    """The last ``planner_status`` message, parsed (``values``: every key as sent)."""
 
     state: str = ''
     method: str = ''
     distance_to_goal_m: float = math.nan
     clearance_m: float = math.nan
+    time_to_goal_s: float | None = None
+    """From the goal's acceptance to the start of its successful hold, s (None until then)."""
+    values: dict[str, str] = field(default_factory=dict)
+
+    def number(self, key: str) -> float:
+        """``values[key]`` as a number (NaN when absent or not one)."""
+        try:
+            return float(self.values.get(key, 'nan'))
+        except ValueError:
+            return math.nan
 
 
 @dataclass
@@ -173,15 +183,12 @@ class FlightMonitor(Node):
         if not msg.status:
             return
         values = {kv.key: kv.value for kv in msg.status[0].values}
-
-        def number(key: str) -> float:
-            try:
-                return float(values.get(key, 'nan'))
-            except ValueError:
-                return math.nan
-
-        self.status = PlannerStatus(values.get('state', ''), values.get('method', ''),
-                                    number('distance_to_goal_m'), number('clearance_m'))
+        status = PlannerStatus(values.get('state', ''), values.get('method', ''), values=values)
+        status.distance_to_goal_m = status.number('distance_to_goal_m')
+        status.clearance_m = status.number('clearance_m')
+        ttg = status.number('time_to_goal_s')
+        status.time_to_goal_s = None if math.isnan(ttg) else ttg
+        self.status = status
 
     def _on_sim_status(self, msg: DiagnosticArray) -> None:
         if not msg.status or self.sim_status.crashed:  # a crash is the end of the flight
@@ -229,8 +236,7 @@ class FlightMonitor(Node):
     def time_to_goal_s(self) -> float | None:
         """Simulated time from the goal's arrival to the start of the successful hold, s (None
         until reached), as the in-process runner counts it from the start of its flight."""
-        t = self._reach.time_to_goal_s
-        return None if t is None else t - self._goal_t_s
+        return self._reach.time_to_goal_s
 
     def trajectory(self) -> np.ndarray:
         """(K, 7): t s, position m, velocity m/s."""

@@ -200,6 +200,10 @@ class ApfPlannerNode(ParameterNode):
         self._odom_timeout_ns = round(self._own.odom_timeout_s * 1e9)
         self._last_odom_wall_ns: int | None = None
         self._last_odom_stamp: Time | None = None
+        # The newest odometry stamp heard (every message, planning instant or not): the
+        # simulated "now" at which a goal is accepted; None before the first odometry.
+        self._newest_odom_ns: int | None = None
+        self._accept_pending = False  # a goal taken before any odometry: accepted at the first
         self._odom_stale = False
         # Odometry, goals and obstacles are served on the main thread (HotPath); parameter sets
         # come from the executor's thread and change what planning reads: both hold this lock.
@@ -297,10 +301,17 @@ class ApfPlannerNode(ParameterNode):
             return
         self._goal_key = key
         self._goal = goal
-        self._monitor.reset(conv.stamp_to_s(msg.header.stamp))
+        self._accept(self._newest_odom_ns)
         self._robust.reset()
         self._next_plan_s = -np.inf
         self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
+
+    def _accept(self, now_ns: int | None) -> None:
+        """Time the goal from its acceptance, the simulated ``now_ns`` (the newest odometry
+        heard), not from its header stamp (``ros2 topic pub`` sends stamp 0): before any
+        odometry, from the first one."""
+        self._accept_pending = now_ns is None
+        self._monitor.reset(0.0 if now_ns is None else now_ns * 1e-9)
 
     def _on_obstacles(self, data: bytes) -> None:
         if data == self._last_obstacles:
@@ -384,6 +395,11 @@ class ApfPlannerNode(ParameterNode):
             self._last_odom_wall_ns = time.monotonic_ns()
         if self._odom_stale:
             self._odom_returned(stamp_ns)
+        if stamp_ns is not None:
+            self._newest_odom_ns = stamp_ns
+            if self._accept_pending:
+                with self._lock:
+                    self._accept(stamp_ns)
         if stamp_ns is not None and stamp_ns * 1e-9 < self._next_plan_s - STAMP_EPSILON_S:
             if self._source.uses_points and self._clouds.wants(stamp_ns):
                 self._pose_only(data)
@@ -549,9 +565,11 @@ class ApfPlannerNode(ParameterNode):
         self._own, self._method = own, method
         self._apf, self._apf_array = apf, apf.as_array()
         if rule is not self._monitor.rule:
+            accepted = self._monitor.accepted_s
             self._monitor = ReachMonitor(rule)
-            if self._goal is not None:
-                self._monitor.reset(self._next_plan_s)
+            if self._goal is not None:  # the same goal, judged by the new rule from here
+                self._monitor.reset(accepted)
+                self._monitor.resume(self._next_plan_s)
         return set_result('')
 
     # --- visualisation (RViz: path and planner markers in odom) ------------------------------

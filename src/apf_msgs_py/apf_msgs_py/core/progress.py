@@ -185,18 +185,40 @@ def progress_update(mstate: np.ndarray, rule: np.ndarray, t_s: float, distance_m
 
 
 class ReachMonitor:
-    """Python wrapper of the progress rule for one goal at a time."""
+    """Python wrapper of the progress rule for one goal at a time.
+
+    The time to goal counts from the goal's acceptance (``reset``), whatever the clock's origin:
+    a goal accepted at 30 s and held from 35 s took 5 s. ``resume`` watches the same goal afresh
+    (a hold or a pause is no lack of progress) and keeps its acceptance time.
+    """
 
     def __init__(self, rule: ProgressRule | None = None) -> None:
         self.rule = rule if rule is not None else ProgressRule()
         self._rule = self.rule.as_array()
         self._m = np.full(M_SIZE, np.nan)  # no goal yet: nothing reached
         self.state = FlightState.IDLE
+        self.accepted_s = math.nan
+        """When the goal was accepted, s of the clock fed to :meth:`update` (NaN: no goal)."""
 
     def reset(self, t_s: float) -> None:
-        """Start watching a new goal."""
+        """Start watching a new goal, accepted at ``t_s``."""
+        progress_reset(self._m, float(t_s))
+        self.accepted_s = float(t_s)
+        self.state = FlightState.TRACKING
+
+    def resume(self, t_s: float) -> None:
+        """Watch the same goal afresh from ``t_s`` (progress and hold forgotten, the acceptance
+        time kept); a monitor with no goal stays IDLE."""
+        if self.state is FlightState.IDLE:
+            return
         progress_reset(self._m, float(t_s))
         self.state = FlightState.TRACKING
+
+    def clear(self) -> None:
+        """No goal any more: IDLE, nothing reached."""
+        self._m[:] = np.nan
+        self.accepted_s = math.nan
+        self.state = FlightState.IDLE
 
     def update(self, t_s: float, distance_m: float, speed_m_s: float) -> FlightState:
         """Feed one sample (time s, distance to goal m, speed m/s); return the state."""
@@ -208,6 +230,7 @@ class ReachMonitor:
 
     @property
     def time_to_goal_s(self) -> float | None:
-        """When the successful hold began, s (``None`` until reached)."""
+        """From the goal's acceptance to the start of the successful hold, s (``None`` until
+        reached)."""
         t = float(self._m[M_REACHED])
-        return None if math.isnan(t) else t
+        return None if math.isnan(t) else t - self.accepted_s
