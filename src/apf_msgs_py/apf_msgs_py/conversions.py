@@ -15,7 +15,7 @@ import math
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion, TwistStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 import numpy as np
 from sensor_msgs.msg import JointState
 
@@ -212,6 +212,28 @@ def goal_from_pose(msg: PoseStamped) -> np.ndarray:
     check_world_frame(msg.header.frame_id, 'goal_pose header.frame_id')
     p = msg.pose.position
     return finite_vector((p.x, p.y, p.z), 'goal_pose pose.position')
+
+
+def waypoints_from_path(msg: Path, max_count: int) -> list[np.ndarray]:
+    """The waypoints (each (3,) m in ``odom``) of a mission, in order.
+
+    The path's ``header.frame_id`` must be ``odom``; a pose's own frame may be ``odom`` or empty
+    (it then is the path's, as ``ros2 topic pub`` users write it).
+
+    Raises:
+        ValueError: no pose or more than ``max_count``, an unknown frame or a non-finite
+            position (naming the waypoint, 0-based).
+    """
+    check_world_frame(msg.header.frame_id, 'mission header.frame_id')
+    if not 1 <= len(msg.poses) <= max_count:
+        raise ValueError(f'a mission has 1 to {max_count} waypoints, got {len(msg.poses)}')
+    out = []
+    for k, pose in enumerate(msg.poses):
+        if pose.header.frame_id:
+            check_world_frame(pose.header.frame_id, f'mission poses[{k}].header.frame_id')
+        p = pose.pose.position
+        out.append(finite_vector((p.x, p.y, p.z), f'mission poses[{k}].pose.position'))
+    return out
 
 
 def pose_from_goal(goal: np.ndarray, stamp: Time) -> PoseStamped:

@@ -18,6 +18,21 @@ PLANNER_MARKERS = 'planner_markers'
 SIM_STATUS = 'sim_status'  # the simulator's vehicle state: FLYING, LANDED or CRASHED (latched)
 POINTS = 'points'  # sensor_msgs/PointCloud2 of the simulated LiDAR (frame base_link)
 PLANNER_MAP = 'planner_map'  # the planner's local map for RViz (MarkerArray, low rate)
+MISSION = 'mission'  # nav_msgs/Path: waypoints flown in order (docs/reference/services.md)
+ROTORS_ENABLED = 'rotors_enabled'  # std_msgs/Bool, latched: the planner tells the controller
+# to idle the rotors (False: 0 rad/s, after an emergency stop or a landing) or to fly (True)
+
+# Services (std_srvs/srv/Trigger, relative like the topics; docs/reference/services.md).
+TAKEOFF = 'takeoff'
+LAND = 'land'
+HOLD = 'hold'
+RESUME = 'resume'
+CANCEL = 'cancel'
+EMERGENCY_STOP = 'emergency_stop'
+COMMANDS = (TAKEOFF, LAND, HOLD, RESUME, CANCEL, EMERGENCY_STOP)
+"""Every vehicle command, served by the vehicle's planner."""
+ALL_NAMESPACE = '/all'
+"""``/all/<command>``: the command for every vehicle of a multi-vehicle graph."""
 
 # Frames (REP-103): world ENU and body FLU.
 WORLD_FRAME = 'odom'
@@ -36,6 +51,7 @@ SIM_NODE = 'quad_sim'
 PLANNER_NODE = 'apf_planner'
 CONTROLLER_NODE = 'quad_controller'
 RECORDER_NODE = 'graph_recorder'
+FLEET_NODE = 'fleet_commander'  # /all/<command> of a multi-vehicle graph
 
 
 def vehicle_namespace(index: int) -> str:

@@ -8,6 +8,17 @@ also publishes the flown ``path`` (nav_msgs/Path) and ``planner_markers``
 (visualization_msgs/MarkerArray: goal, influence rings, the velocity terms, the state), see
 :mod:`apf_planner.viz`.
 
+Operating it (docs/reference/services.md): the planner serves the vehicle's commands
+``takeoff``, ``land``, ``hold``, ``resume``, ``cancel`` and ``emergency_stop``
+(std_srvs/srv/Trigger, relative names, each answered at once), flies a ``mission``
+(nav_msgs/Path: waypoints in order) and runs the vehicle's state machine
+(:mod:`apf_planner.core.operations`): the field flies toward its target (the goal, a waypoint,
+the take-off, hover or hold point) as toward a goal, so a goal alone flies as before. It hears
+``sim_status`` (landed, crashed) and tells the controller to turn the rotors off or on
+(``rotors_enabled``, std_msgs/Bool, latched). ``planner_status`` adds ``vehicle_state``,
+``speed_m_s``, ``waypoint_index``, ``waypoint_count`` and ``rotors``; its ``time_to_goal_s``
+counts from the goal's acceptance (the newest odometry when it came), not its header stamp.
+
 Planning runs at ``plan_rate_hz`` on odometry time: each odometry message whose stamp reaches the
 next planning instant triggers one evaluation of the field, so the planner follows the simulator's
 clock (real time, faster than real time or lockstep) without a timer of its own, and stops
@@ -45,6 +56,7 @@ core refuses is refused with its reason. ``plan_rate_hz`` is read at start-up on
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 import threading
 import time
 from typing import Any
@@ -56,7 +68,8 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Header
+from std_msgs.msg import Bool, Header
+from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import conversions as conv
@@ -73,6 +86,15 @@ from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from apf_planner import viz
 from apf_planner.core import fields
 from apf_planner.core.local_map import LocalMap, MapParams
+from apf_planner.core.operations import (
+    LAND_PREFIX,
+    MAX_WAYPOINTS,
+    TAKEOFF_PREFIX,
+    LandParams,
+    Mode,
+    Operations,
+    TakeoffParams,
+)
 from apf_planner.core.params import WORKSPACE_PREFIX, ApfParams, WorkspaceParams
 from apf_planner.core.robust import RobustPlanner, ground_filter, plan_escape
 from apf_planner.obstacle_registry import ObstacleRegistry
@@ -122,7 +144,8 @@ class PlannerNodeParams:
 PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX, ProgressRule),
               (viz.VIZ_PREFIX, viz.VizParams), (WORKSPACE_PREFIX, WorkspaceParams),
               (OBSTACLES_PREFIX, ObstacleSourceParams), (MAP_PREFIX, MapParams),
-              (LIDAR_PREFIX, LidarSpec))
+              (LIDAR_PREFIX, LidarSpec), (TAKEOFF_PREFIX, TakeoffParams),
+              (LAND_PREFIX, LandParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
@@ -134,6 +157,10 @@ STATE_STALE = 'STALE'
 STATE_CONFLICT = 'CONFLICT'
 NEIGHBOUR_TIMEOUT_S = 1.0
 """A neighbour whose newest sample is older than this (s of odometry time) is left out."""
+LAND_SINK_M = 1.0
+"""A landing flies the field toward a point this far below the ground under its landing point
+(the ground filter off), its descent limited to ``land.speed_m_s``."""
+ZERO_COMMAND = np.zeros(3)
 
 
 class Neighbour:
@@ -181,6 +208,8 @@ class ApfPlannerNode(ParameterNode):
         self._source = self.declare_params(ObstacleSourceParams, OBSTACLES_PREFIX)
         map_params = self.declare_params(MapParams, MAP_PREFIX)
         layout = self.declare_params(LidarSpec, LIDAR_PREFIX)
+        self._takeoff = self.declare_params(TakeoffParams, TAKEOFF_PREFIX)
+        self._land = self.declare_params(LandParams, LAND_PREFIX)
         rate = self._own.plan_rate_hz
         self._plan_period_s = 1.0 / rate
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -190,8 +219,13 @@ class ApfPlannerNode(ParameterNode):
         self._clouds = CloudInput(self._source, LocalMap(map_params, layout),
                                   lambda key, text: self._refusals.refuse(names.POINTS, key, text))
         self._robust = RobustPlanner()
-        self._goal: np.ndarray | None = None
+        # The vehicle's mode and targets (apf_planner.core.operations); the goal is its own.
+        self._ops = Operations()
+        self._state: np.ndarray | None = None  # the last odometry state planned on
+        self._commanding = False  # a setpoint went out: one goes out at every instant now
+        self._rotors_sent: bool | None = None  # the last rotors_enabled published
         self._goal_key: tuple | None = None
+        self._mission_key: tuple | None = None
         self._next_plan_s = -np.inf
         # Refusals (goals, markers, odometry): at most a line a second per source and reason,
         # with the count of the rest (apf_msgs_py.throttled_log); counted in planner_status.
@@ -214,6 +248,9 @@ class ApfPlannerNode(ParameterNode):
         self._cmd_pub = self.create_publisher(TwistStamped, names.CMD_VEL, qos.COMMAND)
         self._status_pub = self.create_publisher(DiagnosticArray, names.PLANNER_STATUS,
                                                  qos.STATUS)
+        self._rotors_pub = self.create_publisher(Bool, names.ROTORS_ENABLED, qos.LATCHED)
+        for verb in names.COMMANDS:  # served on the executor's thread, under the lock
+            self.create_service(Trigger, verb, partial(self._on_command, verb))
         # Inputs on one thread apart from rclpy's executor (apf_msgs_py.hot_path). Odometry comes
         # serialized: only the messages at planning instants (1 in 5 at the defaults) are read
         # beyond their stamp (apf_msgs_py.serialized).
@@ -229,6 +266,9 @@ class ApfPlannerNode(ParameterNode):
                                  self._on_goal)
         qos.subscribe_user_input(self.hot_path.subscribe, MarkerArray, names.OBSTACLES,
                                  self._on_obstacles, raw=True)
+        qos.subscribe_user_input(self.hot_path.subscribe, Path, names.MISSION, self._on_mission)
+        self.hot_path.subscribe(DiagnosticArray, names.SIM_STATUS, self._on_sim_status,
+                                qos.LATCHED)
         own_odom = self.resolve_topic_name(names.ODOM)
         self._neighbours = [Neighbour(self.resolve_topic_name(t))
                             for t in self._own.neighbour_topics]
@@ -294,17 +334,145 @@ class ApfPlannerNode(ParameterNode):
             goal = fields.validate_goal(goal, self._obstacles.obstacle_set(),
                                         self._workspace.ground_z_m,
                                         self._apf.robust_safety_radius_m)
+            refusal = self._ops.fly([goal])
+            if refusal:
+                raise ValueError(refusal)
         except ValueError as exc:
-            kept = 'no goal' if self._goal is None else f'goal {self._goal.tolist()}'
-            self._refusals.refuse(names.GOAL_POSE, reason_key(str(exc)),
-                                  f'goal refused: {exc}; keeping {kept}')
+            self._refuse_goal(names.GOAL_POSE, 'goal', str(exc))
             return
-        self._goal_key = key
-        self._goal = goal
+        self._goal_key, self._mission_key = key, None
+        self._fly()
+        self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
+
+    @property
+    def _goal(self) -> np.ndarray | None:
+        """The goal (or the mission's waypoint) flown or held, None without one."""
+        return self._ops.goal
+
+    def _refuse_goal(self, topic: str, what: str, reason: str) -> None:
+        goal = self._ops.goal
+        kept = 'no goal' if goal is None else f'goal {goal.tolist()}'
+        self._refusals.refuse(topic, reason_key(reason), f'{what} refused: {reason}; keeping '
+                              f'{kept} ({self._ops.mode.value})')
+
+    def _fly(self) -> None:
+        """A goal or a mission taken (:meth:`Operations.fly`): timed from now, planned afresh."""
         self._accept(self._newest_odom_ns)
         self._robust.reset()
         self._next_plan_s = -np.inf
-        self.get_logger().info(f'new goal {goal.tolist()} ({self._method.name.lower()})')
+        self._sync_rotors()
+
+    def _on_mission(self, msg: Path) -> None:
+        poses = msg.poses
+        key = (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id, len(poses),
+               tuple((p.pose.position.x, p.pose.position.y, p.pose.position.z)
+                     for p in poses[:MAX_WAYPOINTS + 1]))
+        with self._lock:
+            if key == self._mission_key:
+                return  # the same sample through the other durability's subscription
+            try:
+                waypoints = conv.waypoints_from_path(msg, MAX_WAYPOINTS)
+                for k, w in enumerate(waypoints):
+                    try:
+                        outside = self._workspace.refusal(w)
+                        if outside:
+                            raise ValueError(outside)
+                        fields.validate_goal(w, self._obstacles.obstacle_set(),
+                                             self._workspace.ground_z_m,
+                                             self._apf.robust_safety_radius_m)
+                    except ValueError as exc:
+                        raise ValueError(f'waypoint {k}: {exc}') from None
+                refusal = self._ops.fly(waypoints)
+                if refusal:
+                    raise ValueError(refusal)
+            except ValueError as exc:
+                self._refuse_goal(names.MISSION, 'mission', str(exc))
+                return
+            self._mission_key, self._goal_key = key, None
+            self._fly()
+            self.get_logger().info(f'new mission of {len(waypoints)} waypoints, the first '
+                                   f'{waypoints[0].tolist()} ({self._method.name.lower()})')
+
+    def _on_sim_status(self, msg: DiagnosticArray) -> None:
+        if not msg.status:
+            return
+        state = next((kv.value for kv in msg.status[0].values if kv.key == 'state'), '')
+        with self._lock:
+            line = self._ops.sim_state(state)
+            if line and self._ops.mode is Mode.CRASHED:
+                self._monitor.clear()
+                self.get_logger().error(line)
+            elif line:
+                self.get_logger().info(line)
+            self._sync_rotors()
+
+    def _sync_rotors(self) -> None:
+        """Tell the controller (``rotors_enabled``, latched) when the rotors go off or on."""
+        enabled = not self._ops.rotors_off
+        if enabled == self._rotors_sent or (self._rotors_sent is None and enabled):
+            return  # the controller starts with its rotors on: nothing to say before a change
+        self._rotors_sent = enabled
+        self._rotors_pub.publish(Bool(data=enabled))
+
+    # --- commands (std_srvs/Trigger, on the executor's thread) -------------------------------
+
+    def _on_command(self, verb: str, request: Trigger.Request,
+                    response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            ok, message = self._command(verb)
+            self._sync_rotors()
+        response.success, response.message = ok, message
+        # (rclpy's logger wants one severity per call site)
+        if verb == names.EMERGENCY_STOP:
+            self.get_logger().error(f'{verb}: {message}')
+        elif ok:
+            self.get_logger().info(f'{verb}: {message}')
+        else:
+            self.get_logger().warning(f'{verb} refused: {message}')
+        return response
+
+    def _command(self, verb: str) -> tuple[bool, str]:
+        """One command on the state machine (:class:`Operations`), with what it means for the
+        progress rule and the robust planner's memory."""
+        ops, state = self._ops, self._state
+        decel = self._apf.robust_brake_accel_m_s2
+        now_s = 0.0 if self._newest_odom_ns is None else self._newest_odom_ns * 1e-9
+        if verb == names.TAKEOFF:
+            ground = self._workspace.ground_z_m
+            if state is not None and ops.mode not in (Mode.CRASHED,):
+                point = np.array([state[0], state[1], ground + self._takeoff.height_m])
+                try:
+                    fields.validate_goal(point, self._obstacles.obstacle_set(), ground,
+                                         self._apf.robust_safety_radius_m)
+                except ValueError as exc:
+                    return False, f'the take-off point is refused: {exc}'
+            ok, message = ops.takeoff(state, ground, self._takeoff.height_m)
+            if ok:
+                self._goal_key = self._mission_key = None
+                self._monitor.reset(now_s)
+        elif verb == names.LAND:
+            ok, message = ops.land(state, decel, self._land.speed_m_s)
+            if ok:
+                self._goal_key = self._mission_key = None
+                self._monitor.clear()
+        elif verb == names.HOLD:
+            ok, message = ops.hold(state, decel)
+        elif verb == names.RESUME:
+            ok, message = ops.resume()
+            if ok:
+                self._monitor.resume(now_s)
+        elif verb == names.CANCEL:
+            ok, message = ops.cancel(state, decel)
+            if ok:
+                self._goal_key = self._mission_key = None
+                self._monitor.clear()
+        else:
+            ok, message = ops.emergency_stop()
+            self._goal_key = self._mission_key = None
+            self._monitor.clear()
+        if ok:
+            self._robust.reset()
+        return ok, message
 
     def _accept(self, now_ns: int | None) -> None:
         """Time the goal from its acceptance, the simulated ``now_ns`` (the newest odometry
@@ -440,44 +608,102 @@ class ApfPlannerNode(ParameterNode):
 
     def _plan(self, stamp: Time, t_s: float, state: np.ndarray) -> None:
         """One planning step on the odometry state at ``stamp``: the setpoint goes out first
-        (in lockstep the controller waits for it), the status after."""
+        (in lockstep the controller waits for it), the status after. The field flies toward
+        the state machine's target (:class:`Operations`: the goal, a waypoint, the take-off,
+        hover or hold point) as toward a goal; a landing descends; without a target, once
+        setpoints have begun, a zero setpoint keeps the controller's lockstep going."""
         position, velocity = state[POSITION], state[VELOCITY]
+        self._state = state
+        line = self._ops.state(state, self._workspace.ground_z_m)
+        if line:
+            self.get_logger().info(line)
+            self._sync_rotors()
         field, obs = self._clouds.obstacle_sets(self._obstacles.obstacle_set_at(t_s), position,
                                                 self._apf.influence_radius_m)
-        if self._goal is None:
+        target = self._ops.target
+        landing = self._ops.mode is Mode.LANDING
+        if target is None and not landing:
+            if self._commanding:
+                self._cmd_pub.publish(self._cmd_writer.write(ZERO_COMMAND, 0.0,
+                                                             conv.stamp_to_ns(stamp)))
             clearance = float(min_clearance(obs.rows, obs.vertices, position))
             self._publish_status(stamp, FlightState.IDLE.name, float('nan'), clearance)
             return
         nbrs = self._neighbour_rows(conv.stamp_to_ns(stamp))
-        if self._method is fields.Method.ROBUST:
+        if landing:
+            command = self._landing_command(position, field, obs, nbrs)
+        elif self._method is fields.Method.ROBUST:
             plans = self._robust.escape_plans
-            command = self._robust.command(self._apf_array, t_s, position, self._goal, field,
+            command = self._robust.command(self._apf_array, t_s, position, target, field,
                                            nbrs, hard=obs)
             if self._robust.escape_plans != plans:
                 self._log_escape(t_s)
         elif nbrs is not None:
             command = fields.command_with_neighbours(int(self._method), self._apf_array,
-                                                     position, self._goal, obs.rows,
+                                                     position, target, obs.rows,
                                                      obs.vertices, nbrs)
         else:
-            command = fields.command(int(self._method), self._apf_array, position, self._goal,
+            command = fields.command(int(self._method), self._apf_array, position, target,
                                      field.rows, field.vertices)
         if self._source.uses_points:  # no steeper than the sensor fan sees (local_map)
             self._clouds.fov_filter(command)
-        # The ground is a half-space obstacle for every method (apf_planner.core.robust).
-        ground_filter(self._apf_array, self._workspace.ground_z_m, position, command)
+        # The ground is a half-space obstacle for every method (apf_planner.core.robust),
+        # except for a landing, which is meant to reach it.
+        if not landing:
+            ground_filter(self._apf_array, self._workspace.ground_z_m, position, command)
         if not np.all(np.isfinite(command)):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return
         self._cmd_pub.publish(self._cmd_writer.write(command, 0.0, conv.stamp_to_ns(stamp)))
+        self._commanding = True
         self._last_command = command  # shown by _publish_viz
         clearance = float(min_clearance(obs.rows, obs.vertices, position))
-        distance = float(np.linalg.norm(position - self._goal))
+        judged = self._judged_point()
+        distance = float('nan') if judged is None else float(np.linalg.norm(position - judged))
+        if judged is None or not self._ops.judged:
+            self._publish_status(stamp, self._monitor.state.name, distance, clearance)
+            return
         previous = self._monitor.state
         flight = self._monitor.update(t_s, distance, float(np.linalg.norm(velocity)))
         if flight is not previous:
-            self.get_logger().info(f'{flight.name} at t={t_s:.2f} s, {distance:.3f} m to goal')
+            self.get_logger().info(f'{flight.name} at t={t_s:.2f} s, {distance:.3f} m to '
+                                   f'{"goal" if self._ops.goal is not None else "target"}')
+        if flight is FlightState.REACHED and self._ops.mode in (Mode.FLYING, Mode.TAKING_OFF):
+            mode = self._ops.mode
+            if self._ops.reached():  # the mission's next waypoint: judged afresh
+                self._monitor.resume(t_s)
+                self._robust.reset()
+                flight = self._monitor.state
+                self.get_logger().info(
+                    f'waypoint {self._ops.index} of {len(self._ops.waypoints)} reached at '
+                    f't={t_s:.2f} s; on to {self._ops.target.tolist()}')
+            elif mode is Mode.TAKING_OFF:
+                self.get_logger().info(f'take-off done at t={t_s:.2f} s: HOVERING')
         self._publish_status(stamp, flight.name, distance, clearance)
+
+    def _judged_point(self) -> np.ndarray | None:
+        """The point the progress rule judges: the goal (waypoint), or the take-off point."""
+        if self._ops.goal is not None:
+            return self._ops.goal
+        return self._ops.point if self._ops.mode is Mode.TAKING_OFF else None
+
+    def _landing_command(self, position: np.ndarray, field: ObstacleSet, obs: ObstacleSet,
+                         nbrs: np.ndarray | None) -> np.ndarray:
+        """Down over the landing point: the field (obstacles and neighbours avoided; the robust
+        method's stateless New APF field) toward :data:`LAND_SINK_M` below the ground there,
+        the descent no faster than ``land.speed_m_s``."""
+        point = self._ops.point
+        assert point is not None
+        sink = np.array([point[0], point[1], self._workspace.ground_z_m - LAND_SINK_M])
+        method = fields.Method.NEW if self._method is fields.Method.ROBUST else self._method
+        if nbrs is not None:
+            command = fields.command_with_neighbours(int(method), self._apf_array, position,
+                                                     sink, obs.rows, obs.vertices, nbrs)
+        else:
+            command = fields.command(int(method), self._apf_array, position, sink, field.rows,
+                                     field.vertices)
+        command[2] = max(command[2], -self._land.speed_m_s)
+        return command
 
     def _neighbour_rows(self, t_ns: int) -> np.ndarray | None:
         """The neighbours as heard before ``t_ns`` (K, NB_COLS), None when none is configured;
@@ -504,8 +730,14 @@ class ApfPlannerNode(ParameterNode):
 
     def _publish_status(self, stamp: Time, state: str, distance_m: float,
                         clearance_m: float, reason: str = '') -> None:
-        """``state``: a :class:`FlightState` name, or STALE / CONFLICT (then ``reason``)."""
+        """``state``: a :class:`FlightState` name, or STALE / CONFLICT (then ``reason``);
+        ``vehicle_state`` the state machine's mode (STUCK, STALE, CONFLICT on top)."""
         faulty = state in (STATE_STALE, STATE_CONFLICT)
+        ops = self._ops
+        vehicle = state if faulty else FlightState.STUCK.name if (
+            state == FlightState.STUCK.name and ops.mode is Mode.FLYING) else ops.mode.value
+        speed = float('nan') if self._state is None else \
+            float(np.linalg.norm(self._state[VELOCITY]))
         status = DiagnosticStatus(
             level=DiagnosticStatus.ERROR if faulty else DiagnosticStatus.WARN
             if state == FlightState.STUCK.name else DiagnosticStatus.OK,
@@ -521,6 +753,11 @@ class ApfPlannerNode(ParameterNode):
                          ' '.join(f'{v:.4f}' for v in self._goal)),
                 KeyValue(key='time_to_goal_s', value='' if self._monitor.time_to_goal_s is None
                          else f'{self._monitor.time_to_goal_s:.3f}'),
+                KeyValue(key='vehicle_state', value=vehicle),
+                KeyValue(key='speed_m_s', value=f'{speed:.4f}'),
+                KeyValue(key='waypoint_index', value=str(ops.index)),
+                KeyValue(key='waypoint_count', value=str(len(ops.waypoints))),
+                KeyValue(key='rotors', value='off' if ops.rotors_off else 'on'),
             ],
         )
         status.values += [KeyValue(key=f'refused_{source}', value=str(count))
@@ -556,6 +793,13 @@ class ApfPlannerNode(ParameterNode):
         workspace, reason = dataclass_update(self._workspace, WORKSPACE_PREFIX, params)
         if workspace is None:
             return set_result(reason)
+        takeoff, reason = dataclass_update(self._takeoff, TAKEOFF_PREFIX, params)
+        if takeoff is None:
+            return set_result(reason)
+        land, reason = dataclass_update(self._land, LAND_PREFIX, params)
+        if land is None:
+            return set_result(reason)
+        self._takeoff, self._land = takeoff, land
         self._workspace = workspace  # a goal taken before keeps flying (it was valid then)
         if method is not self._method:
             self.get_logger().info(f'method {self._method.name.lower()} -> '

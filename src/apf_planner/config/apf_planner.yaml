@@ -79,3 +79,7 @@ apf_planner:
       range_noise_m: 0.03              # range noise, one standard deviation, m
       point_obstacle_radius_m: 0.1     # radius the sensor gives the paper's radius-0 point ...
       seed: 0                          # seed of the range noise
+    takeoff:                           # the takeoff service (docs/reference/services.md)
+      height_m: 1.0                    # climbs to this height above the ground, m
+    land:                              # the land service
+      speed_m_s: 0.5                   # descends at most this fast (crash speed 1 m/s), m/s

@@ -42,6 +42,12 @@ Invalid setpoints (a hostile flood) are refused as always and change nothing; tw
 setpoints with one stamp, or out of sequence, prove two planners, and the controller holds
 position (braking point) until one publisher is left.
 
+Rotors off: ``rotors_enabled`` (std_msgs/Bool, latched, from the vehicle's planner) False
+answers every odometry with 0 rad/s on every rotor from the next odometry on (an emergency
+stop: the vehicle falls; a landing's touchdown: the rotors idle), said once; True flies again,
+from the planner's setpoints (the yaw reference taken afresh). The controller starts with its
+rotors on, so a graph that never sends it flies as before.
+
 Parameters (:data:`PARAMETERS`, each declared once in its dataclass): ``gains.*`` and
 ``vehicle.*`` change at run time; ``setpoint_timeout_s``, ``lockstep_setpoint_period_s`` and
 ``odom_timeout_s`` are read at start-up only.
@@ -59,6 +65,7 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
@@ -78,6 +85,7 @@ PARAMETERS = ((GAINS_PREFIX, ControllerParams), (VEHICLE_PREFIX, VehicleModel),
 WATCHDOG_PERIOD_S = 0.02
 # Setpoint arrivals kept for the timeliness report (the most recent ones).
 SETPOINT_SAMPLES = 100_000
+ROTORS_STOPPED = np.zeros(4)
 
 
 class QuadControllerNode(ParameterNode):
@@ -102,6 +110,7 @@ class QuadControllerNode(ParameterNode):
         self._odom_stale = False
         self._setpoint_publishers_conflict = False  # several publishers on cmd_vel: attribute
         self._setpoint_conflict = False        # two planners proven: hold
+        self._rotors_off = False               # rotors_enabled False: 0 rad/s on every rotor
 
         # (velocity (3,) m/s, yaw rate rad/s)
         self._command: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
@@ -131,6 +140,8 @@ class QuadControllerNode(ParameterNode):
         # message objects cost most of a lockstep period.
         self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True,
                                 exclusive=True)
+        self.hot_path.subscribe(Bool, names.ROTORS_ENABLED, self._on_rotors_enabled,
+                                qos.LATCHED)
         self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s, odometry timeout '
                                f'{own.odom_timeout_s:g} s wall')
 
@@ -166,6 +177,18 @@ class QuadControllerNode(ParameterNode):
             if waiting is not None and waiting[0] <= stamp_ns:
                 self._waiting = None
                 self._answer(waiting[2])  # the setpoint it waited for
+
+    def _on_rotors_enabled(self, msg: Bool) -> None:
+        off = not msg.data
+        if off == self._rotors_off:
+            return
+        self._rotors_off = off
+        if off:
+            self.get_logger().error('ROTORS OFF (rotors_enabled false): 0 rad/s on every '
+                                    'rotor until they are enabled again')
+        else:
+            self._yaw_ref = None  # the yaw the vehicle has now
+            self.get_logger().warning('rotors enabled again: following the setpoints')
 
     def _on_setpoint_conflict(self, conflict: bool) -> None:
         """Several publishers on cmd_vel (True: setpoints are attributed from now on), or one
@@ -274,6 +297,9 @@ class QuadControllerNode(ParameterNode):
             if self._hold is not None:
                 self._hold = None
                 self.get_logger().info(f'setpoints resumed at t={t_s:.2f} s')
+        if self._rotors_off:
+            self._rotor_pub.publish(self._rotor_writer.write(ROTORS_STOPPED, t_ns))
+            return
         stale = self._setpoint_t_s is None or t_s - self._setpoint_t_s > self._timeout_s
         if (stale or self._setpoint_conflict) and self._hold is None:
             self._hold = braking_point(self._gains_array, state)
