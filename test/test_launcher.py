@@ -137,6 +137,8 @@ def test_the_printed_lines() -> None:
     assert progress_line(1.5, 'TRACKING', 2.25, 0.5) == \
         't=   1.50 s  TRACKING  to goal   2.250 m  clearance   0.50 m'
     assert progress_line(0.0, '', math.nan, math.nan).startswith('t=   0.00 s  ?         ')
+    assert progress_line(1.5, 'TRACKING', 2.25, 0.5, 'HOLDING') == \
+        't=   1.50 s  TRACKING  to goal   2.250 m  clearance   0.50 m  HOLDING'
 
 
 def test_extra_params_parse_yaml_values_per_node() -> None:

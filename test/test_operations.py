@@ -276,3 +276,37 @@ def test_refusals_after_an_emergency_stop_and_a_crash(harnesses):
     h.wait_sim_time(h.probe.t_s + 1.0)
     assert np.array_equal(h.probe.position, position)  # nothing moves
 
+
+# --- several vehicles -----------------------------------------------------------------------
+
+def test_all_land_lands_every_vehicle_of_swap_4_mid_flight_apart(tmp_path):
+    from graph_harness import SwarmHarness
+
+    from apf_experiments.launch_swarm import min_separation_m
+    from apf_msgs_py.core.vehicle import QuadrotorParams
+    from quad_sim.core.scenario import builtin_scenario
+
+    h = SwarmHarness(tmp_path / 'swarm', 'swap_4', 4, {'method': 'robust'})
+    try:
+        h.start()
+        tasks = builtin_scenario('swap_4').tests[0].tasks
+        for p, task in zip(h.probes, tasks, strict=True):
+            p.send_goal(np.array(task.goal))
+        h.wait_for(lambda: all(p.status.values.get('vehicle_state') == 'FLYING'
+                               for p in h.probes), 60.0, 'every vehicle flying')
+        t0 = h.probes[0].t_s
+        h.wait_for(lambda: h.probes[0].t_s > t0 + 2.0, WALL_LIMIT_S, 'mid-flight')
+        land = f'{names.ALL_NAMESPACE}/{names.LAND}'
+        ok, message = trigger(h, h.probes[0], land)
+        assert ok, message
+        assert all(f'uav{k}: landing at' in message for k in range(1, 5)), message
+        h.wait_for(lambda: all(p.status.values.get('vehicle_state') == 'LANDED'
+                               for p in h.probes), WALL_LIMIT_S, 'every vehicle landed')
+        assert all(p.sim_status.state == 'LANDED' for p in h.probes)
+        assert min_separation_m(h.probes) > 2 * QuadrotorParams().vehicle_radius_m
+        assert 'COLLISION' not in h.graph.nodes[names.SIM_NODE].log_path.read_text()
+        assert 'CRASHED' not in h.graph.nodes[names.SIM_NODE].log_path.read_text()
+        ok, message = trigger(h, h.probes[0], land)
+        assert not ok and message.count('already landed') == 4, message
+    finally:
+        h.close()

@@ -29,6 +29,7 @@ setup(
         'console_scripts': [
             'graph_recorder = apf_msgs_py.recorder:main',
             'component_container = apf_msgs_py.container:main',
+            'fleet_commander = apf_msgs_py.fleet:main',
         ],
     },
 )

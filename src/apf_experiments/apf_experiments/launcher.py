@@ -211,10 +211,12 @@ def summary_line(s: dict[str, object]) -> str:
             f"{s['sim_time_s']:.1f} simulated s in {s['wall_time_s']:.1f} wall s")
 
 
-def progress_line(t_s: float, state: str, distance_m: float, clearance_m: float) -> str:
-    """The progress line printed every :data:`PROGRESS_PERIOD_S` during a flight."""
+def progress_line(t_s: float, state: str, distance_m: float, clearance_m: float,
+                  vehicle_state: str = '') -> str:
+    """The progress line printed every :data:`PROGRESS_PERIOD_S` during a flight
+    (``vehicle_state``: the planner's state machine, when it says it)."""
     return (f't={t_s:7.2f} s  {state or "?":8s}  to goal {distance_m:7.3f} m  '
-            f'clearance {clearance_m:6.2f} m')
+            f'clearance {clearance_m:6.2f} m' + (f'  {vehicle_state}' if vehicle_state else ''))
 
 
 class Launcher:
@@ -445,7 +447,8 @@ class Launcher:
     def _progress(m: FlightMonitor) -> None:
         d = math.nan if m.goal is None or m.position is None else \
             float(np.linalg.norm(m.position - m.goal))
-        line = progress_line(m.t_s, m.status.state, d, m.status.clearance_m)
+        line = progress_line(m.t_s, m.status.state, d, m.status.clearance_m,
+                             m.status.values.get('vehicle_state', ''))
         tty = sys.stdout.isatty()
         print(('\r' + line) if tty else line, end='' if tty else '\n', flush=True)
 

@@ -33,6 +33,7 @@ NODE_EXECUTABLES = {
     names.PLANNER_NODE: ('apf_planner', 'apf_planner_node'),
     names.CONTROLLER_NODE: ('quad_controller', 'quad_controller_node'),
     names.RECORDER_NODE: ('apf_msgs_py', 'graph_recorder'),
+    names.FLEET_NODE: ('apf_msgs_py', 'fleet_commander'),
 }
 
 
@@ -319,6 +320,9 @@ class SwarmGraph:
             sim['lockstep_min_subscribers'] = 3 + self.vehicles - 1
         self.nodes[names.SIM_NODE] = NodeProcess(
             names.SIM_NODE, {**sim, **self.sim_params}, log_path=self._log(names.SIM_NODE))
+        # /all/<command> for every vehicle (apf_msgs_py.fleet).
+        self.nodes[names.FLEET_NODE] = NodeProcess(
+            names.FLEET_NODE, {'vehicles': self.vehicles}, log_path=self._log(names.FLEET_NODE))
         groups = self.groups or vehicle_groups(self.vehicles)
         self.placement: dict[tuple[int, str], str] = {}
         """(vehicle, node) -> the process that carries it."""
