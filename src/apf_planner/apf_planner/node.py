@@ -80,6 +80,7 @@ from apf_msgs_py.core.parameters import check_declared, param
 from apf_msgs_py.core.progress import FlightState, ProgressRule, ReachMonitor
 from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import EULER, POSITION, VELOCITY
+from apf_msgs_py.diagnostics import Diagnostics, refused_values
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
@@ -249,6 +250,17 @@ class ApfPlannerNode(ParameterNode):
         self._status_pub = self.create_publisher(DiagnosticArray, names.PLANNER_STATUS,
                                                  qos.STATUS)
         self._rotors_pub = self.create_publisher(Bool, names.ROTORS_ENABLED, qos.LATCHED)
+        # /diagnostics (apf_msgs_py.diagnostics): rates in odometry time.
+        self._vehicle_state = self._ops.mode.value
+        self._diagnostics = Diagnostics(
+            self, now_s=lambda: (self._newest_odom_ns or 0) * 1e-9,
+            state=lambda: self._vehicle_state, values=self._diagnostic_values,
+            level=self._diagnostic_level)
+        self._odom_stream = self._diagnostics.stream('odometry', DEFAULT_RATES.control_rate_hz)
+        self._setpoint_stream = self._diagnostics.stream('setpoints', rate, from_start=False)
+        self._points_stream = self._diagnostics.stream('points', layout.rate_hz,
+                                                       from_start=False) \
+            if self._source.uses_points else None
         for verb in names.COMMANDS:  # served on the executor's thread, under the lock
             self.create_service(Trigger, verb, partial(self._on_command, verb))
         # Inputs on one thread apart from rclpy's executor (apf_msgs_py.hot_path). Odometry comes
@@ -496,6 +508,8 @@ class ApfPlannerNode(ParameterNode):
             self._take_obstacles(msg)
 
     def _on_points(self, msg: PointCloud2) -> None:
+        if self._points_stream is not None:
+            self._points_stream.tick()
         with self._lock:
             self._clouds.on_cloud(msg)
 
@@ -555,7 +569,21 @@ class ApfPlannerNode(ParameterNode):
             if self._goal is not None and stamp_ns is not None:
                 self._monitor.reset(stamp_ns * 1e-9)
 
+    def _diagnostic_values(self) -> list[tuple[str, str]]:
+        """The planner's status on /diagnostics: the goal's progress, refused messages by
+        input."""
+        return [('flight', self._monitor.state.name),
+                ('rotors', 'off' if self._ops.rotors_off else 'on')] + \
+            refused_values(self._refusals.counts)
+
+    def _diagnostic_level(self) -> bytes:
+        state = self._vehicle_state
+        if state in (STATE_STALE, STATE_CONFLICT, Mode.CRASHED.value, Mode.EMERGENCY.value):
+            return DiagnosticStatus.ERROR
+        return DiagnosticStatus.WARN if state == FlightState.STUCK.name else DiagnosticStatus.OK
+
     def _on_odom(self, data: bytes) -> None:
+        self._odom_stream.tick()
         stamp_ns = serialized.stamp_ns(data)
         # The watchdog is armed once simulated time runs (a stamp after 0): the simulator's
         # first odometry goes out before its loop starts, seconds earlier on a loaded machine.
@@ -626,6 +654,7 @@ class ApfPlannerNode(ParameterNode):
             if self._commanding:
                 self._cmd_pub.publish(self._cmd_writer.write(ZERO_COMMAND, 0.0,
                                                              conv.stamp_to_ns(stamp)))
+                self._setpoint_stream.tick()
             clearance = float(min_clearance(obs.rows, obs.vertices, position))
             self._publish_status(stamp, FlightState.IDLE.name, float('nan'), clearance)
             return
@@ -655,6 +684,7 @@ class ApfPlannerNode(ParameterNode):
             self.get_logger().error(f'non-finite command {command.tolist()} not sent')
             return
         self._cmd_pub.publish(self._cmd_writer.write(command, 0.0, conv.stamp_to_ns(stamp)))
+        self._setpoint_stream.tick()
         self._commanding = True
         self._last_command = command  # shown by _publish_viz
         clearance = float(min_clearance(obs.rows, obs.vertices, position))
@@ -738,6 +768,7 @@ class ApfPlannerNode(ParameterNode):
             state == FlightState.STUCK.name and ops.mode is Mode.FLYING) else ops.mode.value
         speed = float('nan') if self._state is None else \
             float(np.linalg.norm(self._state[VELOCITY]))
+        self._vehicle_state = vehicle
         status = DiagnosticStatus(
             level=DiagnosticStatus.ERROR if faulty else DiagnosticStatus.WARN
             if state == FlightState.STUCK.name else DiagnosticStatus.OK,

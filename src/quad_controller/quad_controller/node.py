@@ -69,7 +69,9 @@ from std_msgs.msg import Bool
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import IPSI, ROTOR_SPEEDS
+from apf_msgs_py.diagnostics import Diagnostics, refused_values
 from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
@@ -127,6 +129,17 @@ class QuadControllerNode(ParameterNode):
         self._last_answered_ns: int | None = None
 
         self._warm_up()
+        # /diagnostics (apf_msgs_py.diagnostics): rates in odometry time.
+        self._diagnostics = Diagnostics(
+            self, now_s=lambda: self._last_t_s or 0.0, state=self._diagnostic_state,
+            values=self._diagnostic_values)
+        setpoint_hz = 1.0 / own.lockstep_setpoint_period_s if own.lockstep_setpoint_period_s \
+            else DEFAULT_RATES.plan_rate_hz
+        self._odom_stream = self._diagnostics.stream('odometry', DEFAULT_RATES.control_rate_hz)
+        self._setpoint_stream = self._diagnostics.stream('setpoints', setpoint_hz,
+                                                         from_start=False)
+        self._rotor_stream = self._diagnostics.stream('rotor commands',
+                                                      DEFAULT_RATES.control_rate_hz)
         self._rotor_writer = serialized.JointStateWriter()
         self._rotor_pub = self.create_publisher(JointState, names.CMD_ROTOR_SPEEDS, qos.COMMAND)
         # The control loop (odometry in, rotor speeds out) and the setpoints it follows are
@@ -167,6 +180,7 @@ class QuadControllerNode(ParameterNode):
         if self._setpoint_publishers_conflict and not self._setpoint_attributed(stamp_ns):
             return
         self._attribution.acted(stamp_ns)
+        self._setpoint_stream.tick()
         self._command = command
         self._setpoint_fresh = True
         self._arrivals.append((stamp_ns, -1 if self._last_answered_ns is None
@@ -227,7 +241,20 @@ class QuadControllerNode(ParameterNode):
                 f'odometry stale: none for {self._odom_timeout_ns * 1e-9:g} s wall ({t}); no '
                 'rotor command until it returns')
 
+    def _diagnostic_state(self) -> str:
+        return 'STALE' if self._odom_stale else 'ROTORS_OFF' if self._rotors_off else \
+            'HOLDING' if self._hold is not None else 'TRACKING'
+
+    def _diagnostic_values(self) -> list[tuple[str, str]]:
+        """The controller's status on /diagnostics: lockstep answers without the planner's
+        setpoint (deadline misses), refused messages by input."""
+        out = [('deadline_misses', str(self.lockstep_fallbacks)),
+               ('rotors', 'off' if self._rotors_off else 'on')]
+        out += refused_values(self._refusals.counts)
+        return out
+
     def _on_odom(self, data: bytes) -> None:
+        self._odom_stream.tick()
         # The watchdog is armed once simulated time runs (a stamp after 0): the simulator's
         # first odometry goes out before its loop starts, seconds earlier on a loaded machine.
         if self._last_odom_wall_ns is not None or serialized.stamp_ns(data):
@@ -299,6 +326,7 @@ class QuadControllerNode(ParameterNode):
                 self.get_logger().info(f'setpoints resumed at t={t_s:.2f} s')
         if self._rotors_off:
             self._rotor_pub.publish(self._rotor_writer.write(ROTORS_STOPPED, t_ns))
+            self._rotor_stream.tick()
             return
         stale = self._setpoint_t_s is None or t_s - self._setpoint_t_s > self._timeout_s
         if (stale or self._setpoint_conflict) and self._hold is None:
@@ -319,6 +347,7 @@ class QuadControllerNode(ParameterNode):
             self._log_error_once(f'non-finite rotor speeds {speeds.tolist()} not sent')
             return
         self._rotor_pub.publish(self._rotor_writer.write(speeds, t_ns))
+        self._rotor_stream.tick()
 
     def _log_error_once(self, text: str) -> None:
         if text != self._last_error:

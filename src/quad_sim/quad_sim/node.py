@@ -93,6 +93,7 @@ from apf_msgs_py.core.obstacles import (
 )
 from apf_msgs_py.core.parameters import ParameterValueError
 from apf_msgs_py.core.vehicle import IPHI, IPSI, ITHETA, IZ, POSITION, QuadrotorParams
+from apf_msgs_py.diagnostics import Diagnostics, refused_values
 from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.point_clouds import cloud_from_points
@@ -165,6 +166,10 @@ class SimVehicle:
         self.status_pub = node.create_publisher(DiagnosticArray, prefix + names.SIM_STATUS,
                                                 qos.LATCHED)
         self.odom_writer = serialized.OdometryWriter()
+        label = f'{self.label} ' if prefix else ''
+        self.odom_stream = node.diagnostics.stream(f'{label}odometry', node._odom_rate_hz)
+        self.rotor_stream = node.diagnostics.stream(f'{label}rotor commands',
+                                                    node._odom_rate_hz)
         self.rotor_sub = node.hot_path.subscribe(
             JointState, prefix + names.CMD_ROTOR_SPEEDS, self.on_rotor_speeds, qos.COMMAND,
             raw=True, exclusive=True, attributed=True, on_conflict=self.on_rotor_conflict)
@@ -196,6 +201,7 @@ class SimVehicle:
                                   f'{np.round(speeds, 1).tolist()} saturated at '
                                   f'[{lo:g}, {hi:g}] rad/s')
         self.rotor_cmd = bounded
+        self.rotor_stream.tick()
         self.attribution.acted(answered_ns)
         self.last_command_t_ns = node._t_ns
         if answered_ns == node._t_ns and not self.answered:
@@ -307,6 +313,7 @@ class SimVehicle:
 
     def publish_odometry(self) -> None:
         self.odom_pub.publish(self.odom_writer.write(self.state, self.node._t_ns))
+        self.odom_stream.tick()
 
 
 class QuadSimNode(ParameterNode):
@@ -366,6 +373,11 @@ class QuadSimNode(ParameterNode):
         self._latencies_ms: deque[float] = deque(maxlen=LATENCY_SAMPLES)
         # Real time: the pace (never ahead of the controllers' answers) and the ESC timeout.
         self._pace = RealTimePace(rtf, params.real_time_answer_wait_s)
+        self._odom_rate_hz = odom_rate_hz
+        # /diagnostics (apf_msgs_py.diagnostics): rates in simulated time.
+        self.diagnostics = Diagnostics(self, now_s=lambda: self._t_ns * 1e-9,
+                                       state=lambda: 'LOCKSTEP' if self._lockstep else
+                                       'REAL_TIME', values=self._diagnostic_values)
         self._tick_pending = False        # a tick waits for the answers
         self._esc_timeout_ns = round(params.esc_timeout_s * 1e9)
         # Several vehicles: the pairs within twice the radius now, the closest pair ever.
@@ -402,6 +414,16 @@ class QuadSimNode(ParameterNode):
             f'scenario {self._scenario.name!r} test {test.id}: {starts}, ground z '
             f'{self._ground_z_m:g} m, {len(self._obstacles0)} obstacles, {mode}, '
             f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
+
+    def _diagnostic_values(self) -> list[tuple[str, str]]:
+        """The simulator's status on /diagnostics: each vehicle's state, the real-time ticks that
+        waited for (or went without) the controllers' answer, refused commands by input."""
+        out = [(f'{v.label} state', v.vehicle_state) for v in self.vehicles]
+        out += [('sim_time_s', f'{self._t_ns * 1e-9:.3f}'),
+                ('deadline_misses', str(self._pace.waits + self._pace.gave_up)),
+                ('answers_given_up', str(self._pace.gave_up))]
+        out += refused_values(self._refusals.counts)
+        return out
 
     def _warm_up(self, position: np.ndarray) -> None:
         """Compile (or load from Numba's cache) the stepping kernels before the first odometry,
