@@ -212,6 +212,34 @@ def test_goal_refuses_empty_frame():
         conv.goal_from_pose(msg)
 
 
+def _mission(points, frame='odom', pose_frames=None):
+    from nav_msgs.msg import Path as NavPath
+    msg = NavPath()
+    msg.header.frame_id = frame
+    msg.poses = [conv.pose_from_goal(np.array(p, dtype=float), STAMP) for p in points]
+    for pose, f in zip(msg.poses, pose_frames or [], strict=False):
+        pose.header.frame_id = f
+    return msg
+
+
+def test_mission_waypoints_in_order_with_empty_or_odom_pose_frames():
+    msg = _mission([(1, 2, 3), (4, 5, 6)], pose_frames=['', 'odom'])
+    got = conv.waypoints_from_path(msg, 10)
+    assert [w.tolist() for w in got] == [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]
+
+
+@pytest.mark.parametrize(('msg', 'match'), [
+    (_mission([(1, 2, 3)], frame='map'), "mission header.frame_id.*'map'"),
+    (_mission([(1, 2, 3)], pose_frames=['base_link']), r'mission poses\[0\].header.frame_id'),
+    (_mission([(1, 2, 3), (0, math.nan, 1)]), r'mission poses\[1\].pose.position.*finite'),
+    (_mission([]), 'a mission has 1 to 3 waypoints, got 0'),
+    (_mission([(0, 0, 1)] * 4), 'a mission has 1 to 3 waypoints, got 4'),
+])
+def test_mission_refusals_name_the_waypoint(msg, match):
+    with pytest.raises(ValueError, match=match):
+        conv.waypoints_from_path(msg, 3)
+
+
 # --- cmd_vel -------------------------------------------------------------------------------------
 
 def test_twist_round_trip():

@@ -256,8 +256,8 @@ class Operations:
         self._held, self._held_point = self.mode, self.point
         self.point = braking_point(state, decel_m_s2)
         self.mode = Mode.HOLDING
-        after = {Mode.FLYING: f'the flight to {_fmt(self.waypoints[self.index])}',
-                 Mode.TAKING_OFF: 'the take-off', Mode.LANDING: 'the landing'}[self._held]
+        after = f'the flight to {_fmt(self.waypoints[self.index])}' if self.waypoints else \
+            {Mode.TAKING_OFF: 'the take-off', Mode.LANDING: 'the landing'}.get(self._held, '')
         return True, f'holding at {_fmt(self.point)}; resume continues {after}'
 
     def resume(self) -> tuple[bool, str]:
