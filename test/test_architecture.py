@@ -33,7 +33,8 @@ PROJECT = ('apf_msgs_py', 'apf_planner', 'quad_controller', 'quad_sim', 'apf_exp
 ALGORITHMS = ('apf_planner', 'quad_controller', 'quad_sim')
 ROS_ROOTS = frozenset({'rclpy', 'rcl_interfaces', 'rosidl_runtime_py', 'builtin_interfaces',
                        'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs',
-                       'visualization_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'std_srvs'})
+                       'visualization_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'std_srvs',
+                       'lifecycle_msgs'})
 
 
 def imports_of(source: str) -> Iterator[str]:

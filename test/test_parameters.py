@@ -109,7 +109,7 @@ def test_start_up_only_parameters():
     startup = {name for node in NODES for name, (decl, _) in declared(node).items()
                if not decl.spec.runtime}
     assert startup == {'plan_rate_hz', 'setpoint_timeout_s', 'lockstep_setpoint_period_s',
-                       'odom_timeout_s', 'neighbours', 'neighbour_radius_m'} | {
+                       'odom_timeout_s', 'neighbours', 'neighbour_radius_m', 'autostart'} | {
         f.name for f in dataclasses.fields(SimParams)} | {
         f'{prefix}.{f.name}' for prefix, cls in (('lidar', LidarSpec), ('map', MapParams),
                                                  ('obstacles', ObstacleSourceParams))

@@ -42,6 +42,7 @@ from apf_msgs_py import names
 from apf_msgs_py.core.progress import FlightState, classify_outcome
 from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_msgs_py.launching import Graph, SwarmGraph
+from apf_msgs_py.lifecycle_manager import LifecycleManager
 from apf_msgs_py.recorder import prepare_bag_path
 from apf_planner.core.params import ApfParams
 from quad_sim.core.scenario import Scenario
@@ -59,6 +60,8 @@ DISCOVERY_CHECK_S = 1.0
 its own: discovery on this machine takes well under a second with the project's Fast DDS profile
 (its initial announcements every 0.1 s)."""
 GRAPH_NODES = (names.SIM_NODE, names.PLANNER_NODE, names.CONTROLLER_NODE, names.RECORDER_NODE)
+MANAGED_NODES = (names.PLANNER_NODE, names.CONTROLLER_NODE, names.SIM_NODE)
+"""The managed nodes in their order of activation (the simulator last: its time starts then)."""
 PROGRESS_PERIOD_S = 1.0
 SPIN_PERIOD_S = 0.05
 
@@ -274,7 +277,7 @@ class Launcher:
         else:
             self.graph = Graph(opt.domain_id, sim, planner,
                                params.get(names.CONTROLLER_NODE, {}), log_dir=log_dir,
-                               record_dir=opt.record)
+                               record_dir=opt.record, managed=True)
         self.monitors: list[FlightMonitor] = []
         self.monitor: FlightMonitor | None = None
         self.wall0 = time.monotonic()
@@ -325,7 +328,7 @@ class Launcher:
         code = EXIT_GRAPH_FAILED
         goal = self.options.goal
         try:
-            if not self._wait_connected(monitor):
+            if not self._bring_up(monitor) or not self._wait_connected(monitor):
                 return EXIT_GRAPH_FAILED
             self.flight_wall0, self.flight_sim0 = time.monotonic(), monitor.t_s
             if goal is not None:
@@ -377,8 +380,26 @@ class Launcher:
             for name, rc in dead.items():
                 log = self.graph.nodes[name].log_path
                 where = f' (log: {log})' if log else ''
-                print(f'node {name} died with exit code {rc}{where}', file=sys.stderr, flush=True)
+                lines = log.read_text().strip().splitlines() if log and log.exists() else []
+                said = f': {lines[-1]}' if lines else ''
+                print(f'node {name} died with exit code {rc}{where}{said}', file=sys.stderr,
+                      flush=True)
         return bool(dead)
+
+    def _bring_up(self, m: FlightMonitor) -> bool:
+        """The managed nodes in order (:class:`LifecycleManager`: configure all, then activate
+        the planner, the controller and last the simulator, whose time then starts); say which
+        node failed and why."""
+        namespace = m.get_namespace().rstrip('/')
+        targets = [f'{namespace}/{n}' for n in MANAGED_NODES]
+        manager = LifecycleManager(m, targets, lambda: m.spin_once(SPIN_PERIOD_S))
+        error = manager.bring_up(STARTUP_TIMEOUT_S, dead=self._dead)
+        if error:
+            print(f'graph not brought up: {error}', file=sys.stderr, flush=True)
+            return False
+        print(f'graph ready in {time.monotonic() - self.wall0:.1f} s: '
+              f'{", ".join(MANAGED_NODES)} configured and active', flush=True)
+        return True
 
     def _wait_connected(self, m: FlightMonitor) -> bool:
 

@@ -189,6 +189,9 @@ class Graph:
     record_dir: Path | None = None
     """rosbag2 folder to record to (it must not exist); None: no recorder."""
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
+    managed: bool = False
+    """Start the simulator, the planner and the controller unconfigured (``autostart`` false),
+    for a lifecycle manager to bring up (:mod:`apf_msgs_py.lifecycle_manager`)."""
 
     def __post_init__(self) -> None:
         self.env = ros_environment(self.domain_id)
@@ -209,11 +212,12 @@ class Graph:
             # monitor. Otherwise the simulator runs seconds ahead with the controller alone
             # while the others still discover it.
             sim['lockstep_min_subscribers'] = len(recorder) + 3
+        managed: dict[str, object] = {'autostart': False} if self.managed else {}
         per_node = {
             **recorder,
-            names.SIM_NODE: {**sim, **self.sim_params},
-            names.PLANNER_NODE: {'use_sim_time': True, **self.planner_params},
-            names.CONTROLLER_NODE: {**controller, **self.controller_params},
+            names.SIM_NODE: {**managed, **sim, **self.sim_params},
+            names.PLANNER_NODE: {**managed, 'use_sim_time': True, **self.planner_params},
+            names.CONTROLLER_NODE: {**managed, **controller, **self.controller_params},
         }
         for name, params in per_node.items():
             log = None if self.log_dir is None else self.log_dir / f'{name}.log'

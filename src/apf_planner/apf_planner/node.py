@@ -82,7 +82,8 @@ from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import EULER, POSITION, VELOCITY
 from apf_msgs_py.diagnostics import Diagnostics, refused_values
 from apf_msgs_py.hot_path import HotPath, spin_hot_path
-from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
+from apf_msgs_py.lifecycle import LifecycleParams, ManagedNode
+from apf_msgs_py.runtime import dataclass_update, run_node, set_result
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from apf_planner import viz
 from apf_planner.core import fields
@@ -146,7 +147,7 @@ PARAMETERS = (('', PlannerNodeParams), (APF_PREFIX, ApfParams), (PROGRESS_PREFIX
               (viz.VIZ_PREFIX, viz.VizParams), (WORKSPACE_PREFIX, WorkspaceParams),
               (OBSTACLES_PREFIX, ObstacleSourceParams), (MAP_PREFIX, MapParams),
               (LIDAR_PREFIX, LidarSpec), (TAKEOFF_PREFIX, TakeoffParams),
-              (LAND_PREFIX, LandParams))
+              (LAND_PREFIX, LandParams), ('', LifecycleParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 
 # Stamps are nanosecond integers; this absorbs float rounding of the planning instants.
@@ -195,7 +196,7 @@ class Neighbour:
         return np.concatenate([state[POSITION], state[VELOCITY]])
 
 
-class ApfPlannerNode(ParameterNode):
+class ApfPlannerNode(ManagedNode):
     """Thin ROS wrapper of :mod:`apf_planner.core.fields` and :mod:`apf_planner.core.robust`."""
 
     def __init__(self, **node_kwargs: Any) -> None:
@@ -244,9 +245,8 @@ class ApfPlannerNode(ParameterNode):
         # come from the executor's thread and change what planning reads: both hold this lock.
         self._lock = threading.Lock()
 
-        self._warm_up()
         self._cmd_writer = serialized.TwistWriter()  # cmd_vel goes out serialized
-        self._cmd_pub = self.create_publisher(TwistStamped, names.CMD_VEL, qos.COMMAND)
+        self._cmd_pub: Any = None  # created on activation, destroyed on deactivation
         self._status_pub = self.create_publisher(DiagnosticArray, names.PLANNER_STATUS,
                                                  qos.STATUS)
         self._rotors_pub = self.create_publisher(Bool, names.ROTORS_ENABLED, qos.LATCHED)
@@ -295,10 +295,33 @@ class ApfPlannerNode(ParameterNode):
         self._setup_viz()
         if self._neighbours:
             self.get_logger().info('neighbours: ' + ', '.join(n.topic for n in self._neighbours))
+        self.start_lifecycle()  # with autostart: warm, active, then ready for goals
         self.get_logger().info(
             f'planning with method {self._method.name.lower()} at {rate:g} Hz on '
             f'{self._source.source}; waiting for a goal '
             f'on {self.resolve_topic_name(names.GOAL_POSE)}')
+
+    # --- lifecycle (apf_msgs_py.lifecycle) ---------------------------------------------------
+
+    def configure(self) -> None:
+        self._warm_up()
+
+    def activate(self) -> None:
+        """Setpoints start: cmd_vel's publisher appears (planning resumes from the next
+        odometry, the progress rule watching afresh)."""
+        with self._lock:
+            self._cmd_pub = self.create_publisher(TwistStamped, names.CMD_VEL, qos.COMMAND)
+            if self._ops.judged and self._newest_odom_ns is not None:
+                self._monitor.resume(self._newest_odom_ns * 1e-9)
+
+    def deactivate(self) -> None:
+        """Setpoints stop, goal and mode kept: cmd_vel's publisher goes, so the controller
+        knows at once that no setpoint will come (it holds; in lockstep it answers without
+        one) rather than following the last one."""
+        with self._lock:
+            if self._cmd_pub is not None:
+                self.destroy_publisher(self._cmd_pub)
+                self._cmd_pub = None
 
     def _warm_up(self) -> None:
         """Compile (or load from Numba's cache) every kernel the planner calls, escape search
@@ -529,7 +552,7 @@ class ApfPlannerNode(ParameterNode):
     def _watch_odom(self) -> None:
         """Steady clock: say once that odometry is stale, in the log and on planner_status."""
         last = self._last_odom_wall_ns
-        if last is None or self._odom_stale:
+        if last is None or self._odom_stale or not self.active:
             return
         if time.monotonic_ns() - last < self._odom_timeout_ns:
             return
@@ -612,6 +635,8 @@ class ApfPlannerNode(ParameterNode):
         if t_s < self._next_plan_s - STAMP_EPSILON_S:
             return
         with self._lock:
+            if not self.active or self._cmd_pub is None:
+                return  # inactive (lifecycle): no planning, nothing published
             self._next_plan_s = t_s + self._plan_period_s
             if self._source.uses_points:
                 self._clouds.on_pose(t_ns, state[POSITION], state[EULER],

@@ -2,6 +2,7 @@
 # the paper's qualitative claims hold on its scenes). Pass with --params-file.
 apf_planner:
   ros__parameters:
+    autostart: true                    # configure and activate at start (false: the launcher does)
     method: new                        # khatib | virtual | virtual_printed | new | robust
     plan_rate_hz: 50.0
     neighbours: ''                     # other vehicles' odometry topics, comma-separated

@@ -2,6 +2,7 @@
 # (Corke's quadrotor, as simulated). Pass with --params-file.
 quad_controller:
   ros__parameters:
+    autostart: true                    # configure and activate at start (false: the launcher does)
     setpoint_timeout_s: 0.5            # hold position when setpoints stop for this long
     lockstep_setpoint_period_s: 0.0    # lockstep: wait for the planner every period (0: off)
     odom_timeout_s: 0.5                # wall s without odometry: stale (said once)

@@ -73,7 +73,8 @@ from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import IPSI, ROTOR_SPEEDS
 from apf_msgs_py.diagnostics import Diagnostics, refused_values
 from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
-from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
+from apf_msgs_py.lifecycle import LifecycleParams, ManagedNode
+from apf_msgs_py.runtime import dataclass_update, run_node, set_result
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from quad_controller.core.controller import braking_point, control, hold_position_setpoint
 from quad_controller.core.params import ControllerNodeParams, ControllerParams, VehicleModel
@@ -81,7 +82,7 @@ from quad_controller.core.params import ControllerNodeParams, ControllerParams, 
 GAINS_PREFIX = 'gains'
 VEHICLE_PREFIX = 'vehicle'
 PARAMETERS = ((GAINS_PREFIX, ControllerParams), (VEHICLE_PREFIX, VehicleModel),
-              ('', ControllerNodeParams))
+              ('', ControllerNodeParams), ('', LifecycleParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 # Wall seconds between two looks of the stale-odometry watchdog.
 WATCHDOG_PERIOD_S = 0.02
@@ -90,7 +91,7 @@ SETPOINT_SAMPLES = 100_000
 ROTORS_STOPPED = np.zeros(4)
 
 
-class QuadControllerNode(ParameterNode):
+class QuadControllerNode(ManagedNode):
     """Thin ROS wrapper of :mod:`quad_controller.core.controller`."""
 
     def __init__(self, **node_kwargs: Any) -> None:
@@ -128,7 +129,6 @@ class QuadControllerNode(ParameterNode):
         self._arrivals: deque[tuple[int, int]] = deque(maxlen=SETPOINT_SAMPLES)
         self._last_answered_ns: int | None = None
 
-        self._warm_up()
         # /diagnostics (apf_msgs_py.diagnostics): rates in odometry time.
         self._diagnostics = Diagnostics(
             self, now_s=lambda: self._last_t_s or 0.0, state=self._diagnostic_state,
@@ -155,8 +155,19 @@ class QuadControllerNode(ParameterNode):
                                 exclusive=True)
         self.hot_path.subscribe(Bool, names.ROTORS_ENABLED, self._on_rotors_enabled,
                                 qos.LATCHED)
+        self.start_lifecycle()
         self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s, odometry timeout '
                                f'{own.odom_timeout_s:g} s wall')
+
+    # --- lifecycle (apf_msgs_py.lifecycle) ---------------------------------------------------
+
+    def configure(self) -> None:
+        self._warm_up()
+
+    def deactivate(self) -> None:
+        """No rotor command goes out (in lockstep the simulator waits; in real time its ESC
+        timeout stops the rotors); the odometry held back for a setpoint is dropped."""
+        self._waiting = None
 
     def _warm_up(self) -> None:
         """Compile (or load from Numba's cache) the kernels before the first odometry, so the
@@ -232,7 +243,7 @@ class QuadControllerNode(ParameterNode):
         it). Not while an odometry waits for the planner in lockstep: then the planner is late,
         and the simulator waits for this controller."""
         last = self._last_odom_wall_ns
-        if last is None or self._odom_stale or self._waiting is not None:
+        if last is None or self._odom_stale or self._waiting is not None or not self.active:
             return
         if time.monotonic_ns() - last >= self._odom_timeout_ns:
             self._odom_stale = True
@@ -255,6 +266,8 @@ class QuadControllerNode(ParameterNode):
 
     def _on_odom(self, data: bytes) -> None:
         self._odom_stream.tick()
+        if not self.active:
+            return  # inactive (lifecycle): no rotor command
         # The watchdog is armed once simulated time runs (a stamp after 0): the simulator's
         # first odometry goes out before its loop starts, seconds earlier on a loaded machine.
         if self._last_odom_wall_ns is not None or serialized.stamp_ns(data):

@@ -1,6 +1,7 @@
 # Default parameters of the simulator. Pass with --params-file.
 quad_sim:
   ros__parameters:
+    autostart: true                    # configure and activate at start (false: the launcher does)
     scenario: demo                     # built-in name (demo, table_i..table_viii) or a YAML path
     test_id: 0                         # which test of the scenario gives the start (0: first)
     start_position: [0.0]              # [x, y, z] overrides the scenario's start; [0.0]: unused

@@ -95,9 +95,10 @@ from apf_msgs_py.core.parameters import ParameterValueError
 from apf_msgs_py.core.vehicle import IPHI, IPSI, ITHETA, IZ, POSITION, QuadrotorParams
 from apf_msgs_py.diagnostics import Diagnostics, refused_values
 from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
+from apf_msgs_py.lifecycle import LifecycleParams, ManagedNode
 from apf_msgs_py.obstacle_markers import marker_array_from_specs
 from apf_msgs_py.point_clouds import cloud_from_points
-from apf_msgs_py.runtime import ParameterNode, run_node
+from apf_msgs_py.runtime import run_node
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from quad_sim.core.dynamics import (
     FAULT_NAMES,
@@ -119,7 +120,7 @@ from quad_sim.core.scenario import (
 )
 
 LIDAR_PREFIX = 'lidar'
-PARAMETERS = (('', SimParams), (LIDAR_PREFIX, LidarSpec))
+PARAMETERS = (('', SimParams), (LIDAR_PREFIX, LidarSpec), ('', LifecycleParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 # Latency samples kept for the report (the most recent ones).
 LATENCY_SAMPLES = 100_000
@@ -316,7 +317,7 @@ class SimVehicle:
         self.odom_stream.tick()
 
 
-class QuadSimNode(ParameterNode):
+class QuadSimNode(ManagedNode):
     """Thin ROS wrapper of :mod:`quad_sim.core.dynamics`: one vehicle, or every vehicle of a
     multi-vehicle test, each under its own namespace (:class:`SimVehicle`)."""
 
@@ -384,7 +385,8 @@ class QuadSimNode(ParameterNode):
         self._touching: set[tuple[int, int]] = set()
         self.min_separation_m = math.inf
 
-        self._warm_up(positions[0])
+        self._start_position = positions[0]
+        self._started = False  # the first odometry went out (on the first activation)
         self._clock_pub = self.create_publisher(ClockMsg, names.CLOCK, qos.STATE)
         self._obstacle_pub = self.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
         # The stepping loop: rotor commands and the stepping period (lockstep: the resend check;
@@ -404,8 +406,6 @@ class QuadSimNode(ParameterNode):
         for v in self.vehicles:
             v.update_vehicle_state()
         self._setup_lidar(params.lidar_enabled)
-        self._publish_scan()
-        self._publish_state()
         mode = 'lockstep' if self._lockstep else f'real time x{rtf:g}'
         starts = '; '.join(
             f'{v.log_prefix()}start {np.round(v.state[POSITION], 3).tolist()}'
@@ -414,6 +414,21 @@ class QuadSimNode(ParameterNode):
             f'scenario {self._scenario.name!r} test {test.id}: {starts}, ground z '
             f'{self._ground_z_m:g} m, {len(self._obstacles0)} obstacles, {mode}, '
             f'physics {1.0 / self._dt_s:g} Hz, odometry {odom_rate_hz:g} Hz')
+        self.start_lifecycle()
+
+    # --- lifecycle (apf_msgs_py.lifecycle) ---------------------------------------------------
+
+    def configure(self) -> None:
+        self._warm_up(self._start_position)
+
+    def activate(self) -> None:
+        """Simulated time may run: the first activation sends the first scan and odometry
+        (lockstep then waits for its listeners as always); a later one goes on from where the
+        deactivation stopped it."""
+        if not self._started:
+            self._started = True
+            self._publish_scan()
+            self._publish_state()
 
     def _diagnostic_values(self) -> list[tuple[str, str]]:
         """The simulator's status on /diagnostics: each vehicle's state, the real-time ticks that
@@ -504,8 +519,8 @@ class QuadSimNode(ParameterNode):
 
     def _vehicle_answered(self) -> None:
         """A vehicle's controller answered the current odometry: once every one has, time
-        goes on (lockstep) or the waiting tick goes (real time)."""
-        if not self._all_answered():
+        goes on (lockstep) or the waiting tick goes (real time); not while inactive."""
+        if not self._all_answered() or not self.active:
             return
         now = time.monotonic_ns()
         self._latencies_ms.append((now - self._last_publish_wall_ns) * 1e-6)
@@ -519,6 +534,8 @@ class QuadSimNode(ParameterNode):
     def _tick(self) -> None:
         """Real-time mode: one odometry period with the latest rotor commands, once every
         controller has answered the current odometry (:class:`RealTimePace`)."""
+        if not self.active:
+            return
         if self._pace.may_advance(time.monotonic_ns(), self._all_answered()):
             self._advance_real_time()
         else:
@@ -550,6 +567,8 @@ class QuadSimNode(ParameterNode):
     def _resend(self) -> None:
         """Lockstep mode: send the current odometry again to every vehicle whose controller
         has not answered it (to every vehicle while simulated time waits for its listeners)."""
+        if not self.active:
+            return
         if time.monotonic_ns() - self._last_publish_wall_ns < self._resend_s * 1e9:
             return
         if self._all_answered():
