@@ -24,7 +24,7 @@ from pathlib import Path
 import sys
 
 from apf_experiments.reports.reference import NodeParameters, reference_pages
-from apf_msgs_py import names, qos
+from apf_msgs_py import fleet, names, qos
 from apf_msgs_py.recorder import GRAPH_TOPICS, type_name
 from apf_planner import node as planner_node
 from apf_view import node as view_node
@@ -35,7 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 NODES = (NodeParameters(names.SIM_NODE, sim_node.PARAMETERS),
          NodeParameters(names.PLANNER_NODE, planner_node.PARAMETERS),
          NodeParameters(names.CONTROLLER_NODE, controller_node.PARAMETERS),
-         NodeParameters(names.VIEW_NODE, view_node.PARAMETERS))
+         NodeParameters(names.VIEW_NODE, view_node.PARAMETERS),
+         NodeParameters(names.FLEET_NODE, fleet.PARAMETERS))
 """The nodes whose parameters the reference lists, in the order of the pages."""
 
 

@@ -46,7 +46,8 @@ FLOOR = ('apf_experiments', 'apf_experiments.plotting')
 rooms."""
 ROS_ROOTS = frozenset({'rclpy', 'rcl_interfaces', 'rosidl_runtime_py', 'builtin_interfaces',
                        'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs',
-                       'visualization_msgs', 'diagnostic_msgs', 'rosgraph_msgs'})
+                       'visualization_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'std_srvs',
+                       'lifecycle_msgs'})
 
 
 def imports_of(source: str) -> Iterator[str]:

@@ -36,6 +36,7 @@ NODE_EXECUTABLES = {
     names.CONTROLLER_NODE: ('quad_controller', 'quad_controller_node'),
     names.RECORDER_NODE: ('apf_msgs_py', 'graph_recorder'),
     names.VIEW_NODE: ('apf_view', 'foxglove_view'),
+    names.FLEET_NODE: ('apf_msgs_py', 'fleet_commander'),
 }
 
 
@@ -193,6 +194,9 @@ class Graph:
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
     view_params: dict[str, object] | None = None
     """Parameters of the live view (``apf_view``); None: no view."""
+    managed: bool = False
+    """Start the simulator, the planner and the controller unconfigured (``autostart`` false),
+    for a lifecycle manager to bring up (:mod:`apf_msgs_py.lifecycle_manager`)."""
 
     def __post_init__(self) -> None:
         self.env = ros_environment(self.domain_id)
@@ -213,11 +217,12 @@ class Graph:
             # monitor. Otherwise the simulator runs seconds ahead with the controller alone
             # while the others still discover it.
             sim['lockstep_min_subscribers'] = len(recorder) + 3
+        managed: dict[str, object] = {'autostart': False} if self.managed else {}
         per_node = {
             **recorder,
-            names.SIM_NODE: {**sim, **self.sim_params},
-            names.PLANNER_NODE: {'use_sim_time': True, **self.planner_params},
-            names.CONTROLLER_NODE: {**controller, **self.controller_params},
+            names.SIM_NODE: {**managed, **sim, **self.sim_params},
+            names.PLANNER_NODE: {**managed, 'use_sim_time': True, **self.planner_params},
+            names.CONTROLLER_NODE: {**managed, **controller, **self.controller_params},
             **({} if self.view_params is None else {names.VIEW_NODE: dict(self.view_params)}),
         }
         for name, params in per_node.items():
@@ -327,6 +332,9 @@ class SwarmGraph:
             sim['lockstep_min_subscribers'] = 3 + self.vehicles - 1
         self.nodes[names.SIM_NODE] = NodeProcess(
             names.SIM_NODE, {**sim, **self.sim_params}, log_path=self._log(names.SIM_NODE))
+        # /all/<command> for every vehicle (apf_msgs_py.fleet).
+        self.nodes[names.FLEET_NODE] = NodeProcess(
+            names.FLEET_NODE, {'vehicles': self.vehicles}, log_path=self._log(names.FLEET_NODE))
         groups = self.groups or vehicle_groups(self.vehicles)
         self.placement: dict[tuple[int, str], str] = {}
         """(vehicle, node) -> the process that carries it."""

@@ -59,6 +59,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState, PointCloud2
+from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
 from apf_msgs_py import names, qos, serialized
@@ -113,6 +114,11 @@ GRAPH_TOPICS = (
     # points or both): recorded from the start like the rest when they are there.
     GraphTopic(names.POINTS, PointCloud2, qos.CLOUD_OUT, sim_stamped=True),
     GraphTopic(names.PLANNER_MAP, MarkerArray, qos.STATUS),
+    # The operations surface: a mission (published by hand or latched, as goals are), the
+    # planner's rotor switch (latched), every node's diagnostics.
+    GraphTopic(names.MISSION, PathMsg, qos.LATCHED, BOTH),
+    GraphTopic(names.ROTORS_ENABLED, Bool, qos.LATCHED, BOTH),
+    GraphTopic(names.DIAGNOSTICS, DiagnosticArray, qos.STATUS),
 )
 """The topics of the graph (docs/design.md §2 and the visualisation), recorded from the start."""
 

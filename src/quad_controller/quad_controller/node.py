@@ -42,6 +42,12 @@ Invalid setpoints (a hostile flood) are refused as always and change nothing; tw
 setpoints with one stamp, or out of sequence, prove two planners, and the controller holds
 position (braking point) until one publisher is left.
 
+Rotors off: ``rotors_enabled`` (std_msgs/Bool, latched, from the vehicle's planner) False
+answers every odometry with 0 rad/s on every rotor from the next odometry on (an emergency
+stop: the vehicle falls; a landing's touchdown: the rotors idle), said once; True flies again,
+from the planner's setpoints (the yaw reference taken afresh). The controller starts with its
+rotors on, so a graph that never sends it flies as before.
+
 Parameters (:data:`PARAMETERS`, each declared once in its dataclass): ``gains.*`` and
 ``vehicle.*`` change at run time; ``setpoint_timeout_s``, ``lockstep_setpoint_period_s`` and
 ``odom_timeout_s`` are read at start-up only.
@@ -59,12 +65,16 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 
 from apf_msgs_py import conversions as conv
 from apf_msgs_py import names, qos, serialized
+from apf_msgs_py.core.rates import DEFAULT_RATES
 from apf_msgs_py.core.vehicle import IPSI, ROTOR_SPEEDS
+from apf_msgs_py.diagnostics import Diagnostics, refused_values
 from apf_msgs_py.hot_path import CommandAttribution, HotPath, spin_hot_path
-from apf_msgs_py.runtime import ParameterNode, dataclass_update, run_node, set_result
+from apf_msgs_py.lifecycle import LifecycleParams, ManagedNode
+from apf_msgs_py.runtime import dataclass_update, run_node, set_result
 from apf_msgs_py.throttled_log import ThrottledLog, reason_key
 from quad_controller.core.controller import braking_point, control, hold_position_setpoint
 from quad_controller.core.params import ControllerNodeParams, ControllerParams, VehicleModel
@@ -72,15 +82,16 @@ from quad_controller.core.params import ControllerNodeParams, ControllerParams, 
 GAINS_PREFIX = 'gains'
 VEHICLE_PREFIX = 'vehicle'
 PARAMETERS = ((GAINS_PREFIX, ControllerParams), (VEHICLE_PREFIX, VehicleModel),
-              ('', ControllerNodeParams))
+              ('', ControllerNodeParams), ('', LifecycleParams))
 """The node's parameters: (prefix, the dataclass that declares them)."""
 # Wall seconds between two looks of the stale-odometry watchdog.
 WATCHDOG_PERIOD_S = 0.02
 # Setpoint arrivals kept for the timeliness report (the most recent ones).
 SETPOINT_SAMPLES = 100_000
+ROTORS_STOPPED = np.zeros(4)
 
 
-class QuadControllerNode(ParameterNode):
+class QuadControllerNode(ManagedNode):
     """Thin ROS wrapper of :mod:`quad_controller.core.controller`."""
 
     def __init__(self, **node_kwargs: Any) -> None:
@@ -102,6 +113,7 @@ class QuadControllerNode(ParameterNode):
         self._odom_stale = False
         self._setpoint_publishers_conflict = False  # several publishers on cmd_vel: attribute
         self._setpoint_conflict = False        # two planners proven: hold
+        self._rotors_off = False               # rotors_enabled False: 0 rad/s on every rotor
 
         # (velocity (3,) m/s, yaw rate rad/s)
         self._command: tuple[np.ndarray, float] = (np.zeros(3), 0.0)
@@ -117,7 +129,17 @@ class QuadControllerNode(ParameterNode):
         self._arrivals: deque[tuple[int, int]] = deque(maxlen=SETPOINT_SAMPLES)
         self._last_answered_ns: int | None = None
 
-        self._warm_up()
+        # /diagnostics (apf_msgs_py.diagnostics): rates in odometry time.
+        self._diagnostics = Diagnostics(
+            self, now_s=lambda: self._last_t_s or 0.0, state=self._diagnostic_state,
+            values=self._diagnostic_values)
+        setpoint_hz = 1.0 / own.lockstep_setpoint_period_s if own.lockstep_setpoint_period_s \
+            else DEFAULT_RATES.plan_rate_hz
+        self._odom_stream = self._diagnostics.stream('odometry', DEFAULT_RATES.control_rate_hz)
+        self._setpoint_stream = self._diagnostics.stream('setpoints', setpoint_hz,
+                                                         from_start=False)
+        self._rotor_stream = self._diagnostics.stream('rotor commands',
+                                                      DEFAULT_RATES.control_rate_hz)
         self._rotor_writer = serialized.JointStateWriter()
         self._rotor_pub = self.create_publisher(JointState, names.CMD_ROTOR_SPEEDS, qos.COMMAND)
         # The control loop (odometry in, rotor speeds out) and the setpoints it follows are
@@ -131,8 +153,21 @@ class QuadControllerNode(ParameterNode):
         # message objects cost most of a lockstep period.
         self.hot_path.subscribe(Odometry, names.ODOM, self._on_odom, qos.STATE, raw=True,
                                 exclusive=True)
+        self.hot_path.subscribe(Bool, names.ROTORS_ENABLED, self._on_rotors_enabled,
+                                qos.LATCHED)
+        self.start_lifecycle()
         self.get_logger().info(f'setpoint timeout {self._timeout_s:g} s, odometry timeout '
                                f'{own.odom_timeout_s:g} s wall')
+
+    # --- lifecycle (apf_msgs_py.lifecycle) ---------------------------------------------------
+
+    def configure(self) -> None:
+        self._warm_up()
+
+    def deactivate(self) -> None:
+        """No rotor command goes out (in lockstep the simulator waits; in real time its ESC
+        timeout stops the rotors); the odometry held back for a setpoint is dropped."""
+        self._waiting = None
 
     def _warm_up(self) -> None:
         """Compile (or load from Numba's cache) the kernels before the first odometry, so the
@@ -156,6 +191,7 @@ class QuadControllerNode(ParameterNode):
         if self._setpoint_publishers_conflict and not self._setpoint_attributed(stamp_ns):
             return
         self._attribution.acted(stamp_ns)
+        self._setpoint_stream.tick()
         self._command = command
         self._setpoint_fresh = True
         self._arrivals.append((stamp_ns, -1 if self._last_answered_ns is None
@@ -166,6 +202,18 @@ class QuadControllerNode(ParameterNode):
             if waiting is not None and waiting[0] <= stamp_ns:
                 self._waiting = None
                 self._answer(waiting[2])  # the setpoint it waited for
+
+    def _on_rotors_enabled(self, msg: Bool) -> None:
+        off = not msg.data
+        if off == self._rotors_off:
+            return
+        self._rotors_off = off
+        if off:
+            self.get_logger().error('ROTORS OFF (rotors_enabled false): 0 rad/s on every '
+                                    'rotor until they are enabled again')
+        else:
+            self._yaw_ref = None  # the yaw the vehicle has now
+            self.get_logger().warning('rotors enabled again: following the setpoints')
 
     def _on_setpoint_conflict(self, conflict: bool) -> None:
         """Several publishers on cmd_vel (True: setpoints are attributed from now on), or one
@@ -195,7 +243,7 @@ class QuadControllerNode(ParameterNode):
         it). Not while an odometry waits for the planner in lockstep: then the planner is late,
         and the simulator waits for this controller."""
         last = self._last_odom_wall_ns
-        if last is None or self._odom_stale or self._waiting is not None:
+        if last is None or self._odom_stale or self._waiting is not None or not self.active:
             return
         if time.monotonic_ns() - last >= self._odom_timeout_ns:
             self._odom_stale = True
@@ -204,7 +252,22 @@ class QuadControllerNode(ParameterNode):
                 f'odometry stale: none for {self._odom_timeout_ns * 1e-9:g} s wall ({t}); no '
                 'rotor command until it returns')
 
+    def _diagnostic_state(self) -> str:
+        return 'STALE' if self._odom_stale else 'ROTORS_OFF' if self._rotors_off else \
+            'HOLDING' if self._hold is not None else 'TRACKING'
+
+    def _diagnostic_values(self) -> list[tuple[str, str]]:
+        """The controller's status on /diagnostics: lockstep answers without the planner's
+        setpoint (deadline misses), refused messages by input."""
+        out = [('deadline_misses', str(self.lockstep_fallbacks)),
+               ('rotors', 'off' if self._rotors_off else 'on')]
+        out += refused_values(self._refusals.counts)
+        return out
+
     def _on_odom(self, data: bytes) -> None:
+        self._odom_stream.tick()
+        if not self.active:
+            return  # inactive (lifecycle): no rotor command
         # The watchdog is armed once simulated time runs (a stamp after 0): the simulator's
         # first odometry goes out before its loop starts, seconds earlier on a loaded machine.
         if self._last_odom_wall_ns is not None or serialized.stamp_ns(data):
@@ -274,6 +337,10 @@ class QuadControllerNode(ParameterNode):
             if self._hold is not None:
                 self._hold = None
                 self.get_logger().info(f'setpoints resumed at t={t_s:.2f} s')
+        if self._rotors_off:
+            self._rotor_pub.publish(self._rotor_writer.write(ROTORS_STOPPED, t_ns))
+            self._rotor_stream.tick()
+            return
         stale = self._setpoint_t_s is None or t_s - self._setpoint_t_s > self._timeout_s
         if (stale or self._setpoint_conflict) and self._hold is None:
             self._hold = braking_point(self._gains_array, state)
@@ -293,6 +360,7 @@ class QuadControllerNode(ParameterNode):
             self._log_error_once(f'non-finite rotor speeds {speeds.tolist()} not sent')
             return
         self._rotor_pub.publish(self._rotor_writer.write(speeds, t_ns))
+        self._rotor_stream.tick()
 
     def _log_error_once(self, text: str) -> None:
         if text != self._last_error:

@@ -58,6 +58,9 @@ TOPIC_ROLES: Mapping[str, tuple[str, str]] = {
     names.CLOCK: ('quad_sim', 'every node'),
     names.POINTS: ('quad_sim (with `lidar_enabled`)', 'apf_planner'),
     names.PLANNER_MAP: ('apf_planner (with `obstacles.source` points or both)', 'RViz'),
+    names.MISSION: ('user', 'apf_planner'),
+    names.ROTORS_ENABLED: ('apf_planner', 'quad_controller'),
+    names.DIAGNOSTICS: ('every node', 'anyone'),
 }
 """Topic name -> (who publishes, who listens): what the code does not say in one place."""
 
@@ -135,10 +138,10 @@ def qos_text(profile: Any) -> str:
 
 def topic_names() -> list[str]:
     """The topic names of :mod:`apf_msgs_py.names`: its upper-case string constants that name
-    neither a frame nor a node."""
+    neither a frame, a node nor a service."""
     return [value for key, value in vars(names).items()
             if key.isupper() and isinstance(value, str)
-            and not key.endswith(('_FRAME', '_NODE'))]
+            and not key.endswith(('_FRAME', '_NODE')) and value not in names.SERVICE_NAMES]
 
 
 def topic_table(topics: Sequence[Any], message_type: Callable[[type], str]) -> list[str]:
