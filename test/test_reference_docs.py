@@ -65,7 +65,7 @@ def test_a_changed_declaration_makes_the_page_stale(tmp_path: Path) -> None:
 def _param_classes(path: Path) -> Iterator[str]:
     """Each class of ``path`` with a field made by ``param(...)``, as ``module.Class``."""
     rel = path.relative_to(ROOT / 'src')
-    module = '.'.join(rel.parts[1:])[:-3]
+    module = '.'.join(rel.parts[1:])[:-3].removesuffix('.__init__')
     for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
         if isinstance(node, ast.ClassDef) and any(
                 isinstance(item, ast.AnnAssign) and isinstance(item.value, ast.Call)
