@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from apf_experiments.core.runner import FlightSetup, Model, fly, fly_batch, fly_reference
+from apf_msgs_py.core.obstacles import ObstacleSet, sphere
 from apf_msgs_py.core.progress import Outcome
 from apf_msgs_py.core.vehicle import BODY_RATES, VELOCITY, QuadrotorParams
 from apf_planner.core.fields import Method, command, validate_goal
@@ -268,14 +269,38 @@ def test_runner_takes_off_from_the_ground_and_reaches_the_goal():
     assert batch[0].outcome is Outcome.REACHED
 
 
+SAFE_Z_M = ApfParams().robust_safety_radius_m  # the safe height over the ground at z = 0
+SENT_LOW = {
+    # A goal at the lowest allowed z from high up: the filter brakes the descent.
+    'dive': (builtin_scenario('demo').obstacles, Method.ROBUST, [6.0, 6.0, 5.0],
+             [6.0, 6.0, SAFE_Z_M]),
+    # A sphere over the line to a goal at the safe height pushes the field's command below it
+    # (without the filter: the point model to 0.12 m, the 6-DOF vehicle onto the ground).
+    'pushed_down': (ObstacleSet.of([sphere([3.0, 0.0, 1.9], 0.6)]), Method.NEW,
+                    [0.0, 0.0, 1.0], [6.0, 0.0, SAFE_Z_M]),
+}
+
+
+@pytest.mark.parametrize('flight', sorted(SENT_LOW))
 @pytest.mark.parametrize('model', [Model.SIX_DOF, Model.POINT])
-def test_runner_point_and_6dof_never_fly_below_the_safe_height_when_sent_low(model):
-    """A goal at the lowest allowed z from high up: the filter brakes the descent."""
-    obs = builtin_scenario('demo').obstacles
-    setup = FlightSetup(model=model, time_limit_s=20.0)
-    res = fly([6.0, 6.0, 5.0], [6.0, 6.0, 0.68], obs, setup)
-    assert res.outcome is Outcome.REACHED
-    assert res.trajectory[:, 3].min() > 0.0
+def test_runner_point_and_6dof_never_fly_below_the_safe_height_when_sent_low(model, flight):
+    """The ground filter holds the command above the safe height (ground + safety radius).
+
+    The point model flies its command: it never goes below the safe height. The 6-DOF vehicle
+    follows the command with the PD controller's lag, which the filter's braking model
+    (a first-order lag ``robust_response_s``) does not fully cover: it sinks under the safe
+    height as it arrives (the dive: to 0.574 m) and the filter then commands the climb. That
+    sink stays within the margin the safety radius keeps over the vehicle's radius, so its body
+    never comes within its radius of the ground."""
+    obs, method, start, goal = SENT_LOW[flight]
+    setup = FlightSetup(model=model, method=method, time_limit_s=30.0)
+    res = fly(start, goal, obs, setup)
+    assert res.outcome is Outcome.REACHED and res.ground_impact_m_s is None
+    low = res.trajectory[:, 3].min()
+    if model is Model.POINT:
+        assert low >= SAFE_Z_M - 1e-9, low
+    else:
+        assert low > PRM.vehicle_radius_m, low
 
 
 def test_a_planner_that_dives_faster_than_it_can_brake_crashes_and_the_record_says_how_hard():

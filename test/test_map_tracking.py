@@ -195,7 +195,8 @@ def test_the_kernel_path_and_the_node_path_give_the_same_velocities() -> None:
 
 def test_the_trackers_memory_is_fixed_and_bounded_by_the_capacity() -> None:
     """Many clusters, a map at its capacity, the sensor flying through: the tracker's arrays
-    keep their shapes (capacity rows, one range image), and every cluster is tracked."""
+    keep their shapes (capacity rows, one range image), and no velocity exceeds the bound
+    (that every cluster gets its velocity: the test after this one)."""
     params = MapParams(capacity=300, radius_m=15.0)
     poles = geo.ObstacleSet.of(
         [geo.cylinder([x, y], 0.3, 0.0, 6.0, velocity=[0.0, 0.4 if x > 0 else 0.0, 0.0])
@@ -218,6 +219,33 @@ def test_the_trackers_memory_is_fixed_and_bounded_by_the_capacity() -> None:
     assert local.dropped > 0
     local.clear()
     assert local.cells == 0 and not local.track.any()
+
+
+def test_every_cluster_is_tracked_not_only_the_first_ones() -> None:
+    """Six poles 5 m around a still sensor, each moving its own way at 0.5 m/s: six clusters,
+    and from the sixth scan on every hard row of every pole carries its pole's velocity within
+    the stated 0.12 m/s (a tracker that measured only some clusters leaves the others at 0)."""
+    angles = np.arange(6) * np.pi / 3
+    poles = geo.ObstacleSet.of([
+        geo.cylinder([5.0 * np.cos(a), 5.0 * np.sin(a)], 0.5, 0.0, 5.0,
+                     velocity=[0.5 * np.cos(a + 1.0), 0.5 * np.sin(a + 1.0), 0.0])
+        for a in angles])
+    lidar = Lidar(SPEC)
+    local = LocalMap(None, SPEC)
+    o = np.array([0.0, 0.0, 2.0])
+    for k in range(12):
+        t = k * SCAN_S
+        local.integrate(lidar.points(poles.moved(t), 0.0, o, EYE, k) + o, o, EYE, t, 0.0)
+        if k < 5:
+            continue
+        assert local.clusters == len(poles)
+        rows = local.hard_set().rows
+        for i, pole in enumerate(poles.moved(t).rows):
+            near = rows[np.hypot(rows[:, geo.COL_CX] - pole[geo.COL_CX],
+                                 rows[:, geo.COL_CY] - pole[geo.COL_CY]) < 1.0]
+            assert len(near), (k, i)
+            err = np.linalg.norm(near[:, VEL] - pole[VEL], axis=1)
+            assert err.max() < 0.12, (k, i, near[np.argmax(err), VEL], pole[VEL])
 
 
 def test_the_cached_normals_change_no_velocity_and_clear_forgets_them() -> None:

@@ -16,6 +16,7 @@ from apf_experiments.suites import Row, load_suite, rows_of
 from apf_msgs_py.core.obstacles import ObstacleSet, cylinder
 from apf_msgs_py.core.progress import Outcome
 from apf_planner.core.fields import Method
+from apf_planner.core.params import ApfParams
 from quad_sim.core.scenario import SWARM_SCENARIOS, builtin_scenario
 
 RADIUS = 0.48
@@ -60,10 +61,36 @@ def test_point_model_flies_several_vehicles():
     assert res.outcome is Outcome.REACHED and res.min_separation_m > 2.0 * RADIUS
 
 
-def test_paper_methods_accept_neighbours():
-    scenario = builtin_scenario('swap_2')
-    res = swarm_flight(Row(scenario, scenario.tests[0], 'new'))
-    assert len(res.vehicles) == 2  # (New APF has no symmetry breaking: head-on it may stall)
+HOVER = (2.5, 0.5, 2.0)  # a vehicle holding still 0.5 m beside the line (0,0,2) -> (5,0,2)
+
+
+def test_a_paper_method_reacts_to_a_neighbour_it_would_fly_into_alone():
+    # Alone, New APF flies the straight line and passes 0.5 m from where the other vehicle
+    # hovers (a collision: under twice the radius). With the neighbour as a moving point of
+    # its radius, the field pushes it round: the pair keeps more than twice the radius apart.
+    none = ObstacleSet.of([])
+    setup = FlightSetup(method=Method.NEW, record_every_s=0.02, time_limit_s=20.0)
+    solo = fly((0.0, 0.0, 2.0), (5.0, 0.0, 2.0), none, setup)
+    passes = np.linalg.norm(solo.trajectory[:, 1:4] - np.array(HOVER), axis=1).min()
+    assert passes < 2.0 * RADIUS
+    pair = fly_swarm([(0.0, 0.0, 2.0), HOVER], [(5.0, 0.0, 2.0), HOVER], none, setup)
+    assert pair.outcome is Outcome.REACHED
+    assert pair.min_separation_m > 2.0 * RADIUS and not pair.agent_collided
+
+
+def test_a_swarm_that_collides_is_flagged_within_twice_the_radius():
+    # Neighbour-blind gains (no repulsion): two vehicles swap ends on lanes 1.5 radii apart and
+    # pass within twice the radius but not within one: a vehicle collision, the flight's
+    # outcome COLLIDED although each vehicle reached its goal.
+    apf = ApfParams(khatib_repulsive_gain_m4_s=0.0, new_repulsive_gain_m2_s=0.0,
+                    virtual_gain_m3_s=0.0)
+    setup = FlightSetup(method=Method.NEW, apf=apf, record_every_s=0.0, time_limit_s=20.0)
+    off = 1.5 * RADIUS
+    res = fly_swarm([(0.0, 0.0, 2.0), (5.0, off, 2.0)], [(5.0, 0.0, 2.0), (0.0, off, 2.0)],
+                    ObstacleSet.of([]), setup)
+    assert all(v.reached for v in res.vehicles)
+    assert RADIUS < res.min_separation_m < 2.0 * RADIUS
+    assert res.agent_collided and res.outcome is Outcome.COLLIDED
 
 
 def test_inputs_are_checked():
