@@ -11,6 +11,7 @@ import logging
 import os
 from pathlib import Path
 import signal
+import threading
 import time
 
 from distributed import Client, LocalCluster
@@ -88,6 +89,18 @@ def test_small_blocks_come_back_in_order(cluster: Engine) -> None:
     assert cluster.stats.flights == 9 and cluster.stats.blocks == 3
 
 
+def test_results_are_put_in_block_order_whatever_order_they_arrive(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Engine.run orders by block index, not by arrival: blocks that come back last first
+    are the serial records in block order."""
+    blocks = random_blocks(1, 9, 'point', size=3)
+    serial = [fly_block_task(b) for b in blocks]
+    monkeypatch.setattr(Engine, '_results', lambda self, bs: iter(serial[::-1]))
+    results = Engine().run(blocks, 'test')
+    assert [r.index for r in results] == [0, 1, 2]
+    assert records_of(results)[0] == records_of(serial)[0]
+
+
 def test_paper_rows_travel_with_their_tasks(cluster: Engine) -> None:
     rows = rows_of(paper_suite(), 'robust')[:10]
     serial = run_inprocess(rows, 'point')
@@ -120,24 +133,34 @@ def test_an_existing_cluster_by_its_address(tmp_path: Path) -> None:
 
 
 def test_a_worker_that_dies_has_its_blocks_flown_again(cluster: Engine) -> None:
+    # Through the engine's own path (Engine.run): once a worker is busy with a block, it is
+    # killed; the blocks it held unfinished are flown again on the other worker, and the run's
+    # records are the serial ones, in order.
     blocks = random_blocks(1, 24, '6dof', size=3)
     serial, _ = records_of([fly_block_task(b) for b in blocks])
     client: Client = cluster._client
     pids = client.run(os.getpid)
-    futures = [client.submit(fly_block_task, b, pure=False) for b in blocks]
-    deadline = time.monotonic() + 60.0
-    victim = None
-    while victim is None and time.monotonic() < deadline:
+    done: list[list] = []
+    runner = threading.Thread(target=lambda: done.append(cluster.run(blocks, 'kill test')))
+    runner.start()
+    deadline = time.monotonic() + 120.0
+    victim, held = None, 0
+    while victim is None and time.monotonic() < deadline and runner.is_alive():
         for address, keys in client.processing().items():
             if keys:
-                victim = pids[address]
+                victim, held = pids[address], len(keys)
                 break
         time.sleep(0.01)
-    assert victim is not None
+    assert victim is not None, 'no worker was ever busy'
     os.kill(victim, signal.SIGKILL)
-    results = sorted(client.gather(futures), key=lambda r: r.index)
-    runs, _ = records_of(results)
-    assert runs == serial
+    runner.join(300.0)
+    assert done, 'the run did not finish after the worker died'
+    results = done[0]
+    assert [r.index for r in results] == [b.index for b in blocks]
+    assert records_of(results)[0] == serial
+    # The blocks it held unfinished came back from a live worker.
+    others = [r for r in results if not r.worker.endswith(f':{victim}')]
+    assert held >= 1 and len(others) >= held
 
 
 def test_a_worker_with_other_code_is_refused(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -22,10 +22,16 @@ import pytest
 from apf_experiments.hostile import start_hostile
 from apf_msgs_py import names, qos
 from apf_msgs_py.core.progress import FlightState
+from apf_msgs_py.throttled_log import PERIOD_S, reason_key
 from apf_planner.core.params import WorkspaceParams
 from quad_sim.core.scenario import builtin_scenario
 
 FLOOD_S = 4.0
+# A node's log line (the default RCUTILS console format: severity, wall stamp, name, message).
+LOG_LINE = re.compile(r'^\[(?P<severity>[A-Z]+)\] \[(?P<stamp>\d+\.\d+)\] \[[^\]]+\]: '
+                      r'(?P<message>.*)$', re.MULTILINE)
+SUPPRESSED = re.compile(r' \(\d+ more like it suppressed since the last such line\)$')
+STAMP_SLACK_S = 0.05  # between the throttle's clock read and the log's stamp
 FLIGHT_TIMEOUT_S = 240.0  # wall: real time on a loaded two-core machine
 
 
@@ -82,9 +88,21 @@ def test_a_flood_of_invalid_input_is_refused_and_the_goal_is_reached(tmp_path: P
                       ('rotor command refused', sim)):
         assert text in log, f'{text!r} not in the log:\n{log[-2000:]}'
     assert 'suppressed since the last such line' in planner + controller + sim
-    refusal_lines = sum(1 for log in (planner, controller, sim) for line in log.splitlines()
-                        if 'refused' in line)
-    sent_total = sum(int(n) for n in sent.values())
-    assert refusal_lines < sent_total / 10, (refusal_lines, sent_total)
+    # The documented rate, whatever the machine's flooding speed: two lines of one node and
+    # one reason (the message with its values and the suppression count taken out) are at
+    # least PERIOD_S apart by the log's own stamps.
+    lines = 0
+    for log in (planner, controller, sim):
+        last: dict[str, float] = {}
+        for m in LOG_LINE.finditer(log):
+            text = SUPPRESSED.sub('', m['message'])
+            if 'refused' not in text:
+                continue
+            lines += 1
+            key, t = reason_key(text), float(m['stamp'])
+            assert key not in last or t - last[key] >= PERIOD_S - STAMP_SLACK_S, \
+                (f'two refusal lines {t - last[key]:.3f} s apart: {text}')
+            last[key] = t
+    assert lines > 0
     # The goal the planner flies is the valid one, never a refused one.
     assert [float(v) for v in status['goal'].split()] == pytest.approx(list(goal))

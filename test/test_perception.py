@@ -110,3 +110,21 @@ def test_markers_only_is_today_and_both_is_the_union() -> None:
     field, hard = both.obstacle_sets(markers, p, 100.0)
     assert len(field) == 1 + both.map.clusters and len(hard) > len(markers)
     np.testing.assert_array_equal(field.rows[0], markers.rows[0])
+
+
+def test_points_only_reads_no_marker() -> None:
+    # A marker on the vehicle's path: ``obstacles.source: points`` must not avoid it. Before
+    # any cloud the planner sees nothing; after one, exactly the map's clusters and cells.
+    markers = geo.ObstacleSet.of([geo.sphere([1.0, 0.0, 2.0], 0.5)])
+    p = np.array([0.0, 0.0, 2.0])
+    clouds, _ = _input('points')
+    field, hard = clouds.obstacle_sets(markers, p, 100.0)
+    assert len(field) == 0 and len(hard) == 0
+    cloud = cloud_from_points(Lidar().points(SCENE, 0.0, p, np.eye(3), 0), conv.ns_to_stamp(0),
+                              names.BODY_FRAME)
+    clouds.on_cloud(cloud)
+    clouds.on_pose(0, p, np.zeros(3), 0.0)
+    field, hard = clouds.obstacle_sets(markers, p, 100.0)
+    assert len(field) == clouds.map.clusters > 0
+    assert len(hard) == len(clouds.map.hard_set())
+    assert not any(np.array_equal(row, markers.rows[0]) for row in (*field.rows, *hard.rows))

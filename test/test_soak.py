@@ -21,6 +21,7 @@ from apf_experiments.soak import (
     SoakOptions,
     count_lines,
     judge,
+    main_exit_code,
     rss_mb,
 )
 from apf_msgs_py import names
@@ -101,8 +102,12 @@ def test_a_short_soak_reports_every_figure(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, str(SOAK), '--hours', str(SMOKE_HOURS), '--out',
                            str(tmp_path / 'run'), '--json', str(out)], capture_output=True,
                           text=True, timeout=SMOKE_WALL_S, check=False)
-    assert proc.returncode in (0, 1), f'{proc.stdout}\n{proc.stderr}'
     r = json.loads(out.read_text())
+    # A healthy graph on a short soak meets every criterion: a failing one (a deadline miss,
+    # memory growth, a reachable goal left) fails the test, and the program exits 1 on it.
+    failed = [c for c, ok in r['criteria'].items() if not ok]
+    assert proc.returncode == 0 and not failed, f'{failed}\n{proc.stdout}\n{proc.stderr}'
+    assert main_exit_code({**r, 'passed': False}) == 1
     assert r['sim_time_s'] >= SMOKE_HOURS * 3600.0
     assert r['goals_sent'] >= 1 and r['goals'][0]['goal'] == \
         [round(float(v), 3) for v in random_world(1, 0).tests[0].goal]

@@ -11,6 +11,7 @@ import pytest
 from apf_experiments import world_cache
 from apf_experiments.core.worlds import WorldParams, random_world
 from apf_experiments.world_cache import cached_world, entry_path, generator_key
+from apf_planner.core.params import ApfParams
 from quad_sim.core.scenario import Scenario, scenario_to_yaml
 
 
@@ -47,9 +48,23 @@ def test_cold_and_warm_reads_are_the_generators_world(cache_dir: Path) -> None:
 def test_the_key_holds_the_generators_source_and_parameters(cache_dir: Path) -> None:
     assert len(generator_key()) == 24
     assert entry_path(1, 0) != entry_path(1, 0, WorldParams(max_attempts=59))
+    assert entry_path(1, 0) != entry_path(1, 0, apf=ApfParams(robust_grid_m=0.5))
     assert entry_path(1, 0) != entry_path(2, 0) != entry_path(1, 1)
     assert generator_key() in str(entry_path(1, 0))
     assert 'apf_experiments.core.worlds' in world_cache.GENERATOR_MODULES
+
+
+def test_the_key_changes_with_the_source_of_any_generator_module(
+        cache_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # A module of the generator's edited: a new key, so no world of the old source is read.
+    module = tmp_path / 'generator_part.py'
+    module.write_text('X = 1\n')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(world_cache, 'GENERATOR_MODULES',
+                        (*world_cache.GENERATOR_MODULES, 'generator_part'))
+    before = world_cache.generator_key.__wrapped__()
+    module.write_text('X = 2\n')
+    assert world_cache.generator_key.__wrapped__() != before
 
 
 def test_a_broken_or_foreign_entry_is_generated_again(cache_dir: Path) -> None:
