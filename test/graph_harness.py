@@ -132,14 +132,14 @@ class SwarmHarness:
 
     def __init__(self, log_dir: Path, scenario: str, vehicles: int,
                  planner: dict | None = None, alone: frozenset = frozenset(),
-                 lockstep: bool = True) -> None:
+                 lockstep: bool = True, sim: dict | None = None) -> None:
         from apf_experiments.launch_swarm import vehicle_monitor
         from apf_msgs_py.launching import SwarmGraph
 
         self.lease = lease_domain()
         self.domain_id = self.lease.domain_id
         self.graph = SwarmGraph(self.domain_id, vehicles,
-                                {'scenario': scenario, 'lockstep': lockstep},
+                                {'scenario': scenario, 'lockstep': lockstep, **(sim or {})},
                                 {'workspace.ground_z_m': 0.0, **(planner or {})}, {},
                                 log_dir=log_dir, alone=alone)
         self.context = Context()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -316,7 +317,24 @@ def test_a_second_planner_makes_the_controller_hold(harnesses, tmp_path):
 
 # --- real time at a factor --------------------------------------------------------------------
 
+PACE_LINE = re.compile(r'real time x(?P<target>[\d.]+): achieved x(?P<achieved>[\d.]+|nan); '
+                       r'(?P<waits>\d+) ticks waited for the controller, (?P<gave_up>\d+) '
+                       r'went on without it')
+
+
+def stop_sim_and_read_pace(h: GraphHarness) -> dict[str, float]:
+    """Stop the simulator (it reports its pace as it goes) and read that report."""
+    h.killed.add(names.SIM_NODE)
+    h.graph.nodes[names.SIM_NODE].stop()
+    m = PACE_LINE.search(h.log(names.SIM_NODE))
+    assert m, h.log(names.SIM_NODE)[-2000:]
+    return {k: float(v) for k, v in m.groupdict().items()}
+
+
 def test_a_flight_at_twice_real_time_reaches_its_goal(harnesses):
+    # Healthy: every tick had its answer in time (none went on without it), no ESC timeout,
+    # and the simulator ran faster than real time (a timer that ignored the factor ticks at
+    # the odometry period and achieves x1 at most).
     h = harnesses(sim={**REAL_TIME, 'real_time_factor': 2.0})
     h.probe.send_goal(NEAR_GOAL)
     t0 = h.probe.t_s
@@ -324,3 +342,35 @@ def test_a_flight_at_twice_real_time_reaches_its_goal(harnesses):
                'the goal at x2')
     assert h.probe.status.state == 'REACHED'
     assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
+    pace = stop_sim_and_read_pace(h)
+    assert pace['target'] == 2.0 and pace['gave_up'] == 0, pace
+    assert pace['achieved'] > 1.1, pace
+    assert 'ESC timeout' not in h.log(names.SIM_NODE)
+
+
+STALL_S = 1.0         # wall s the controller is stopped: ten ESC timeouts at x1
+ANSWER_WAIT_S = 10.0  # the simulator's answer wait, well over the stall
+
+
+def test_a_slow_but_alive_controller_slows_the_flight_and_does_not_crash_it(harnesses):
+    # The controller stopped (SIGSTOP) for longer than the ESC timeout in wall time, then let
+    # go: the simulator waits for its answer instead of flying on without it, so simulated
+    # time stops with the controller; no ESC timeout, the goal reached.
+    h = harnesses(sim={**REAL_TIME, 'real_time_answer_wait_s': ANSWER_WAIT_S})
+    fly_a_while(h, 0.5)
+    proc = h.graph.nodes[names.CONTROLLER_NODE].process
+    assert proc is not None
+    t_stop = h.probe.t_s
+    os.kill(proc.pid, signal.SIGSTOP)
+    try:
+        until = time.monotonic() + STALL_S  # (the stall itself; the probe listens meanwhile)
+        h.wait_for(lambda: time.monotonic() > until, WALL_S, 'the stall')
+        stalled_to = h.probe.t_s
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+    h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the stall')
+    assert stalled_to - t_stop < 0.1, (t_stop, stalled_to)  # time waited for the controller
+    assert 'ESC timeout' not in h.log(names.SIM_NODE)
+    assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
+    pace = stop_sim_and_read_pace(h)
+    assert pace['waits'] > 0 and pace['gave_up'] == 0, pace

@@ -1,11 +1,15 @@
-"""Topic-level tests of the multi-vehicle graph over real DDS (lockstep): one simulator with
-every vehicle under ``/uavK``, each vehicle's planner and controller in its namespace, carried
-by component containers (issue #14).
+"""Topic-level tests of the multi-vehicle graph over real DDS (lockstep, and one in real time):
+one simulator with every vehicle under ``/uavK``, each vehicle's planner and controller in its
+namespace, carried by component containers (issue #14).
 
 Budgets are simulated seconds; the wall-clock limits only catch a hung graph.
 """
 
 from __future__ import annotations
+
+import os
+import signal
+import time
 
 from graph_harness import SwarmHarness
 import numpy as np
@@ -97,3 +101,55 @@ def test_killed_planner_holds_and_the_others_reach(swarm) -> None:
     for k in range(len(h.probes)):
         if k != KILLED:
             assert h.lockstep_fallbacks(k) == 0
+
+
+STALL_S = 1.0          # wall s one controller is stopped: ten ESC timeouts at x1
+ANSWER_WAIT_S = 10.0   # the simulator's answer wait, well over the stall
+
+
+def test_a_real_time_swarm_waits_for_every_vehicle_and_times_out_each_alone(tmp_path) -> None:
+    """Real time, two vehicles: one vehicle's controller stopped (SIGSTOP) for longer than the
+    ESC timeout stops simulated time for both (every vehicle's answer is waited for), no ESC
+    timeout, both reach; then that controller killed: its vehicle's ESC timeout alone (the
+    other keeps its rotors), and its vehicle comes down."""
+    slow = 1  # uav2
+    h = SwarmHarness(tmp_path / 'swarm', 'swap_2', 2, {'method': 'robust'},
+                     alone=frozenset({(slow, names.CONTROLLER_NODE)}), lockstep=False,
+                     sim={'real_time_answer_wait_s': ANSWER_WAIT_S})
+    try:
+        h.start()
+        sim_log = h.graph.nodes[names.SIM_NODE].log_path
+        assert sim_log is not None
+        test = builtin_scenario('swap_2').tests[0]
+        for p, t in zip(h.probes, test.tasks, strict=True):
+            p.send_goal(np.array(t.goal))
+        h.wait_for(lambda: all(p.t_s > 0.5 for p in h.probes), WALL_LIMIT_S, 't = 0.5 s')
+        name = h.graph.placement[(slow, names.CONTROLLER_NODE)]
+        proc = h.graph.nodes[name].process
+        assert proc is not None
+        before = [p.t_s for p in h.probes]
+        os.kill(proc.pid, signal.SIGSTOP)
+        try:
+            until = time.monotonic() + STALL_S  # (the stall; the probes listen meanwhile)
+            h.wait_for(lambda: time.monotonic() > until, WALL_LIMIT_S, 'the stall')
+            during = [p.t_s for p in h.probes]
+        finally:
+            os.kill(proc.pid, signal.SIGCONT)
+        assert all(d - b < 0.1 for b, d in zip(before, during, strict=True)), (before, during)
+        h.wait_for(lambda: all(p.state is FlightState.REACHED for p in h.probes), WALL_LIMIT_S,
+                   'both vehicles to reach after the stall')
+        assert 'ESC timeout' not in sim_log.read_text()
+        assert min_separation_m(h.probes) > 2.0 * RADIUS_M
+        # Killed: after the answer wait, time goes on; that vehicle's rotors alone are cut.
+        z0 = float(h.probes[slow].position[2])
+        h.killed.add(name)
+        h.graph.nodes[name].kill()
+        h.wait_for(lambda: 'ESC timeout' in sim_log.read_text(), WALL_LIMIT_S,
+                   'the ESC timeout of uav2')
+        h.wait_for(lambda: h.probes[slow].position[2] < z0 - 1.0, WALL_LIMIT_S,
+                   'uav2 to come down')
+        log = sim_log.read_text()
+        assert 'uav2: ESC timeout' in log and 'uav1: ESC timeout' not in log, log[-3000:]
+        assert np.linalg.norm(h.probes[0].position - np.array(test.tasks[0].goal)) < 0.2
+    finally:
+        h.close()
