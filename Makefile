@@ -9,7 +9,7 @@ RUN := scripts/ros_env.sh
 PKG_SOURCES := $(shell find src -type f \( -name '*.py' -o -name '*.xml' -o -name '*.yaml' \
                  -o -name '*.cfg' \) -not -path '*/__pycache__/*' 2>/dev/null)
 
-.PHONY: all demo test lint bench experiments clean
+.PHONY: all demo test lint bench experiments mutants clean
 
 all: install/.built
 
@@ -34,6 +34,11 @@ lint: $(VENV)/.installed
 
 test: install/.built lint
 	$(RUN) python -m pytest test
+
+# The mutation bank (test/mutants.yaml): each planted bug in a scratch copy of the tree, its
+# tests run; ends with "K of N mutants killed". CPU-heavy, so not part of `make test`.
+mutants: install/.built
+	$(RUN) python test/mutants.py
 
 bench: install/.built
 	$(RUN) python scripts/bench.py --graph --json out/bench.json
