@@ -28,6 +28,7 @@
             return _concat(markers, field), _concat(markers, hard)
   tests:
   - test/test_perception.py::test_points_only_reads_no_marker
+  - test/test_graph_perception.py::test_an_obstacle_only_on_the_markers_is_flown_through_on_points_alone[points]
   note: 'issue 28: obstacles.source points also reads the true markers'
 - id: runner-without-ground-filter
   rule: ground filter

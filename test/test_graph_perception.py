@@ -5,6 +5,9 @@
 2. A goal behind an obstacle that lies beyond the sensor's range at the start (a 6 m range
    here, for both the simulator's sensor and the planner's clearing layout) is reached without a
    collision: the planner knows nothing of it when it sets off and must see it on the way.
+3. An obstacle that exists only as a marker (published by the probe, not in the simulator's
+   world, so never in a scan) on the straight path: a points-only planner flies through it, a
+   markers planner (the control: the marker is heard) goes round it.
 
 The probe measures the clearance against the simulator's ``obstacles`` markers (the truth, which
 the planner does not read on ``points``). Each test waits on what the probe hears, never on
@@ -14,10 +17,15 @@ fixed sleeps; the wall-clock limit only catches a hung graph.
 from __future__ import annotations
 
 import numpy as np
+import pytest
+from visualization_msgs.msg import MarkerArray
 
+from apf_msgs_py import conversions as conv
+from apf_msgs_py import names, qos
 from apf_msgs_py.core import obstacles as geo
 from apf_msgs_py.core.progress import FlightState
 from apf_msgs_py.core.vehicle import QuadrotorParams
+from apf_msgs_py.obstacle_markers import marker_from_spec
 from quad_sim.core.scenario import builtin_scenario
 
 WALL_LIMIT_S = 900.0
@@ -67,3 +75,35 @@ def test_a_goal_behind_an_obstacle_out_of_sensor_range_is_reached_without_collis
     _fly(h, goal, 40.0)
     assert h.probe.state is FlightState.REACHED, 'not reached within 40 s'
     assert h.probe.min_clearance_m >= RADIUS_M, h.probe.min_clearance_m
+
+
+OPEN = """name: open_line
+description: no obstacle between start and goal
+altitude_m: 2.0
+method: robust
+time_limit_s: 40
+obstacles: []
+tests:
+  - {id: 1, start: [0.0, 0.0, 2.0], goal: [8.0, 0.0, 2.0]}
+"""
+GHOST = geo.sphere([4.0, 0.0, 2.0], 0.5)
+
+
+@pytest.mark.parametrize('source', ['points', 'markers'])
+def test_an_obstacle_only_on_the_markers_is_flown_through_on_points_alone(
+        harnesses, tmp_path, source):
+    path = tmp_path / 'open_line.yaml'
+    path.write_text(OPEN, encoding='utf-8')
+    h = harnesses(sim={'scenario': str(path), 'lidar_enabled': True},
+                  planner={'method': 'robust', 'obstacles.source': source})
+    pub = h.probe.create_publisher(MarkerArray, names.OBSTACLES, qos.LATCHED)
+    pub.publish(MarkerArray(markers=[marker_from_spec(GHOST, 'ghost', 0, conv.s_to_stamp(0.0))]))
+    _fly(h, np.array([8.0, 0.0, 2.0]), 40.0)
+    assert h.probe.state is FlightState.REACHED, 'not reached within 40 s'
+    ghost = geo.ObstacleSet.of([GHOST])
+    clearance = min(geo.min_clearance(ghost.rows, ghost.vertices, p)
+                    for p in h.probe.trajectory()[:, 1:4])
+    if source == 'points':
+        assert clearance < RADIUS_M, clearance   # through it: it was never avoided
+    else:
+        assert clearance >= RADIUS_M, clearance  # the control: the marker was heard
