@@ -21,11 +21,11 @@ Contract of a run:
   imported from the copy.
 - Before the mutants, the union of their tests runs once on the unmutated copy and must pass
   (a failing baseline makes every kill meaningless: the run stops).
-- One mutant at a time: the file is restored from the worktree, its ``original`` must occur
-  exactly once (else the mutant is an ERROR, never counted killed), the replacement is written,
-  and its tests run. Exit 1 of pytest (tests failed) kills it; exit 0 is a SURVIVOR; a run over
+- One mutant at a time: its ``original`` must occur exactly once in the copy's file (else the
+  mutant is an ERROR, never counted killed), the replacement is written, and its tests run. Exit 1 of pytest (tests failed) kills it; exit 0 is a SURVIVOR; a run over
   its wall budget is killed (TIMEOUT) and said so; any other exit (collection error, no test
-  found) is an ERROR. The file is restored afterwards, whatever happened.
+  found) is an ERROR. The file's text and time stamp are restored afterwards, whatever
+  happened.
 - Numba caches: ``scripts/ros_env.sh`` keeps one cache folder per digest of the core sources, so
   a mutant of a core file compiles afresh (never stale machine code); that folder is removed
   after the mutant.
@@ -236,7 +236,10 @@ def _core_digest(tree: Path) -> str:
 def run_mutant(m: Mutant, tree: Path, env: dict[str, str]) -> Outcome:
     """Plant ``m`` in the copy, run its tests, restore the file (see the module docstring)."""
     target = tree / m.file
-    pristine = (ROOT / m.file).read_text(encoding='utf-8')
+    if not target.is_file():
+        return Outcome(m, 'ERROR', 0.0, f'no file {m.file}')
+    pristine = target.read_text(encoding='utf-8')
+    stat = target.stat()
     t0 = time.monotonic()
     count = pristine.count(m.original)
     if count != 1:
@@ -248,7 +251,7 @@ def run_mutant(m: Mutant, tree: Path, env: dict[str, str]) -> Outcome:
         rc, out = run_pytest(tree, env, m.tests, m.timeout_s)
     finally:
         target.write_text(pristine, encoding='utf-8')
-        shutil.copystat(ROOT / m.file, target)
+        os.utime(target, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # numba's cache checks it
     if mutant_digest != baseline_digest:
         shutil.rmtree(tree / 'build' / 'numba_cache' / mutant_digest, ignore_errors=True)
     seconds = time.monotonic() - t0
