@@ -19,12 +19,14 @@ Contract of a run:
   (``APF_VENV``). Every command runs in a clean environment whose Python path and ament prefixes
   are those of the copy only; the run checks, before any mutant, that the copy's packages are
   imported from the copy.
-- Before the mutants, the union of their tests runs once on the unmutated copy and must pass
-  (a failing baseline makes every kill meaningless: the run stops).
+- Before the mutants, the union of their tests runs on the unmutated copy (graph tests last,
+  once more if it fails) and must pass: a failing baseline makes every kill meaningless, the
+  run stops.
 - One mutant at a time: its ``original`` must occur exactly once in the copy's file (else the
-  mutant is an ERROR, never counted killed), the replacement is written, and its tests run. Exit 1 of pytest (tests failed) kills it; exit 0 is a SURVIVOR; a run over
-  its wall budget is killed (TIMEOUT) and said so; any other exit (collection error, no test
-  found) is an ERROR. The file's text and time stamp are restored afterwards, whatever
+  mutant is an ERROR, never counted killed), the replacement is written, and its tests run.
+  Exit 1 of pytest (tests failed) kills it; exit 0 is a SURVIVOR; a run over its wall budget
+  is killed (TIMEOUT) and said so; any other exit (collection error, no test found) is an
+  ERROR. The file's text and time stamp are restored afterwards, whatever
   happened.
 - Numba caches: ``scripts/ros_env.sh`` keeps one cache folder per digest of the core sources, so
   a mutant of a core file compiles afresh (never stale machine code); that folder is removed
@@ -265,6 +267,12 @@ def run_mutant(m: Mutant, tree: Path, env: dict[str, str]) -> Outcome:
     return Outcome(m, 'ERROR', seconds, f'pytest exit {rc}: {last}', out)
 
 
+def _flies_graphs(test_file: Path) -> bool:
+    """Whether a test file starts node processes (a harness, the launcher, the soak)."""
+    text = test_file.read_text(encoding='utf-8') if test_file.is_file() else ''
+    return any(w in text for w in ('harness', 'Launch(', 'SOAK', 'Engine('))
+
+
 def check_bank(bank: list[Mutant], root: Path = ROOT) -> list[str]:
     """Problems of the bank against the tree at ``root``: snippets that do not occur exactly
     once, tests whose file or function is missing."""
@@ -318,11 +326,18 @@ def main(argv: list[str] | None = None) -> int:
     env = make_scratch(args.scratch, log)
     tree = args.scratch / 'tree'
     if not args.no_baseline:
-        tests = tuple(dict.fromkeys(t for m in bank for t in m.tests))
+        # Tests that fly graphs last: the others first compile the copy's kernels, which the
+        # nodes then load instead of compiling them while the harness waits for them. A graph
+        # that missed its connection budget on a loaded machine gets one second run.
+        tests = sorted(dict.fromkeys(t for m in bank for t in m.tests),
+                       key=lambda t: _flies_graphs(tree / t.partition('::')[0]))
         t0 = time.monotonic()
-        rc, out = run_pytest(tree, env, tests, DEFAULT_TIMEOUT_S * 4)
-        with log.open('a') as f:
-            f.write(f'=== baseline\n{out}\n')
+        for attempt in ('baseline', 'baseline (again)'):
+            rc, out = run_pytest(tree, env, tuple(tests), DEFAULT_TIMEOUT_S * 4)
+            with log.open('a') as f:
+                f.write(f'=== {attempt}\n{out}\n')
+            if rc == 0:
+                break
         took = time.monotonic() - t0
         if rc != 0:
             print(f'baseline: the unmutated tests fail (exit {rc}, {took:.0f} s); see {log}')
