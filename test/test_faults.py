@@ -368,8 +368,8 @@ def test_a_slow_but_alive_controller_slows_the_flight_and_does_not_crash_it(harn
         stalled_to = h.probe.t_s
     finally:
         os.kill(proc.pid, signal.SIGCONT)
-    h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the stall')
     assert stalled_to - t_stop < 0.1, (t_stop, stalled_to)  # time waited for the controller
+    h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the stall')
     assert 'ESC timeout' not in h.log(names.SIM_NODE)
     assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
     pace = stop_sim_and_read_pace(h)
