@@ -140,8 +140,15 @@ def test_a_worker_that_dies_has_its_blocks_flown_again(cluster: Engine) -> None:
     serial, _ = records_of([fly_block_task(b) for b in blocks])
     client: Client = cluster._client
     pids = client.run(os.getpid)
-    done: list[list] = []
-    runner = threading.Thread(target=lambda: done.append(cluster.run(blocks, 'kill test')))
+    done: list[object] = []
+
+    def run() -> None:
+        try:
+            done.append(cluster.run(blocks, 'kill test'))
+        except Exception as exc:  # noqa: BLE001 (said below, in the test's thread)
+            done.append(exc)
+
+    runner = threading.Thread(target=run)
     runner.start()
     deadline = time.monotonic() + 120.0
     victim, held = None, 0
@@ -156,6 +163,7 @@ def test_a_worker_that_dies_has_its_blocks_flown_again(cluster: Engine) -> None:
     runner.join(300.0)
     assert done, 'the run did not finish after the worker died'
     results = done[0]
+    assert isinstance(results, list), f'the run failed after the worker died: {results!r}'
     assert [r.index for r in results] == [b.index for b in blocks]
     assert records_of(results)[0] == serial
     # The blocks it held unfinished came back from a live worker.

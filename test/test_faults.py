@@ -44,6 +44,10 @@ LAUNCH_WALL_S = 300.0   # a whole launch, kernels compiled from a cold cache inc
 FALL_M = 1.0            # how far the vehicle must fall once its rotors are cut
 
 
+ESC_LINE = re.compile(r'ESC timeout: no rotor command for 0\.1 s at t=(?P<at>[\d.]+) s '
+                      r'\(last at t=(?P<last>[\d.]+) s\)')
+
+
 def fly_a_while(h: GraphHarness, seconds: float = 1.0) -> None:
     h.probe.send_goal(NEAR_GOAL)
     h.wait_for(lambda: h.probe.status.state == 'TRACKING', WALL_S, 'the planner to track')
@@ -58,7 +62,10 @@ def test_controller_killed_the_rotors_spin_down_and_the_vehicle_falls(harnesses)
     z0 = float(h.probe.position[2])
     h.kill(names.CONTROLLER_NODE)
     h.wait_for(lambda: 'ESC timeout' in h.log(names.SIM_NODE), WALL_S, 'the ESC timeout')
-    assert 'no rotor command for 0.1 s' in h.log(names.SIM_NODE)
+    # Cut esc_timeout_s (0.1 s) of simulated time after the last command, within a tick.
+    cut = ESC_LINE.search(h.log(names.SIM_NODE))
+    assert cut, h.log(names.SIM_NODE)[-2000:]
+    assert 0.1 - 1e-6 <= float(cut['at']) - float(cut['last']) < 0.1 + 0.01, cut.group(0)
     # Physics goes on without the controller (it is not waited for), and the vehicle falls.
     h.wait_for(lambda: h.probe.position[2] < z0 - FALL_M, WALL_S, 'the vehicle to fall')
     assert h.log(names.SIM_NODE).count('ESC timeout') == 1
