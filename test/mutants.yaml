@@ -300,6 +300,7 @@
   replacement: ranges[k, j] = t if t >= r_min else math.inf
   tests:
   - test/test_lidar.py::test_range_limits_and_point_obstacle_radius
+  - test/test_lidar.py::test_ground_range_is_height_over_sine_of_depression
 - id: map-never-clears
   rule: map clearing and decay
   file: src/apf_planner/apf_planner/core/local_map.py

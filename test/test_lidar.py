@@ -117,6 +117,9 @@ def test_occlusion_hides_what_lies_behind() -> None:
     lidar = Lidar(spec)
     both = lidar.ranges(geo.ObstacleSet.of([near, far]), 0.0, [0, 0, 2], np.eye(3))[0]
     only_far = lidar.ranges(geo.ObstacleSet.of([far]), 0.0, [0, 0, 2], np.eye(3))[0]
+    # The nearest hit whatever the obstacles' order (the far one scanned first, then the near).
+    np.testing.assert_array_equal(
+        lidar.ranges(geo.ObstacleSet.of([far, near]), 0.0, [0, 0, 2], np.eye(3))[0], both)
     j0 = 1800  # azimuth 0: straight at both centres
     assert both[j0] == pytest.approx(2.5)
     assert only_far[j0] == pytest.approx(6.0)
@@ -145,9 +148,11 @@ def test_range_limits_and_point_obstacle_radius() -> None:
                      point_obstacle_radius_m=0.2)
     lidar = Lidar(spec)
     # Columns at -180, -90, 0, 90 deg. A paper point obstacle (radius 0) 5 m ahead at azimuth
-    # 0 is seen as a pole of 0.2 m; one 0.5 m away (min range) and one 20 m away are not.
+    # 0 is seen as a pole of 0.2 m; one 0.5 m away (min range) and one 20 m away are not; nor
+    # is a wide pole whose near side lies within the range (8.95 m) but whose hit on the -90
+    # deg beam lies beyond it (10.83 m).
     obs = geo.ObstacleSet.of([geo.cylinder([5.0, 0.0], 0.0), geo.cylinder([0.0, 0.5], 0.0),
-                              geo.cylinder([0.0, -20.0], 0.0)])
+                              geo.cylinder([0.0, -20.0], 0.0), geo.cylinder([3.3, -12.0], 3.5)])
     r = lidar.ranges(obs, -100.0, [0, 0, 0], np.eye(3))[0]
     assert r[2] == pytest.approx(4.8)
     assert math.isinf(r[3]) and math.isinf(r[1]) and math.isinf(r[0])
