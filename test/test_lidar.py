@@ -129,6 +129,15 @@ def test_occlusion_hides_what_lies_behind() -> None:
     assert np.all(both[silhouette] < 3.0)
     rim = (np.abs(az) > math.asin(0.5 / 3.0) + 1e-3) & (np.abs(az) < math.asin(2.0 / 8.0) - 1e-3)
     assert np.allclose(both[rim], only_far[rim])
+    # Overlapping in depth: a wide sphere whose footprint begins nearer (3.62 m) but whose hit
+    # on the azimuth-0 beam (4.92 m) lies behind a small sphere's (4.2 m). Every beam sees the
+    # nearer of the two hits.
+    wide, small = geo.sphere([6.0, 2.8, 2.0], 3.0), geo.sphere([4.5, 0.0, 2.0], 0.3)
+    pair = lidar.ranges(geo.ObstacleSet.of([wide, small]), 0.0, [0, 0, 2], np.eye(3))[0]
+    alone = [lidar.ranges(geo.ObstacleSet.of([o]), 0.0, [0, 0, 2], np.eye(3))[0]
+             for o in (wide, small)]
+    assert pair[j0] == pytest.approx(4.2) and alone[0][j0] == pytest.approx(4.92, abs=0.01)
+    np.testing.assert_array_equal(pair, np.minimum(*alone))
 
 
 def test_ground_range_is_height_over_sine_of_depression() -> None:
