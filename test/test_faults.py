@@ -6,7 +6,9 @@ vehicle falls; the launcher names the dead node and exits 2), the simulator (the
 controller detect stale odometry, say so once, publish nothing from stale state and recover when
 it returns) and the recorder (the flight goes on, the recording is incomplete but readable). Then
 two graphs on one domain: the launcher refuses the second, and nodes started anyway act on
-neither controller. Plus a real-time flight at twice real time.
+neither controller. Plus real time itself: a healthy flight at twice real time (the factor
+achieved, every tick answered, no ESC timeout) and a slow-but-alive controller (stopped for
+longer than the ESC timeout) that slows the flight instead of crashing it.
 
 Every wait is on a condition (log lines, topic samples, process exit) with a generous wall budget;
 no test asserts wall-clock timing (the machine is shared).
