@@ -7,6 +7,7 @@
   original: period_s=self._resend_s if self._lockstep else self._period_s / rtf,
   replacement: period_s=self._resend_s if self._lockstep else self._period_s,
   tests:
+  - test/test_faults.py::test_in_process_ticks_come_at_the_factor_and_wait_for_the_answer
   - test/test_faults.py::test_a_flight_at_twice_real_time_reaches_its_goal
   note: 'issue 28: the real-time timer ignores real_time_factor'
   timeout_s: 900
@@ -16,6 +17,7 @@
   original: 'if self._pace.may_advance(time.monotonic_ns(), self._all_answered()):'
   replacement: 'if self._pace.may_advance(time.monotonic_ns(), True):'
   tests:
+  - test/test_faults.py::test_in_process_ticks_come_at_the_factor_and_wait_for_the_answer
   - test/test_faults.py::test_a_slow_but_alive_controller_slows_the_flight_and_does_not_crash_it
   note: 'issue 28: the real-time tick never waits for the controller''s answer'
   timeout_s: 900

@@ -28,11 +28,13 @@ import time
 from geometry_msgs.msg import TwistStamped
 from graph_harness import GraphHarness, lease_domain
 import numpy as np
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from apf_experiments.bag_flight import read_flight
 from apf_msgs_py import names, qos
 from apf_msgs_py.launching import Graph
+from quad_sim import node as sim_node
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'scripts' / 'launch.py'
@@ -353,8 +355,27 @@ def test_a_flight_at_twice_real_time_reaches_its_goal(harnesses):
     assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
     pace = stop_sim_and_read_pace(h)
     assert pace['target'] == 2.0 and pace['gave_up'] == 0, pace
-    assert pace['achieved'] > 1.1, pace
+    # x2 achieved, or the shortfall is the graph's: ticks waited for the controller (a loaded
+    # machine drops the factor to what the graph sustains, by design). The tick period itself
+    # is checked in process below, free of the machine's load.
+    assert pace['achieved'] >= 0.9 * 2.0 or pace['waits'] > 0, pace
     assert 'ESC timeout' not in h.log(names.SIM_NODE)
+
+
+def test_in_process_ticks_come_at_the_factor_and_wait_for_the_answer(context):
+    # The real-time timer's period is the odometry period over real_time_factor; once the
+    # controller has answered once, a tick whose odometry is unanswered does not advance.
+    node = sim_node.QuadSimNode(context=context, parameter_overrides=[
+        Parameter('real_time_factor', value=2.0)])
+    try:
+        assert node.hot_path._period_ns == round(node._period_s / 2.0 * 1e9)
+        node._pace.answered(time.monotonic_ns())
+        t_ns = node._t_ns
+        node._tick()
+        assert node._t_ns == t_ns and node._tick_pending
+    finally:
+        node.hot_path.destroy()
+        node.destroy_node()
 
 
 STALL_S = 1.0         # wall s the controller is stopped: ten ESC timeouts at x1
