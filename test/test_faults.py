@@ -336,8 +336,10 @@ PACE_LINE = re.compile(r'real time x(?P<target>[\d.]+): achieved x(?P<achieved>[
 def stop_sim_and_read_pace(h: GraphHarness) -> dict[str, float]:
     """Stop the simulator (it reports its pace as it goes) and read that report."""
     h.killed.add(names.SIM_NODE)
-    h.graph.nodes[names.SIM_NODE].stop()
+    # A generous grace: killed before it exits, the node never writes its report.
+    rc = h.graph.nodes[names.SIM_NODE].stop(grace_s=WALL_S)
     m = PACE_LINE.search(h.log(names.SIM_NODE))
+    assert rc is not None and rc >= 0, f'the simulator did not exit on SIGINT ({rc})'
     assert m, h.log(names.SIM_NODE)[-2000:]
     return {k: float(v) for k, v in m.groupdict().items()}
 
