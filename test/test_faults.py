@@ -6,7 +6,9 @@ vehicle falls; the launcher names the dead node and exits 2), the simulator (the
 controller detect stale odometry, say so once, publish nothing from stale state and recover when
 it returns) and the recorder (the flight goes on, the recording is incomplete but readable). Then
 two graphs on one domain: the launcher refuses the second, and nodes started anyway act on
-neither controller. Plus a real-time flight at twice real time.
+neither controller. Plus real time itself: a healthy flight at twice real time (the factor
+achieved, every tick answered, no ESC timeout) and a slow-but-alive controller (stopped for
+longer than the ESC timeout) that slows the flight instead of crashing it.
 
 Every wait is on a condition (log lines, topic samples, process exit) with a generous wall budget;
 no test asserts wall-clock timing (the machine is shared).
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -25,11 +28,13 @@ import time
 from geometry_msgs.msg import TwistStamped
 from graph_harness import GraphHarness, lease_domain
 import numpy as np
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from apf_experiments.graph.bag_flight import read_flight
 from apf_msgs_py import names, qos
 from apf_msgs_py.launching import Graph
+from quad_sim import node as sim_node
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / 'scripts' / 'launch.py'
@@ -41,6 +46,10 @@ REAL_TIME = {'lockstep': False}
 WALL_S = 120.0          # budget of one wait (a loaded two-core machine)
 LAUNCH_WALL_S = 300.0   # a whole launch, kernels compiled from a cold cache included
 FALL_M = 1.0            # how far the vehicle must fall once its rotors are cut
+
+
+ESC_LINE = re.compile(r'ESC timeout: no rotor command for 0\.1 s at t=(?P<at>[\d.]+) s '
+                      r'\(last at t=(?P<last>[\d.]+) s\)')
 
 
 def fly_a_while(h: GraphHarness, seconds: float = 1.0) -> None:
@@ -57,7 +66,10 @@ def test_controller_killed_the_rotors_spin_down_and_the_vehicle_falls(harnesses)
     z0 = float(h.probe.position[2])
     h.kill(names.CONTROLLER_NODE)
     h.wait_for(lambda: 'ESC timeout' in h.log(names.SIM_NODE), WALL_S, 'the ESC timeout')
-    assert 'no rotor command for 0.1 s' in h.log(names.SIM_NODE)
+    # Cut esc_timeout_s (0.1 s) of simulated time after the last command, within a tick.
+    cut = ESC_LINE.search(h.log(names.SIM_NODE))
+    assert cut, h.log(names.SIM_NODE)[-2000:]
+    assert 0.1 - 1e-6 <= float(cut['at']) - float(cut['last']) < 0.1 + 0.01, cut.group(0)
     # Physics goes on without the controller (it is not waited for), and the vehicle falls.
     h.wait_for(lambda: h.probe.position[2] < z0 - FALL_M, WALL_S, 'the vehicle to fall')
     assert h.log(names.SIM_NODE).count('ESC timeout') == 1
@@ -316,7 +328,26 @@ def test_a_second_planner_makes_the_controller_hold(harnesses, tmp_path):
 
 # --- real time at a factor --------------------------------------------------------------------
 
+PACE_LINE = re.compile(r'real time x(?P<target>[\d.]+): achieved x(?P<achieved>[\d.]+|nan); '
+                       r'(?P<waits>\d+) ticks waited for the controller, (?P<gave_up>\d+) '
+                       r'went on without it')
+
+
+def stop_sim_and_read_pace(h: GraphHarness) -> dict[str, float]:
+    """Stop the simulator (it reports its pace as it goes) and read that report."""
+    h.killed.add(names.SIM_NODE)
+    # A generous grace: killed before it exits, the node never writes its report.
+    rc = h.graph.nodes[names.SIM_NODE].stop(grace_s=WALL_S)
+    m = PACE_LINE.search(h.log(names.SIM_NODE))
+    assert rc is not None and rc >= 0, f'the simulator did not exit on SIGINT ({rc})'
+    assert m, h.log(names.SIM_NODE)[-2000:]
+    return {k: float(v) for k, v in m.groupdict().items()}
+
+
 def test_a_flight_at_twice_real_time_reaches_its_goal(harnesses):
+    # Healthy: every tick had its answer in time (none went on without it), no ESC timeout,
+    # and the simulator ran faster than real time (a timer that ignored the factor ticks at
+    # the odometry period and achieves x1 at most).
     h = harnesses(sim={**REAL_TIME, 'real_time_factor': 2.0})
     h.probe.send_goal(NEAR_GOAL)
     t0 = h.probe.t_s
@@ -324,3 +355,54 @@ def test_a_flight_at_twice_real_time_reaches_its_goal(harnesses):
                'the goal at x2')
     assert h.probe.status.state == 'REACHED'
     assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
+    pace = stop_sim_and_read_pace(h)
+    assert pace['target'] == 2.0 and pace['gave_up'] == 0, pace
+    # x2 achieved, or the shortfall is the graph's: ticks waited for the controller (a loaded
+    # machine drops the factor to what the graph sustains, by design). The tick period itself
+    # is checked in process below, free of the machine's load.
+    assert pace['achieved'] >= 0.9 * 2.0 or pace['waits'] > 0, pace
+    assert 'ESC timeout' not in h.log(names.SIM_NODE)
+
+
+def test_in_process_ticks_come_at_the_factor_and_wait_for_the_answer(context):
+    # The real-time timer's period is the odometry period over real_time_factor; once the
+    # controller has answered once, a tick whose odometry is unanswered does not advance.
+    node = sim_node.QuadSimNode(context=context, parameter_overrides=[
+        Parameter('real_time_factor', value=2.0)])
+    try:
+        assert node.hot_path._period_ns == round(node._period_s / 2.0 * 1e9)
+        node._pace.answered(time.monotonic_ns())
+        t_ns = node._t_ns
+        node._tick()
+        assert node._t_ns == t_ns and node._tick_pending
+    finally:
+        node.hot_path.destroy()
+        node.destroy_node()
+
+
+STALL_S = 1.0         # wall s the controller is stopped: ten ESC timeouts at x1
+ANSWER_WAIT_S = 10.0  # the simulator's answer wait, well over the stall
+
+
+def test_a_slow_but_alive_controller_slows_the_flight_and_does_not_crash_it(harnesses):
+    # The controller stopped (SIGSTOP) for longer than the ESC timeout in wall time, then let
+    # go: the simulator waits for its answer instead of flying on without it, so simulated
+    # time stops with the controller; no ESC timeout, the goal reached.
+    h = harnesses(sim={**REAL_TIME, 'real_time_answer_wait_s': ANSWER_WAIT_S})
+    fly_a_while(h, 0.5)
+    proc = h.graph.nodes[names.CONTROLLER_NODE].process
+    assert proc is not None
+    t_stop = h.probe.t_s
+    os.kill(proc.pid, signal.SIGSTOP)
+    try:
+        until = time.monotonic() + STALL_S  # (the stall itself; the probe listens meanwhile)
+        h.wait_for(lambda: time.monotonic() > until, WALL_S, 'the stall')
+        stalled_to = h.probe.t_s
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+    assert stalled_to - t_stop < 0.1, (t_stop, stalled_to)  # time waited for the controller
+    h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the stall')
+    assert 'ESC timeout' not in h.log(names.SIM_NODE)
+    assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1
+    pace = stop_sim_and_read_pace(h)
+    assert pace['waits'] > 0 and pace['gave_up'] == 0, pace
