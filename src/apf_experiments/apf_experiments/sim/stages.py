@@ -144,7 +144,7 @@ def obstacles_at(now, b, t):
     return now.rows[r0:r1], now.vertices[v0:v1]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def lane_clearance(now, b, t, p):
     """``min_clearance`` at ``p`` of lane ``b``'s obstacles at time ``t``: the same loop, but
     it neither slices the arrays nor passes them to a kernel for the spheres, cylinders and
@@ -341,7 +341,7 @@ def control_lanes(blk, n, ctrl_prm, veh_prm, dt_s, tan_tilt,
         blk[BK_YAW_REF * L + j] = ref
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def integrate_lanes(loop, blk, n, ids, crashed):
     """The physics of lanes ``0 .. n-1`` over one controller period, each over its ground (a
     group's crashed vehicles with idle rotors)."""
@@ -357,7 +357,7 @@ def integrate_lanes(loop, blk, n, ids, crashed):
         rk4_lanes(blk, n, loop.veh, loop.dt_s, loop.physics_per_control, True)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline='always')
 def crash_check(loop, blk, n, ids, crashed, impact, fault, t_crash, prev, t_next,
                 st):
     """After the physics: a lane that hit the ground too fast (impact speed) or left the
