@@ -25,7 +25,7 @@ import sys
 
 from apf_experiments.reports.reference import NodeParameters, reference_pages
 from apf_msgs_py import fleet, names, qos
-from apf_msgs_py.recorder import GRAPH_TOPICS, type_name
+from apf_msgs_py.recorder import GRAPH_TOPICS, OPERATION_TOPICS, type_name
 from apf_planner import node as planner_node
 from apf_view import node as view_node
 from quad_controller import node as controller_node
@@ -42,7 +42,7 @@ NODES = (NodeParameters(names.SIM_NODE, sim_node.PARAMETERS),
 
 def pages(root: Path = ROOT) -> dict[Path, str]:
     """Every generated page as it should read (relative path -> text)."""
-    return reference_pages(root, NODES, GRAPH_TOPICS, type_name, qos)
+    return reference_pages(root, NODES, GRAPH_TOPICS + OPERATION_TOPICS, type_name, qos)
 
 
 def stale(wanted: dict[Path, str], root: Path = ROOT) -> list[Path]:

@@ -380,27 +380,31 @@ def test_in_process_ticks_come_at_the_factor_and_wait_for_the_answer(context):
         node.destroy_node()
 
 
-STALL_S = 1.0         # wall s the controller is stopped: ten ESC timeouts at x1
+STALL_S = 3.0         # wall s the controller is stopped: thirty ESC timeouts at x1
+SETTLE_S = 2.0        # wall s into the stall by which the probe has heard all there was to hear
 ANSWER_WAIT_S = 10.0  # the simulator's answer wait, well over the stall
 
 
 def test_a_slow_but_alive_controller_slows_the_flight_and_does_not_crash_it(harnesses):
     # The controller stopped (SIGSTOP) for longer than the ESC timeout in wall time, then let
     # go: the simulator waits for its answer instead of flying on without it, so simulated
-    # time stops with the controller; no ESC timeout, the goal reached.
+    # time stops with the controller; no ESC timeout, the goal reached. The probe may lag the
+    # simulator on a loaded machine, so time is read once the probe has caught up (SETTLE_S
+    # into the stall) and must not move over the rest of it.
     h = harnesses(sim={**REAL_TIME, 'real_time_answer_wait_s': ANSWER_WAIT_S})
     fly_a_while(h, 0.5)
     proc = h.graph.nodes[names.CONTROLLER_NODE].process
     assert proc is not None
-    t_stop = h.probe.t_s
     os.kill(proc.pid, signal.SIGSTOP)
     try:
-        until = time.monotonic() + STALL_S  # (the stall itself; the probe listens meanwhile)
-        h.wait_for(lambda: time.monotonic() > until, WALL_S, 'the stall')
+        start = time.monotonic()
+        h.wait_for(lambda: time.monotonic() > start + SETTLE_S, WALL_S, 'the probe to catch up')
+        t_stop = h.probe.t_s
+        h.wait_for(lambda: time.monotonic() > start + STALL_S, WALL_S, 'the stall')
         stalled_to = h.probe.t_s
     finally:
         os.kill(proc.pid, signal.SIGCONT)
-    assert stalled_to - t_stop < 0.1, (t_stop, stalled_to)  # time waited for the controller
+    assert stalled_to == t_stop, (t_stop, stalled_to)  # time waited for the controller
     h.wait_for(lambda: h.probe.status.state == 'REACHED', WALL_S, 'the goal after the stall')
     assert 'ESC timeout' not in h.log(names.SIM_NODE)
     assert np.linalg.norm(h.probe.position - NEAR_GOAL) < 0.1

@@ -97,7 +97,7 @@ def test_splice_refuses_a_missing_or_unknown_block() -> None:
 
 def test_every_topic_of_the_names_module_needs_a_role() -> None:
     script = _script()
-    topics = [t for t in script.GRAPH_TOPICS if t.name != 'odom']
+    topics = [t for t in (*script.GRAPH_TOPICS, *script.OPERATION_TOPICS) if t.name != 'odom']
     with pytest.raises(ValueError, match="not in the graph's topics: \\['odom'\\]"):
         reference.topic_table(topics, script.type_name)
 

@@ -114,13 +114,15 @@ GRAPH_TOPICS = (
     # points or both): recorded from the start like the rest when they are there.
     GraphTopic(names.POINTS, PointCloud2, qos.CLOUD_OUT, sim_stamped=True),
     GraphTopic(names.PLANNER_MAP, MarkerArray, qos.STATUS),
-    # The operations surface: a mission (published by hand or latched, as goals are), the
-    # planner's rotor switch (latched), every node's diagnostics.
+)
+"""The topics of the graph (docs/design.md §2 and the visualisation), recorded from the start."""
+OPERATION_TOPICS = (
     GraphTopic(names.MISSION, PathMsg, qos.LATCHED, BOTH),
     GraphTopic(names.ROTORS_ENABLED, Bool, qos.LATCHED, BOTH),
     GraphTopic(names.DIAGNOSTICS, DiagnosticArray, qos.STATUS),
 )
-"""The topics of the graph (docs/design.md §2 and the visualisation), recorded from the start."""
+"""The operations surface (a mission, the planner's rotor switch, every node's diagnostics):
+recorded like any other topic once it appears on the domain, with its publishers' QoS."""
 
 
 def type_name(msg_type: type) -> str:
