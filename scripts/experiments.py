@@ -75,7 +75,8 @@ ground (a CRASHED run with null left the physically possible states instead).
 on the shapes or (``--perception lidar``) on the LiDAR; random worlds are generated on the
 workers too. The JSON is the serial run's, byte for byte (``apf_experiments.runs.distributed``).
 With ``--perception lidar`` each vehicle of a multi-vehicle test flies on its own LiDAR and map,
-which see the other vehicles as bodies; its planner hears them as neighbours too.
+which see the other vehicles as bodies; its planner hears them as neighbours too (in process;
+``--backend ros`` flies single-vehicle tests only on the LiDAR and refuses the others).
 
 Exit code: 0 when every flight ran (whatever its outcome), 1 when a ROS flight could not run or the
 Dask cluster failed (unreachable, or a worker with other code), 2 on
@@ -224,7 +225,14 @@ def load_rows(args: argparse.Namespace) -> tuple[str, list[Scenario], list[Row]]
         return 'random', [], []
     suite, scenarios = load_suite(args.suite, scenario_files=args.scenario or (),
                                   seed=args.seed, count=args.count)
-    return suite, scenarios, rows_of(scenarios, args.method)
+    rows = rows_of(scenarios, args.method)
+    if args.backend == 'ros' and args.perception == 'lidar' and any(r.test.is_swarm for r in rows):
+        raise UsageError('--backend ros --perception lidar flies single-vehicle tests only (the '
+                         'simulator node has one LiDAR); several vehicles fly on the LiDAR in '
+                         'process. Multi-vehicle test(s): ' + ', '.join(
+                             f'{r.scenario.name} test {r.test.id}' for r in rows
+                             if r.test.is_swarm))
+    return suite, scenarios, rows
 
 
 def fly_on_engine(args: argparse.Namespace, suite: str, scenarios: list[Scenario],

@@ -17,6 +17,7 @@ import sys
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[1] / 'scripts' / 'experiments.py'
+SWAP_2 = SCRIPT.parents[1] / 'src' / 'quad_sim' / 'scenarios' / 'swap_2.yaml'  # two vehicles
 RUN_TIMEOUT_S = 120.0  # a cold numba cache compiles the closed loop once (~20 s)
 
 SMALL_SCENARIO = """\
@@ -137,6 +138,7 @@ def test_unknown_scenario_key_is_refused(tmp_path: Path) -> None:
     ('--backend', 'ros', '--model', 'point'),
     ('--model', 'both', '--json', 'x.json'),
     ('--no-such-option',),
+    ('--scenario', str(SWAP_2), '--perception', 'lidar', '--backend', 'ros'),
 ])
 def test_bad_arguments_exit_2(tmp_path: Path, args: tuple[str, ...]) -> None:
     code, stderr = in_process(*args, cwd=tmp_path)
