@@ -14,7 +14,7 @@ in the JSON details. Wall time comes from ``time.perf_counter``; simulated time 
 results, never from the clock.
 
 Benchmarks are named functions in :data:`apf_experiments.perf.core.BENCHMARKS` (in-process
-cores) and :func:`apf_experiments.perf.graph.graph_benchmarks` (the three-node ROS graph, run
+cores) and :func:`apf_experiments.perf.graph_suite.graph_benchmarks` (the three-node ROS graph, run
 with ``--graph``). Each takes a :class:`~apf_experiments.perf.results.BenchConfig` and returns a
 :class:`~apf_experiments.perf.results.BenchResult`; adding one is adding an entry.
 
@@ -42,7 +42,7 @@ import sys
 import time
 
 from apf_experiments.perf.core import BENCHMARKS
-from apf_experiments.perf.graph import graph_benchmarks
+from apf_experiments.perf.graph_suite import graph_benchmarks
 from apf_experiments.perf.results import (
     BenchConfig,
     BenchResult,

@@ -196,6 +196,58 @@ def test_every_module_of_apf_experiments_is_in_a_room() -> None:
             and m.split('.')[-1] not in ROOMS] == []
 
 
+def runtime_imports(source: str) -> set[str]:
+    """The absolute modules ``source`` imports when it runs: every import but those under
+    ``if TYPE_CHECKING:`` (annotations only)."""
+    tree = ast.parse(source)
+    typing_only = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) \
+                and node.test.id == 'TYPE_CHECKING':
+            typing_only |= {id(n) for stmt in node.body for n in ast.walk(stmt)}
+    found = set()
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            found.add(node.module)
+            found |= {f'{node.module}.{alias.name}' for alias in node.names}
+    return found
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every cycle of module ``graph`` (module -> the project modules it imports), each once,
+    as the modules along it."""
+    cycles, state = [], {}
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for n in sorted(graph.get(m, ())):
+            if state.get(n) == 1:
+                cycles.append(path[path.index(n):] + [n])
+            elif n not in state:
+                visit(n, path + [n])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    return cycles
+
+
+def test_no_import_cycle() -> None:
+    files = project_sources()
+    modules = {module_name(f): f for f in files}
+    graph = {m: {i for i in runtime_imports(f.read_text()) if i in modules and i != m}
+             for m, f in modules.items()}
+    assert import_cycles(graph) == []
+    assert import_cycles({'a': {'b'}, 'b': {'c'}, 'c': {'a'}}) == [['a', 'b', 'c', 'a']]
+    source = 'from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    import x.y\nimport z\n'
+    assert runtime_imports(source) == {'typing', 'typing.TYPE_CHECKING', 'z'}
+
+
 def test_every_import_points_down() -> None:
     files = project_sources()
     assert len(files) > 40  # the walk found the tree

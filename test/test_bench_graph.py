@@ -8,14 +8,13 @@ from pathlib import Path
 import pytest
 
 from apf_experiments.perf.graph import (
-    GRAPH_BENCHMARK_NAMES,
     LatencyRun,
     SetpointRun,
-    graph_benchmarks,
     median_p99_ms,
     parse_latency,
     parse_setpoints,
 )
+from apf_experiments.perf.graph_suite import GRAPH_BENCHMARK_NAMES, graph_benchmarks
 
 # As quad_sim.node.QuadSimNode.latency_report writes it (three decimals).
 LOG = ('[INFO] [quad_sim]: lockstep off\n'

@@ -19,8 +19,6 @@ from launch_script import refused_launch
 import pytest
 
 from apf_experiments.graph.launcher import (
-    EXIT_GRAPH_FAILED,
-    EXIT_REACHED,
     FlightFacts,
     LaunchError,
     extra_params,
@@ -28,6 +26,7 @@ from apf_experiments.graph.launcher import (
     progress_line,
     summary_line,
 )
+from apf_experiments.graph.session import EXIT_GRAPH_FAILED, EXIT_REACHED
 from apf_experiments.runs.record import SWARM_KEYS, VEHICLE_KEYS
 from apf_experiments.sim.runner import FlightSetup, fly
 from apf_msgs_py.core.progress import FlightState, ProgressRule

@@ -22,6 +22,20 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 
 from apf_experiments.graph.flight_monitor import FlightMonitor
+from apf_experiments.graph.session import (
+    DISCOVERY_CHECK_S,
+    EXIT_GRAPH_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_REACHED,
+    EXIT_REACHED,
+    GRAPH_NODES,
+    PROGRESS_PERIOD_S,
+    SLOW_STARTUP_NOTE_S,
+    SPIN_PERIOD_S,
+    STARTUP_TIMEOUT_S,
+    TAKE_RACE,
+    plot_trajectories,
+)
 from apf_experiments.sim.swarm_runner import swarm_outcome_of
 from apf_msgs_py import names
 from apf_msgs_py.core.progress import FlightState, Outcome, classify_outcome
@@ -140,13 +154,6 @@ def swarm_summary_line(s: dict[str, object]) -> str:
 
 def run_swarm(launcher: Launcher) -> int:
     """Start the multi-vehicle graph, send every goal, watch the flight, stop and report."""
-    from apf_experiments.graph.launcher import (  # noqa: PLC0415 (the launcher imports this module)
-        EXIT_GRAPH_FAILED,
-        EXIT_INTERRUPTED,
-        EXIT_NOT_REACHED,
-        EXIT_REACHED,
-        TAKE_RACE,
-    )
     monitors = [vehicle_monitor(k) for k in range(len(launcher.goals))]
     running = _already_running(monitors[0], len(monitors))
     if running:
@@ -187,7 +194,6 @@ def run_swarm(launcher: Launcher) -> int:
 
 
 def _already_running(m: FlightMonitor, count: int) -> list[str]:
-    from apf_experiments.graph.launcher import DISCOVERY_CHECK_S, GRAPH_NODES, SPIN_PERIOD_S  # noqa: PLC0415
     spaces = {'/'} | {names.vehicle_namespace(k) for k in range(count)}
     deadline = time.monotonic() + DISCOVERY_CHECK_S
     found: list[str] = []
@@ -200,11 +206,6 @@ def _already_running(m: FlightMonitor, count: int) -> list[str]:
 
 
 def _wait_connected(launcher: Launcher, monitors: list[FlightMonitor]) -> bool:
-    from apf_experiments.graph.launcher import (  # noqa: PLC0415
-        SLOW_STARTUP_NOTE_S,
-        SPIN_PERIOD_S,
-        STARTUP_TIMEOUT_S,
-    )
     checks = {}
     for k, m in enumerate(monitors):
         ns = names.vehicle_namespace(k)
@@ -221,7 +222,7 @@ def _wait_connected(launcher: Launcher, monitors: list[FlightMonitor]) -> bool:
     missing = list(checks)
     while time.monotonic() < deadline:
         spin_all(monitors, SPIN_PERIOD_S)
-        if launcher._dead():
+        if launcher.dead():
             return False
         missing = [k for k, ok in checks.items() if not ok()]
         if missing and not noted and time.monotonic() - launcher.wall0 > SLOW_STARTUP_NOTE_S:
@@ -240,14 +241,13 @@ def _wait_connected(launcher: Launcher, monitors: list[FlightMonitor]) -> bool:
 
 def _fly(launcher: Launcher, monitors: list[FlightMonitor], reached_code: int,
          not_reached_code: int, failed_code: int) -> int:
-    from apf_experiments.graph.launcher import PROGRESS_PERIOD_S, SPIN_PERIOD_S  # noqa: PLC0415
     opt = launcher.options
     t_start = min(m.t_s for m in monitors)
     next_print = time.monotonic()
     while True:
         spin_all(monitors, SPIN_PERIOD_S)
         now = time.monotonic()
-        if launcher._dead(recorder_fatal=False):
+        if launcher.dead(recorder_fatal=False):
             return failed_code
         if now >= next_print:
             next_print = now + PROGRESS_PERIOD_S
@@ -280,7 +280,6 @@ def _progress(monitors: list[FlightMonitor]) -> None:
 def _report(launcher: Launcher, monitors: list[FlightMonitor]) -> None:
     import json  # noqa: PLC0415
 
-    from apf_experiments.graph.launcher import plot_trajectories  # noqa: PLC0415
     if not monitors or any(m.odom_count == 0 for m in monitors):
         return
     s = launcher.summary()

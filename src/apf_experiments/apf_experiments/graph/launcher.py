@@ -38,7 +38,22 @@ import yaml
 from apf_experiments.graph.bag_salvage import salvage_bag
 from apf_experiments.graph.flight_monitor import FlightMonitor
 from apf_experiments.graph.launch_swarm import run_swarm, swarm_summary
-from apf_experiments.reports.topview import plot_top_view
+from apf_experiments.graph.session import (
+    DISCOVERY_CHECK_S,
+    EXIT_GRAPH_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_REACHED,
+    EXIT_REACHED,
+    GRAPH_NODES,
+    MANAGED_NODES,
+    PROGRESS_PERIOD_S,
+    SLOW_STARTUP_NOTE_S,
+    SPIN_PERIOD_S,
+    STARTUP_TIMEOUT_S,
+    TAKE_RACE,
+    plot_trajectory,
+    reached_code,
+)
 from apf_experiments.runs.suites import UsageError
 from apf_msgs_py import names
 from apf_msgs_py.core.progress import FlightState, classify_outcome
@@ -46,36 +61,9 @@ from apf_msgs_py.core.vehicle import QuadrotorParams
 from apf_msgs_py.launching import Graph, SwarmGraph
 from apf_msgs_py.lifecycle_manager import LifecycleManager
 from apf_msgs_py.recorder import prepare_bag_path
-from apf_planner.core.params import ApfParams
 from apf_view.core.params import DEFAULT_HOST as VIEW_DEFAULT_HOST
 from apf_view.core.params import DEFAULT_PORT as VIEW_DEFAULT_PORT
-from quad_sim.core.scenario import Scenario
 from quad_sim.node import resolve_scenario
-
-STARTUP_TIMEOUT_S = 180.0
-"""Wall time the graph gets to connect. The nodes compile their Numba kernels before they join
-(the planner's escape search among them): seconds from a warm cache, but on a fresh clone the
-first run compiles from scratch, 30-60 s on a 2-core machine."""
-SLOW_STARTUP_NOTE_S = 10.0
-TAKE_RACE = 'Unable to convert call argument'
-"""What rclpy's take_message says when a signal shuts the context down under it."""
-DISCOVERY_CHECK_S = 1.0
-"""Wall time the launcher listens for the graph's nodes already on its domain before it starts
-its own: discovery on this machine takes well under a second with the project's Fast DDS profile
-(its initial announcements every 0.1 s)."""
-GRAPH_NODES = (names.SIM_NODE, names.PLANNER_NODE, names.CONTROLLER_NODE, names.RECORDER_NODE)
-MANAGED_NODES = (names.PLANNER_NODE, names.CONTROLLER_NODE, names.SIM_NODE)
-"""The managed nodes in their order of activation (the simulator last: its time starts then)."""
-PROGRESS_PERIOD_S = 1.0
-SPIN_PERIOD_S = 0.05
-
-EXIT_REACHED = 0
-"""Exit code: the goal was reached (or, with no goal, the launcher was stopped)."""
-EXIT_NOT_REACHED = 1
-EXIT_GRAPH_FAILED = 2
-"""Exit code: the graph could not start, or a node died."""
-EXIT_INTERRUPTED = 130
-"""Exit code: Ctrl-C (or SIGTERM) during a flight toward a goal."""
 
 
 class LaunchError(Exception):
@@ -395,7 +383,7 @@ class Launcher:
                             if ns == namespace and name in GRAPH_NODES})
         return [f"{namespace.rstrip('/')}/{name}" for name in found]
 
-    def _dead(self, recorder_fatal: bool = True) -> bool:
+    def dead(self, recorder_fatal: bool = True) -> bool:
         dead = self.graph.dead()
         if names.VIEW_NODE in dead:  # an observer: the flight goes on without it
             rc = dead.pop(names.VIEW_NODE)
@@ -431,7 +419,7 @@ class Launcher:
         namespace = m.get_namespace().rstrip('/')
         targets = [f'{namespace}/{n}' for n in MANAGED_NODES]
         manager = LifecycleManager(m, targets, lambda: m.spin_once(SPIN_PERIOD_S))
-        error = manager.bring_up(STARTUP_TIMEOUT_S, dead=self._dead)
+        error = manager.bring_up(STARTUP_TIMEOUT_S, dead=self.dead)
         if error:
             print(f'graph not brought up: {error}', file=sys.stderr, flush=True)
             return False
@@ -458,7 +446,7 @@ class Launcher:
         missing = list(checks)
         while time.monotonic() < deadline:
             m.spin_once(SPIN_PERIOD_S)
-            if self._dead():
+            if self.dead():
                 return False
             missing = [k for k, ok in checks.items() if not ok()]
             if missing and not noted and time.monotonic() - self.wall0 > SLOW_STARTUP_NOTE_S:
@@ -480,14 +468,14 @@ class Launcher:
         while True:
             m.spin_once(SPIN_PERIOD_S)
             now = time.monotonic()
-            if self._dead(recorder_fatal=False):
+            if self.dead(recorder_fatal=False):
                 return EXIT_GRAPH_FAILED
             if now >= next_print:
                 next_print = now + PROGRESS_PERIOD_S
                 self._progress(m)
             if opt.timeout_s is not None and now - self.wall0 > opt.timeout_s:
                 print(f'\n--timeout {opt.timeout_s:g} s reached', flush=True)
-                return EXIT_REACHED if m.goal is None else _reached_code(m.state)
+                return EXIT_REACHED if m.goal is None else reached_code(m.state)
             if m.sim_status.crashed:  # the simulator has stopped: the flight is over
                 self._progress(m)
                 print(f'\nCRASHED: {m.sim_status.reason}', flush=True)
@@ -500,7 +488,7 @@ class Launcher:
             if opt.goal is not None and m.t_s - t_start > self.time_limit_s:
                 self._progress(m)
                 print(f'\ntime limit of {self.time_limit_s:g} simulated s reached', flush=True)
-                return _reached_code(m.state)
+                return reached_code(m.state)
 
     @staticmethod
     def _progress(m: FlightMonitor) -> None:
@@ -598,35 +586,6 @@ def view_params(opt: LaunchOptions) -> dict[str, object] | None:
     return view
 
 
-def _reached_code(state: FlightState) -> int:
-    return EXIT_REACHED if state is FlightState.REACHED else EXIT_NOT_REACHED
-
-
 def _interrupt(signum: int, frame: object) -> None:
     """A signal handler that raises KeyboardInterrupt, as Python's own does for SIGINT."""
     raise KeyboardInterrupt
-
-
-def plot_trajectory(traj: np.ndarray, scenario: Scenario, goal: np.ndarray | None, path: Path,
-                    title: str) -> None:
-    """Top view of the flight (``traj`` rows: t s, position m, ...): the obstacles cut at the
-    goal's altitude (the scenario's without a goal), their influence radius, start, goal, path."""
-    z_m = float(goal[2]) if goal is not None else scenario.altitude_m
-    plot_top_view(path, scenario.obstacles, z_m, path_xy=traj[:, 1:3],
-                  start_xy=traj[0, 1:3] if len(traj) else None,
-                  goals_xy=[] if goal is None else [goal[:2]], title=title,
-                  influence_m=ApfParams().influence_radius_m, figsize_in=(6.0, 6.0))
-
-
-def plot_trajectories(trajs: list[np.ndarray], scenario: Scenario, goals: list[np.ndarray],
-                      path: Path, title: str) -> None:
-    """Top view of a multi-vehicle flight: every vehicle's path (first start marked), every
-    goal."""
-    z_m = float(goals[0][2]) if goals else scenario.altitude_m
-    gap = np.full((1, 2), np.nan)
-    xy = np.vstack([part for t in trajs for part in (t[:, 1:3], gap)]) if trajs else \
-        np.zeros((0, 2))
-    plot_top_view(path, scenario.obstacles, z_m, path_xy=xy,
-                  start_xy=trajs[0][0, 1:3] if trajs and len(trajs[0]) else None,
-                  goals_xy=[g[:2] for g in goals], title=title,
-                  influence_m=ApfParams().influence_radius_m, figsize_in=(6.0, 6.0))

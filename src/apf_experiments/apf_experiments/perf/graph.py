@@ -8,7 +8,6 @@ run (they start processes, so ``scripts/bench.py`` runs them only with ``--graph
 from __future__ import annotations
 
 from dataclasses import dataclass
-import functools
 import json
 from pathlib import Path
 import re
@@ -19,7 +18,7 @@ from typing import Any
 
 from apf_experiments.graph.hostile import RATE_HZ, start_hostile
 from apf_experiments.perf.core import DEMO_SCENARIO
-from apf_experiments.perf.results import BenchConfig, Benchmark, BenchResult, best_and_median
+from apf_experiments.perf.results import BenchConfig, BenchResult, best_and_median
 from apf_experiments.sim.runner import FlightSetup, fly
 from apf_experiments.sim.swarm_runner import fly_swarm
 from apf_msgs_py.launching import ros_environment
@@ -267,24 +266,3 @@ def bench_graph_latency_recording(launch_script: Path, cfg: BenchConfig) -> Benc
     costs the control loop."""
     with tempfile.TemporaryDirectory() as tmp:
         return _latency(launch_script, cfg, '--record', str(Path(tmp) / 'bag'))
-
-
-GRAPH_BENCHMARK_NAMES = ('graph_rtf_fast', 'graph_latency_p99_ms', 'graph_latency_p99_ms_viz_off',
-                         'graph_latency_p99_ms_recording', 'graph_hostile_on_time_pct',
-                         'graph_rtf_swarm4', 'graph_latency_p99_ms_foxglove',
-                         'foxglove_view_cpu_pct')
-"""The graph benchmarks' JSON keys, in the order they run."""
-
-
-def graph_benchmarks(launch_script: Path) -> dict[str, Benchmark]:
-    """The graph benchmarks by JSON key, each running ``launch_script`` (``scripts/launch.py``)."""
-    # The live view's (apf_experiments.perf.view) builds on this module's launch.
-    from apf_experiments.perf.view import (  # noqa: PLC0415
-        bench_foxglove_view_cpu_pct,
-        bench_graph_latency_foxglove,
-    )
-    benches = (bench_graph_rtf_fast, bench_graph_latency, bench_graph_latency_viz_off,
-               bench_graph_latency_recording, bench_graph_hostile_on_time,
-               bench_graph_rtf_swarm4, bench_graph_latency_foxglove, bench_foxglove_view_cpu_pct)
-    return {name: functools.partial(bench, launch_script)
-            for name, bench in zip(GRAPH_BENCHMARK_NAMES, benches, strict=True)}
